@@ -1,0 +1,96 @@
+"""Planner parameters, validated on construction."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from planners.exceptions import InvalidParameterError
+from planners.potentials import Shape
+
+
+def _positive(field: str, value: float) -> None:
+    if not (isinstance(value, int | float) and math.isfinite(value) and value > 0.0):
+        raise InvalidParameterError(field, value, "a finite number > 0")
+
+
+@dataclass(frozen=True)
+class PotentialParams:
+    """Shape and weights of the total potential.
+
+    Attributes:
+        shape: Attractive shape, conic or quadratic.
+        repulsive_weight: ``α`` in ``U = U_attr + α Σ U_rep``.
+    """
+
+    shape: Shape = Shape.QUADRATIC
+    repulsive_weight: float = 1.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "shape", Shape.parse(self.shape))
+        w = self.repulsive_weight
+        if not (isinstance(w, int | float) and math.isfinite(w) and w >= 0.0):
+            raise InvalidParameterError("potential.repulsive_weight", w, "a finite number >= 0")
+
+
+@dataclass(frozen=True)
+class DescentParams:
+    """Parameters of the descent loop shared by both planners.
+
+    Attributes:
+        epsilon: Step size ``ε`` of ``x[k+1] = x[k] + ε · control``.
+        nb_steps: Maximum number of points of the path, start included.
+        tolerance: Stop when ``||control|| < tolerance``.
+        goal_tolerance: A stop this close to the goal is ``converged`` [m].
+    """
+
+    epsilon: float = 0.01
+    nb_steps: int = 1000
+    tolerance: float = 1e-3
+    goal_tolerance: float = 0.01
+
+    def __post_init__(self) -> None:
+        _positive("epsilon", self.epsilon)
+        _positive("goal_tolerance", self.goal_tolerance)
+        if not (isinstance(self.nb_steps, int) and self.nb_steps >= 1):
+            raise InvalidParameterError("nb_steps", self.nb_steps, "an integer >= 1")
+        t = self.tolerance
+        if not (isinstance(t, int | float) and math.isfinite(t) and t >= 0.0):
+            raise InvalidParameterError("tolerance", t, "a finite number >= 0")
+
+
+@dataclass(frozen=True)
+class ClfCbfParams:
+    """Weights of the CLF-CBF QP.
+
+    Attributes:
+        c_v: CLF rate ``c_V``.
+        c_h: CBF rate ``c_h``.
+        m: Slack weight; ``None`` means the repulsive weight ``α`` (the classic choice).
+    """
+
+    c_v: float = 1.0
+    c_h: float = 1.0
+    m: float | None = None
+
+    def __post_init__(self) -> None:
+        _positive("c_v", self.c_v)
+        _positive("c_h", self.c_h)
+        if self.m is not None:
+            _positive("m", self.m)
+
+    def slack_weight(self, repulsive_weight: float) -> float:
+        """The slack weight in force: ``m``, or ``α`` when ``m`` is not set.
+
+        Raises:
+            InvalidParameterError: ``m`` is unset and ``α = 0``.
+        """
+        m = self.m if self.m is not None else repulsive_weight
+        _positive("m", m)
+        return float(m)
+
+
+GRADIENT_DEFAULTS = DescentParams(epsilon=0.01, nb_steps=1000)
+"""Descent defaults of the gradient planner (the classic report's)."""
+CLFCBF_DEFAULTS = DescentParams(epsilon=0.5, nb_steps=20)
+"""Descent defaults of the CLF-CBF planner (the classic report's)."""

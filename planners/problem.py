@@ -1,0 +1,70 @@
+"""A planning problem: robot, world, start, goal and potential, validated once."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from planners.params import PotentialParams
+from planners.potentials import Attractive, Repulsive, Total
+from planners.world import World
+from robots import Robot
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Problem:
+    """What to plan: from a start configuration to a tool goal among obstacles.
+
+    Attributes:
+        robot: The robot (owns model, data and geometry).
+        world: The obstacles.
+        start: Start configuration, shape (nq,).
+        goal: Tool goal, shape (3,) [m] (z = 0 for planar robots).
+        potential: Shape and weights of the total potential.
+    """
+
+    robot: Robot
+    world: World
+    start: FloatArray
+    goal: FloatArray
+    potential: PotentialParams
+
+    @classmethod
+    def create(
+        cls,
+        robot: Robot,
+        world: World,
+        start: ArrayLike,
+        goal: ArrayLike,
+        potential: PotentialParams | None = None,
+    ) -> Problem:
+        """A validated problem.
+
+        Args:
+            robot: The robot.
+            world: The obstacles.
+            start: One value per joint.
+            goal: ``robot.task_dim`` values [m].
+            potential: Potential parameters; the defaults if omitted.
+
+        Raises:
+            robots.ConfigurationError: ``start`` or ``goal`` has the wrong size, a non-finite
+                value, or ``start`` is outside the joint limits.
+        """
+        q0 = robot.check_configuration(start, "start")
+        g = robot.task_point(goal, "goal")
+        q0.setflags(write=False)
+        g.setflags(write=False)
+        return cls(robot, world, q0, g, potential or PotentialParams())
+
+    def total_potential(self) -> Total:
+        """The total potential ``U_attr + α Σ U_rep`` of this problem."""
+        return Total(
+            Attractive(self.goal, self.potential.shape),
+            Repulsive(self.world),
+            self.potential.repulsive_weight,
+        )

@@ -1,0 +1,71 @@
+"""The outcome of a plan: a named, immutable result with a status and a reason."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import Enum
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+
+class Status(str, Enum):
+    """Why a plan stopped."""
+
+    CONVERGED = "converged"
+    """Stopped on the tolerance rule within ``goal_tolerance`` of the goal."""
+    STALLED = "stalled"
+    """Stopped on the tolerance rule away from the goal (a local minimum)."""
+    MAX_STEPS = "max_steps"
+    """Used all ``nb_steps`` points without meeting the tolerance rule."""
+    COLLISION = "collision"
+    """The path entered an obstacle (``d < 0``)."""
+    DIVERGED = "diverged"
+    """A configuration, position or control became non-finite."""
+    INFEASIBLE = "infeasible"
+    """The CLF-CBF QP had no solution (or the solver failed) at ``failed_step``."""
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """A plan and how it ended.
+
+    Attributes:
+        status: Why the plan stopped.
+        reason: One human-readable sentence on why, with the numbers behind it.
+        path: Configurations, shape (N, nq).
+        tool_path: Tool positions, shape (N, task_dim) [m].
+        potential: Total potential ``U`` at every point, shape (N,) (NaN where undefined).
+        clearance: Smallest signed obstacle distance at every point, shape (N,) [m].
+        steps: Number of steps taken, ``N - 1``.
+        min_clearance: Smallest clearance along the path [m].
+        final_distance: Distance from the last tool position to the goal [m].
+        goal_reached: Whether ``final_distance <= goal_tolerance``.
+        failed_step: Index of the point where a collision, divergence or QP failure happened.
+        slack: CLF slack ``δ`` per step for CLF-CBF plans, shape (N - 1,) or (N,).
+    """
+
+    status: Status
+    reason: str
+    path: FloatArray
+    tool_path: FloatArray
+    potential: FloatArray
+    clearance: FloatArray
+    steps: int
+    min_clearance: float
+    final_distance: float
+    goal_reached: bool
+    failed_step: int | None = None
+    slack: FloatArray | None = None
+
+    def __post_init__(self) -> None:
+        for arr in (self.path, self.tool_path, self.potential, self.clearance, self.slack):
+            if arr is not None:
+                arr.setflags(write=False)
+
+    @property
+    def succeeded(self) -> bool:
+        """Whether the plan converged to the goal."""
+        return self.status is Status.CONVERGED

@@ -1,0 +1,63 @@
+"""Exceptions of the robots package."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+
+class RobotError(Exception):
+    """Base class of every error raised by the robots package."""
+
+
+class UnknownRobotError(RobotError):
+    """The robot name is not one of the known robots.
+
+    Attributes:
+        name: The name that was asked for.
+        known: The names that can be loaded.
+    """
+
+    def __init__(self, name: str, known: Sequence[str]) -> None:
+        self.name = name
+        self.known = tuple(known)
+        super().__init__(f"unknown robot {name!r}; known robots: {', '.join(self.known)}")
+
+
+class ConfigurationError(RobotError):
+    """A configuration that the robot cannot take.
+
+    Attributes:
+        field: Name of the offending input (e.g. ``start``).
+    """
+
+    def __init__(self, message: str, field: str) -> None:
+        self.field = field
+        super().__init__(message)
+
+
+class WrongDimensionError(ConfigurationError):
+    """A configuration or position with the wrong number of values."""
+
+    def __init__(self, field: str, expected: int, got: int) -> None:
+        self.expected = expected
+        self.got = got
+        super().__init__(f"{field} must have {expected} values, got {got}", field)
+
+
+class NonFiniteError(ConfigurationError):
+    """A configuration or position holding NaN or infinity."""
+
+    def __init__(self, field: str, values: Sequence[float]) -> None:
+        super().__init__(f"{field} must be finite numbers, got {list(values)}", field)
+
+
+class OutOfLimitsError(ConfigurationError):
+    """A configuration outside the joint position limits."""
+
+    def __init__(self, field: str, joint: str, value: float, lower: float, upper: float) -> None:
+        self.joint = joint
+        super().__init__(
+            f"{field}: joint {joint!r} = {value:.6g} is outside its limits "
+            f"[{lower:.6g}, {upper:.6g}]",
+            field,
+        )

@@ -1,0 +1,1 @@
+"""The armplan service: command line, demo and (over zenoh) the planning service."""
