@@ -8,6 +8,7 @@ import robots
 from planners.clfcbf import ClfCbfPlanner
 from planners.gradient import GradientPlanner
 from planners.params import ClfCbfParams, DescentParams, PotentialParams
+from planners.potentials import Shape
 from planners.problem import Problem
 from planners.result import PlanResult
 from planners.world import World, load_world
@@ -50,22 +51,24 @@ class Scenario:
 
 
 POINT_GRADIENT = (
-    PotentialParams("quadratic", 0.1),
+    PotentialParams(Shape.QUADRATIC, 0.1),
     DescentParams(epsilon=0.01, nb_steps=1000),
 )
 """Point robot, gradient planner: quadratic, α = 0.1, ε = 0.01."""
-POINT_CLFCBF = (PotentialParams("quadratic", 1.0), DescentParams(epsilon=0.5, nb_steps=20))
+POINT_CLFCBF = (PotentialParams(Shape.QUADRATIC, 1.0), DescentParams(epsilon=0.5, nb_steps=20))
 """Point robot, CLF-CBF: quadratic, α = 1, ε = 0.5, 20 steps."""
 ARM_GRADIENT = (
-    PotentialParams("quadratic", 0.005),
+    PotentialParams(Shape.QUADRATIC, 0.005),
     DescentParams(epsilon=0.0005, nb_steps=5000),
 )
 """Two-link arm, gradient planner, goal g2: quadratic, α = 0.005, ε = 0.0005."""
 
 
 def demo_scenarios(world: World | None = None) -> list[Scenario]:
-    """The scenarios of ``armplan demo``: point robot with both planners from every start to
-    both goals, and the two-link arm from its five starts to g2.
+    """The scenarios of ``armplan demo``.
+
+    The point robot with both planners from every start to both goals, and the two-link arm
+    from its five starts to g2.
     """
     w = world or load_world("sphereworld")
     out: list[Scenario] = []

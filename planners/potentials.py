@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from enum import Enum
+from enum import StrEnum
 
 import numpy as np
 from numpy.typing import NDArray
@@ -16,7 +16,7 @@ from robots import Robot
 FloatArray = NDArray[np.float64]
 
 
-class Shape(str, Enum):
+class Shape(StrEnum):
     """Shape of the attractive potential: ``||x - x_goal||^p``."""
 
     CONIC = "conic"

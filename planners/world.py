@@ -163,8 +163,9 @@ class World:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], name: str = "custom") -> World:
-        """A world from the world file format (``spheres``, optional ``goals``, ``starts``,
-        ``theta_starts``).
+        """A world from the world file format.
+
+        The format has ``spheres`` and, optionally, ``goals``, ``starts`` and ``theta_starts``.
 
         Raises:
             WorldFormatError: A key is missing or a value has the wrong shape.

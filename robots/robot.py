@@ -51,7 +51,7 @@ class Robot:
         task_dim: int,
         package_dirs: list[str] | None = None,
     ) -> None:
-        dirs = [str(urdf.parent)] + list(package_dirs or [])
+        dirs = [str(urdf.parent), *(package_dirs or [])]
         self.name = name
         self.urdf = urdf
         self.model, self.collision_model, self.visual_model = pin.buildModelsFromUrdf(
