@@ -80,6 +80,43 @@ def _nearest(clearance: Clearance) -> str:
     return f"sphere {i} (d = {clearance.distance[i]:.4g} m)"
 
 
+def _verdict(
+    problem: Problem, params: DescentParams, state: StepState, control: Control, k: int
+) -> tuple[Status, str] | None:
+    """Why the loop stops at point ``k`` after computing its control, or ``None`` to go on."""
+    if control.failure is not None:
+        return Status.INFEASIBLE, f"no control at step {k}: {control.failure}"
+    if not np.all(np.isfinite(control.velocity)):
+        return (
+            Status.DIVERGED,
+            f"the control became non-finite at step {k} near {_nearest(state.clearance)}",
+        )
+    norm = float(np.linalg.norm(control.velocity))
+    dist = float(np.linalg.norm(state.tool.position - problem.goal))
+    if norm < params.tolerance:
+        if dist <= params.goal_tolerance:
+            return Status.CONVERGED, (
+                f"converged in {k} steps: |control| = {norm:.3g} < {params.tolerance:g}, "
+                f"{dist:.3g} m from the goal"
+            )
+        reason = (
+            f"stalled after {k} steps {dist:.4g} m from the goal: |control| = {norm:.3g} < "
+            f"{params.tolerance:g} at a local minimum; nearest obstacle "
+            f"{_nearest(state.clearance)}"
+        )
+        if control.slack is not None:
+            reason += f"; CLF slack δ = {control.slack:.4g} dominates the CLF row"
+        return Status.STALLED, reason
+    if k == params.nb_steps - 1:
+        near = "within" if dist <= params.goal_tolerance else "outside"
+        return Status.MAX_STEPS, (
+            f"used all {params.nb_steps} points: {dist:.4g} m from the goal ({near} the goal "
+            f"tolerance {params.goal_tolerance:g} m), |control| = {norm:.3g} >= "
+            f"{params.tolerance:g}"
+        )
+    return None
+
+
 def descend(problem: Problem, controller: Controller, params: DescentParams) -> PlanResult:
     """Run the descent loop until the tolerance rule, a failure or ``nb_steps`` points.
 
@@ -92,77 +129,42 @@ def descend(problem: Problem, controller: Controller, params: DescentParams) -> 
         The path with its status and the reason for it.
     """
     potential = problem.total_potential()
-    n, nq, dim = params.nb_steps, problem.robot.nq, problem.robot.task_dim
-    path = np.empty((n, nq))
+    n, dim = params.nb_steps, problem.robot.task_dim
+    path = np.empty((n, problem.robot.nq))
     tool_path = np.empty((n, dim))
     values = np.empty(n)
     clearance = np.empty(n)
-    slack = np.empty(n)
-    has_slack = False
+    slack = np.full(n, np.nan)
     q = problem.start.copy()
-    status, reason, failed = Status.MAX_STEPS, "", None
-
+    failed: int | None = None
     k = 0
-    while True:
-        state = evaluate(problem, potential, q)
-        path[k] = q
-        tool_path[k] = state.tool.position[:dim]
-        values[k] = state.total.value
-        clearance[k] = state.clearance.minimum
-        slack[k] = np.nan
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(state.tool.position))):
-            status, failed = Status.DIVERGED, k
-            reason = f"the configuration became non-finite at step {k}"
-            break
-        if clearance[k] < 0.0:
-            status, failed = Status.COLLISION, k
-            where = "the start is" if k == 0 else f"step {k} is"
-            reason = f"{where} inside {_nearest(state.clearance)}"
-            break
-        control = controller.compute_control(state)
-        if control.slack is not None:
-            slack[k] = control.slack
-            has_slack = True
-        if control.failure is not None:
-            status, failed = Status.INFEASIBLE, k
-            reason = f"no control at step {k}: {control.failure}"
-            break
-        if not np.all(np.isfinite(control.velocity)):
-            status, failed = Status.DIVERGED, k
-            reason = f"the control became non-finite at step {k} near {_nearest(state.clearance)}"
-            break
-        norm = float(np.linalg.norm(control.velocity))
-        if norm < params.tolerance:
-            dist = float(np.linalg.norm(state.tool.position - problem.goal))
-            if dist <= params.goal_tolerance:
-                status = Status.CONVERGED
-                reason = (
-                    f"converged in {k} steps: |control| = {norm:.3g} < {params.tolerance:g}, "
-                    f"{dist:.3g} m from the goal"
-                )
-            else:
-                status = Status.STALLED
-                reason = (
-                    f"stalled after {k} steps {dist:.4g} m from the goal: |control| = "
-                    f"{norm:.3g} < {params.tolerance:g} at a local minimum; nearest obstacle "
-                    f"{_nearest(state.clearance)}"
-                )
-                if control.slack is not None:
-                    reason += f"; CLF slack δ = {control.slack:.4g} dominates the CLF row"
-            break
-        if k == n - 1:
-            dist = float(np.linalg.norm(state.tool.position - problem.goal))
-            near = "within" if dist <= params.goal_tolerance else "outside"
-            reason = (
-                f"used all {n} points: {dist:.4g} m from the goal ({near} the goal tolerance "
-                f"{params.goal_tolerance:g} m), |control| = {norm:.3g} >= {params.tolerance:g}"
-            )
-            break
-        q = q + params.epsilon * control.velocity
-        k += 1
-
+    with np.errstate(over="ignore", invalid="ignore"):
+        while True:
+            state = evaluate(problem, potential, q)
+            path[k] = q
+            tool_path[k] = state.tool.position[:dim]
+            values[k] = state.total.value
+            clearance[k] = state.clearance.minimum
+            if not (np.all(np.isfinite(q)) and np.all(np.isfinite(state.tool.position))):
+                status, reason = Status.DIVERGED, f"the configuration became non-finite at step {k}"
+                break
+            if clearance[k] < 0.0:
+                where = "the start is" if k == 0 else f"step {k} is"
+                status, reason = Status.COLLISION, f"{where} inside {_nearest(state.clearance)}"
+                break
+            control = controller.compute_control(state)
+            if control.slack is not None:
+                slack[k] = control.slack
+            verdict = _verdict(problem, params, state, control, k)
+            if verdict is not None:
+                status, reason = verdict
+                break
+            q = q + params.epsilon * control.velocity
+            k += 1
+        final = float(np.linalg.norm(state.tool.position - problem.goal))
+    if status in (Status.DIVERGED, Status.COLLISION, Status.INFEASIBLE):
+        failed = k
     m = k + 1
-    final = float(np.linalg.norm(state.tool.position - problem.goal))
     return PlanResult(
         status=status,
         reason=reason,
@@ -175,5 +177,5 @@ def descend(problem: Problem, controller: Controller, params: DescentParams) -> 
         final_distance=final,
         goal_reached=bool(final <= params.goal_tolerance),
         failed_step=failed,
-        slack=slack[:m].copy() if has_slack else None,
+        slack=slack[:m].copy() if np.any(np.isfinite(slack[:m])) else None,
     )
