@@ -2,18 +2,24 @@
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from robots import erd
 from robots.exceptions import (
     ConfigurationError,
     NonFiniteError,
     OutOfLimitsError,
+    RobotDataError,
     RobotError,
+    UnknownFrameError,
     UnknownRobotError,
     WrongDimensionError,
 )
-from robots.robot import Robot, ToolKinematics
+from robots.robot import Robot, RobotInfo, ToolKinematics
+from robots.scene import BodyDistances, BodyScene, Enclosure, ObstacleGeometry
 
 URDF_DIR = Path(__file__).parent / "urdf"
 
@@ -27,12 +33,16 @@ class RobotSpec:
         tool_frame: Frame whose origin is the tool point.
         task_dim: Number of coordinates of a goal (2 for planar robots).
         description: One line for listings.
+        robot_data: Whether ``urdf`` is relative to ``example-robot-data``'s ``robots`` folder.
+        locked_joints: Joints fixed at their neutral value (a gripper's fingers).
     """
 
     urdf: Path
     tool_frame: str
     task_dim: int
     description: str
+    robot_data: bool = False
+    locked_joints: tuple[str, ...] = ()
 
 
 REGISTRY: dict[str, RobotSpec] = {
@@ -41,6 +51,21 @@ REGISTRY: dict[str, RobotSpec] = {
     ),
     "two_link": RobotSpec(
         URDF_DIR / "two_link.urdf", "tool", 2, "planar two-link arm, links of 5 m"
+    ),
+    "panda": RobotSpec(
+        Path("panda_description/urdf/panda_collision.urdf"),
+        "panda_hand_tcp",
+        3,
+        "Franka Panda, 7 arm joints (fingers fixed), capsule/sphere collision model",
+        robot_data=True,
+        locked_joints=("panda_finger_joint1", "panda_finger_joint2"),
+    ),
+    "ur5": RobotSpec(
+        Path("ur_description/urdf/ur5_robot.urdf"),
+        "tool0",
+        3,
+        "Universal Robots UR5, 6 joints, convex hulls of its collision meshes",
+        robot_data=True,
     ),
 }
 
@@ -58,23 +83,88 @@ def load(name: str) -> Robot:
 
     Raises:
         UnknownRobotError: The name is not known.
+        RobotDataError: The robot's files are not installed.
     """
     spec = REGISTRY.get(name)
     if spec is None:
         raise UnknownRobotError(name, names())
-    return Robot(name, spec.urdf, spec.tool_frame, spec.task_dim)
+    if spec.robot_data:
+        share = erd.share_dir()
+        return Robot(
+            name,
+            share / erd.PACKAGE / "robots" / spec.urdf,
+            spec.tool_frame,
+            spec.task_dim,
+            [str(share)],
+            locked_joints=spec.locked_joints,
+            description=spec.description,
+        )
+    return Robot(name, spec.urdf, spec.tool_frame, spec.task_dim, description=spec.description)
+
+
+def load_urdf(
+    path: str | Path,
+    tool_frame: str,
+    package_dirs: Sequence[str | Path] = (),
+    *,
+    locked_joints: Sequence[str] = (),
+    task_dim: int = 3,
+    name: str | None = None,
+) -> Robot:
+    """Load any URDF as a robot.
+
+    ``example-robot-data``'s share folder is always among the package folders, so URDFs that
+    use its meshes load as they are.
+
+    Args:
+        path: URDF file.
+        tool_frame: Frame whose origin is the tool point.
+        package_dirs: Folders that contain the packages of ``package://`` mesh paths.
+        locked_joints: Joints fixed at their neutral value.
+        task_dim: 3 for spatial arms, 2 for robots that move in the plane z = 0.
+        name: Name of the robot; the file's stem if omitted.
+
+    Raises:
+        RobotDataError: The file does not exist or ``task_dim`` is not 2 or 3.
+        UnknownFrameError: ``tool_frame`` or a locked joint is not in the model.
+    """
+    urdf = Path(path)
+    if not urdf.is_file():
+        raise RobotDataError(f"urdf = {str(urdf)!r}: no such file")
+    if task_dim not in (2, 3):
+        raise RobotDataError(f"task_dim = {task_dim!r} is not allowed; task_dim must be 2 or 3")
+    dirs = [str(d) for d in package_dirs]
+    with contextlib.suppress(RobotDataError):
+        dirs.append(str(erd.share_dir()))
+    return Robot(
+        name or urdf.stem,
+        urdf,
+        tool_frame,
+        task_dim,
+        dirs,
+        locked_joints=locked_joints,
+        description=f"URDF {urdf.name}",
+    )
 
 
 __all__ = [
+    "BodyDistances",
+    "BodyScene",
     "ConfigurationError",
+    "Enclosure",
     "NonFiniteError",
+    "ObstacleGeometry",
     "OutOfLimitsError",
     "Robot",
+    "RobotDataError",
     "RobotError",
+    "RobotInfo",
     "RobotSpec",
     "ToolKinematics",
+    "UnknownFrameError",
     "UnknownRobotError",
     "WrongDimensionError",
     "load",
+    "load_urdf",
     "names",
 ]

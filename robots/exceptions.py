@@ -61,3 +61,22 @@ class OutOfLimitsError(ConfigurationError):
             f"[{lower:.6g}, {upper:.6g}]",
             field,
         )
+
+
+class RobotDataError(RobotError):
+    """Robot description files that cannot be found or loaded."""
+
+
+class UnknownFrameError(RobotError):
+    """A frame or joint name that the model does not have.
+
+    Attributes:
+        field: Name of the offending input (e.g. ``tool_frame``).
+        value: The name that was asked for.
+    """
+
+    def __init__(self, field: str, value: str, known: Sequence[str]) -> None:
+        self.field = field
+        self.value = value
+        shown = ", ".join(list(known)[:12]) + (", …" if len(known) > 12 else "")
+        super().__init__(f"{field} = {value!r} is not in the model; choose one of: {shown}")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -9,7 +10,12 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
-from robots.exceptions import NonFiniteError, OutOfLimitsError, WrongDimensionError
+from robots.exceptions import (
+    NonFiniteError,
+    OutOfLimitsError,
+    UnknownFrameError,
+    WrongDimensionError,
+)
 
 FloatArray = NDArray[np.float64]
 
@@ -27,6 +33,44 @@ class ToolKinematics:
     jacobian: FloatArray
 
 
+@dataclass(frozen=True)
+class RobotInfo:
+    """What a listing shows of a robot.
+
+    Attributes:
+        name: Registry name.
+        description: One line.
+        joint_names: Actuated joints, in configuration order.
+        lower_limits: Lower joint position limits, (nq,) [rad] or [m].
+        upper_limits: Upper joint position limits, (nq,) [rad] or [m].
+        velocity_limits: Joint velocity limits of the URDF, (nv,) [rad/s] or [m/s].
+        tool_frame: Frame whose origin is the tool point.
+        task_dim: Number of coordinates of a goal.
+        collision_bodies: Names of the collision geometries.
+        default_protect: ``tool`` or ``body``, what a problem protects unless told.
+    """
+
+    name: str
+    description: str
+    joint_names: tuple[str, ...]
+    lower_limits: tuple[float, ...]
+    upper_limits: tuple[float, ...]
+    velocity_limits: tuple[float, ...]
+    tool_frame: str
+    task_dim: int
+    collision_bodies: tuple[str, ...]
+    default_protect: str
+
+
+def _convex(geometry: object) -> object:
+    """A mesh's convex hull (coal ``Convex``), or the geometry itself if it is not a mesh."""
+    build = getattr(geometry, "buildConvexHull", None)
+    if build is None:
+        return geometry
+    build(True, "Qt")
+    return geometry.convex  # type: ignore[attr-defined]
+
+
 class Robot:
     """Owns a robot's Pinocchio model, data and geometry models.
 
@@ -41,6 +85,22 @@ class Robot:
         visual_model: Pinocchio visual geometry.
         tool_frame: Name of the tool frame.
         task_dim: Number of task-space coordinates a goal has (2 for planar robots, else 3).
+        description: One line for listings.
+        default_protect: ``tool`` (planar robots) or ``body`` (spatial arms): what a problem
+            keeps clear of obstacles unless told otherwise.
+
+    Args:
+        name: Registry name of the robot.
+        urdf: Path of the URDF file.
+        tool_frame: Frame whose origin is the tool point.
+        task_dim: Number of coordinates of a goal.
+        package_dirs: Folders that contain the packages of ``package://`` mesh paths.
+        locked_joints: Joints fixed at their neutral value (e.g. a gripper's fingers); the
+            kinematic and geometry models are reduced with ``pin.buildReducedModel``.
+        description: One line for listings.
+
+    Raises:
+        UnknownFrameError: ``tool_frame`` or a locked joint is not in the model.
     """
 
     def __init__(
@@ -50,18 +110,34 @@ class Robot:
         tool_frame: str,
         task_dim: int,
         package_dirs: list[str] | None = None,
+        *,
+        locked_joints: Sequence[str] = (),
+        description: str = "",
     ) -> None:
         dirs = [str(urdf.parent), *(package_dirs or [])]
         self.name = name
         self.urdf = urdf
-        self.model, self.collision_model, self.visual_model = pin.buildModelsFromUrdf(
-            str(urdf), package_dirs=dirs
-        )
+        self.description = description
+        model, collision, visual = pin.buildModelsFromUrdf(str(urdf), package_dirs=dirs)
+        if locked_joints:
+            known = [str(n) for n in list(model.names)[1:]]
+            for joint in locked_joints:
+                if not model.existJointName(joint):
+                    raise UnknownFrameError("locked_joints", joint, known)
+            ids = [model.getJointId(j) for j in locked_joints]
+            model, (collision, visual) = pin.buildReducedModel(
+                model, [collision, visual], ids, pin.neutral(model)
+            )
+        self.model, self.collision_model, self.visual_model = model, collision, visual
+        if not self.model.existFrame(tool_frame):
+            raise UnknownFrameError("tool_frame", tool_frame, [f.name for f in model.frames])
         self.data = self.model.createData()
         self.collision_data = pin.GeometryData(self.collision_model)
         self.tool_frame = tool_frame
         self.tool_frame_id = self.model.getFrameId(tool_frame)
         self.task_dim = task_dim
+        self.default_protect = "tool" if task_dim == 2 else "body"
+        self._convex_geometries: list[object] | None = None
 
     @property
     def nq(self) -> int:
@@ -88,8 +164,43 @@ class Robot:
         """Upper joint position limits [rad] or [m]."""
         return np.asarray(self.model.upperPositionLimit, dtype=float)
 
+    @property
+    def velocity_limits(self) -> FloatArray:
+        """Joint velocity limits of the URDF [rad/s] or [m/s]."""
+        return np.asarray(self.model.velocityLimit, dtype=float)
+
+    def info(self) -> RobotInfo:
+        """The robot as a listing shows it."""
+        return RobotInfo(
+            name=self.name,
+            description=self.description,
+            joint_names=tuple(self.joint_names),
+            lower_limits=tuple(float(v) for v in self.lower_limits),
+            upper_limits=tuple(float(v) for v in self.upper_limits),
+            velocity_limits=tuple(float(v) for v in self.velocity_limits),
+            tool_frame=self.tool_frame,
+            task_dim=self.task_dim,
+            collision_bodies=tuple(str(g.name) for g in self.collision_model.geometryObjects),
+            default_protect=self.default_protect,
+        )
+
+    def convex_geometries(self) -> list[object]:
+        """The collision geometries with every mesh replaced by its convex hull.
+
+        coal computes signed distances (negative in penetration) only between convex shapes;
+        the hulls are built once per robot. Primitive shapes are returned as they are.
+        """
+        if self._convex_geometries is None:
+            self._convex_geometries = [
+                _convex(g.geometry) for g in self.collision_model.geometryObjects
+            ]
+        return self._convex_geometries
+
     def kinematics(self, q: FloatArray) -> ToolKinematics:
         """Update the kinematics at ``q`` and return the tool's position and Jacobian.
+
+        This is the one place where the robot's data is updated: joint placements, every
+        joint's Jacobian (read back with :meth:`joint_jacobians`) and frame placements.
 
         Args:
             q: Configuration, shape (nq,).
@@ -97,13 +208,33 @@ class Robot:
         Returns:
             The tool position [m] and its translational Jacobian, world-aligned.
         """
-        jac = pin.computeFrameJacobian(
-            self.model, self.data, q, self.tool_frame_id, pin.LOCAL_WORLD_ALIGNED
+        pin.computeJointJacobians(self.model, self.data, q)
+        pin.updateFramePlacements(self.model, self.data)
+        jac = pin.getFrameJacobian(
+            self.model, self.data, self.tool_frame_id, pin.LOCAL_WORLD_ALIGNED
         )
         return ToolKinematics(
             position=self.data.oMf[self.tool_frame_id].translation.copy(),
             jacobian=jac[:3].copy(),
         )
+
+    def joint_jacobians(self) -> tuple[FloatArray, FloatArray]:
+        """Joint origins and Jacobians at the configuration of the last :meth:`kinematics`.
+
+        Returns:
+            The origin of every joint (universe first), (njoints, 3) [m], and its Jacobian in
+            ``LOCAL_WORLD_ALIGNED`` (linear rows first), (njoints, 6, nv).
+        """
+        model, data = self.model, self.data
+        origins = np.array([m.translation for m in data.oMi])
+        jacs = np.zeros((model.njoints, 6, model.nv))
+        for j in range(1, model.njoints):
+            jacs[j] = pin.getJointJacobian(model, data, j, pin.LOCAL_WORLD_ALIGNED)
+        return origins, jacs
+
+    def clamp(self, q: FloatArray) -> FloatArray:
+        """``q`` clipped to the joint position limits."""
+        return np.clip(q, self.lower_limits, self.upper_limits)
 
     def tool_position(self, q: ArrayLike) -> FloatArray:
         """Tool position at ``q`` in the world frame, shape (3,) [m]."""

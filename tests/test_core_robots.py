@@ -39,13 +39,15 @@ def point() -> robots.Robot:
 
 
 def test_names_lists_both_planar_robots() -> None:
-    assert robots.names() == ["point", "two_link"]
+    assert robots.names() == ["panda", "point", "two_link", "ur5"]
 
 
 def test_unknown_robot_lists_known_names() -> None:
     with pytest.raises(robots.UnknownRobotError) as info:
         robots.load("three_link")
-    assert str(info.value) == "unknown robot 'three_link'; known robots: point, two_link"
+    assert str(info.value) == (
+        "unknown robot 'three_link'; known robots: panda, point, two_link, ur5"
+    )
 
 
 def test_two_link_jacobian_check_value(two_link: robots.Robot) -> None:

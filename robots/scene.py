@@ -1,0 +1,239 @@
+"""Whole-body distances: every collision body of a robot against every obstacle.
+
+Filled obstacles are added to a copy of the robot's collision model (fixed to the universe), one
+collision pair per (body, obstacle), and ``pin.computeDistances`` gives signed distances,
+witness points and normals through coal. Meshes are replaced by their convex hulls so that coal
+returns negative distances in penetration.
+
+coal has no shape for the inside of a sphere, so a hollow sphere (an enclosure the robot lives
+in) is handled here in closed form: its clearance to a body is ``R − max_{x ∈ body} ||x − c||``.
+The farthest point is exact for spheres and capsules (sphere-swept points), boxes and convex
+meshes (vertices); a cylinder is taken as the capsule of the same radius over its axis, and any
+other shape as the bounding sphere of its local AABB — both enclose the shape, so the clearance
+is never over-estimated.
+
+The gradient of a pair's distance with respect to the configuration is
+``−nᵀ (J_v − [p₁ − o_joint]× J_ω)``: ``n`` the unit normal from the body to the obstacle, ``p₁``
+the witness point on the body and ``J`` the body joint's Jacobian in ``LOCAL_WORLD_ALIGNED``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import coal
+import numpy as np
+import pinocchio as pin
+from numpy.typing import NDArray
+
+from robots.exceptions import ConfigurationError
+from robots.robot import Robot
+
+FloatArray = NDArray[np.float64]
+
+GJK_TOLERANCE = 1e-9
+"""GJK and EPA tolerance of every pair [m]: witness points precise enough for gradients."""
+
+
+@dataclass(frozen=True)
+class ObstacleGeometry:
+    """A filled obstacle as coal sees it.
+
+    Attributes:
+        name: Unique name of the obstacle.
+        geometry: coal shape in its own frame.
+        placement: Pose of the shape's frame in the world.
+    """
+
+    name: str
+    geometry: coal.CollisionGeometry
+    placement: pin.SE3
+
+
+@dataclass(frozen=True)
+class Enclosure:
+    """A hollow sphere: free space inside, obstacle outside.
+
+    Attributes:
+        name: Unique name of the enclosure.
+        center: Center in the world, shape (3,) [m].
+        radius: Radius of the free space [m], > 0.
+    """
+
+    name: str
+    center: FloatArray
+    radius: float
+
+
+@dataclass(frozen=True)
+class BodyDistances:
+    """Signed distances of every (body, obstacle) pair at one configuration.
+
+    Rows are ordered obstacle by obstacle (filled obstacles, then enclosures), and within an
+    obstacle body by body: row ``j · n_bodies + i`` is body ``i`` against obstacle ``j``.
+
+    Attributes:
+        distance: Signed distance per pair, (n,) [m]; negative in penetration.
+        gradient: d distance / d q per pair, (n, nv) [m/rad] or [m/m].
+        body_point: Witness point on the body, (n, 3) [m].
+        obstacle_point: Witness point on the obstacle, (n, 3) [m].
+        normal: Unit normal from the body toward the obstacle, (n, 3).
+    """
+
+    distance: FloatArray
+    gradient: FloatArray
+    body_point: FloatArray
+    obstacle_point: FloatArray
+    normal: FloatArray
+
+    @property
+    def minimum(self) -> float:
+        """Smallest signed distance [m] (``inf`` without pairs)."""
+        return float(self.distance.min()) if self.distance.size else math.inf
+
+
+def _farthest_core(geometry: object) -> tuple[FloatArray, float]:
+    """Points and swept radius whose swept hull encloses a shape, in the shape's frame."""
+    if isinstance(geometry, coal.Sphere):
+        return np.zeros((1, 3)), float(geometry.radius)
+    if isinstance(geometry, coal.Capsule | coal.Cylinder):
+        h = float(geometry.halfLength)
+        return np.array([[0.0, 0.0, -h], [0.0, 0.0, h]]), float(geometry.radius)
+    if isinstance(geometry, coal.Box):
+        half = np.asarray(geometry.halfSide, dtype=float)
+        signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+        return signs * half, 0.0
+    if isinstance(geometry, coal.ConvexBase):
+        return np.asarray(geometry.points(), dtype=float).reshape(-1, 3), 0.0
+    shape: coal.CollisionGeometry = geometry
+    shape.computeLocalAABB()
+    return np.asarray(shape.aabb_center, dtype=float).reshape(1, 3), float(shape.aabb_radius)
+
+
+class BodyScene:
+    """A robot's collision bodies and a set of obstacles, built once and queried per step.
+
+    Args:
+        robot: The robot; its kinematics are read from ``robot.data``.
+        obstacles: Filled obstacles.
+        enclosures: Hollow spheres.
+
+    Raises:
+        ConfigurationError: An enclosure radius is not a finite number > 0.
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        obstacles: Sequence[ObstacleGeometry] = (),
+        enclosures: Sequence[Enclosure] = (),
+    ) -> None:
+        self.robot = robot
+        bodies = list(robot.collision_model.geometryObjects)
+        shapes = robot.convex_geometries()
+        self.body_names = tuple(str(g.name) for g in bodies)
+        self.obstacle_names = tuple(o.name for o in obstacles) + tuple(e.name for e in enclosures)
+        nb, nf = len(bodies), len(obstacles)
+        self.n_bodies = nb
+        model = pin.GeometryModel()
+        for body, shape in zip(bodies, shapes, strict=True):
+            model.addGeometryObject(
+                pin.GeometryObject(body.name, body.parentJoint, body.placement, shape)
+            )
+        for obs in obstacles:
+            model.addGeometryObject(pin.GeometryObject(obs.name, 0, obs.placement, obs.geometry))
+        for j in range(nf):
+            for i in range(nb):
+                model.addCollisionPair(pin.CollisionPair(i, nb + j))
+        self.geometry_model = model
+        self.geometry_data = pin.GeometryData(model)
+        for request in self.geometry_data.distanceRequests:
+            request.enable_signed_distance = True
+            request.gjk_tolerance = GJK_TOLERANCE
+            request.epa_tolerance = GJK_TOLERANCE
+        self._body_joint = np.array([int(b.parentJoint) for b in bodies], dtype=int)
+        self._pair_joint = np.tile(self._body_joint, nf + len(enclosures))
+        self._n_filled = nf * nb
+        for e in enclosures:
+            if not (math.isfinite(e.radius) and e.radius > 0.0):
+                raise ConfigurationError(
+                    f"enclosure {e.name!r}: radius = {e.radius!r}; it must be a finite number > 0",
+                    "radius",
+                )
+        self._enclosures = tuple(enclosures)
+        cores = [_farthest_core(s) for s in shapes]
+        local = [
+            np.asarray(b.placement.rotation) @ pts.T + np.asarray(b.placement.translation)[:, None]
+            for b, (pts, _) in zip(bodies, cores, strict=True)
+        ]
+        self._core_local = local
+        self._core_radius = np.array([r for _, r in cores])
+
+    @property
+    def n_pairs(self) -> int:
+        """Number of (body, obstacle) rows."""
+        return int(self._pair_joint.size)
+
+    def pair_name(self, row: int) -> str:
+        """``body / obstacle`` of a row."""
+        j, i = divmod(row, self.n_bodies)
+        return f"{self.body_names[i]} / {self.obstacle_names[j]}"
+
+    def distances(self) -> BodyDistances:
+        """Every pair's distance at the configuration of the robot's last ``kinematics`` call."""
+        robot = self.robot
+        n = self.n_pairs
+        dist = np.empty(n)
+        p1 = np.empty((n, 3))
+        p2 = np.empty((n, 3))
+        normal = np.empty((n, 3))
+        if self._n_filled:
+            pin.updateGeometryPlacements(
+                robot.model, robot.data, self.geometry_model, self.geometry_data
+            )
+            pin.computeDistances(self.geometry_model, self.geometry_data)
+            for k, res in enumerate(self.geometry_data.distanceResults):
+                dist[k] = res.min_distance
+                p1[k] = res.getNearestPoint1()
+                p2[k] = res.getNearestPoint2()
+                normal[k] = res.normal
+        if self._enclosures:
+            self._enclosure_distances(dist, p1, p2, normal)
+        origins, jacs = robot.joint_jacobians()
+        joints = self._pair_joint
+        lever = p1 - origins[joints]
+        gradient = -np.einsum("ni,nij->nj", normal, jacs[joints, :3]) + np.einsum(
+            "ni,nij->nj", np.cross(normal, lever), jacs[joints, 3:]
+        )
+        return BodyDistances(dist, gradient, p1, p2, normal)
+
+    def at(self, q: FloatArray) -> BodyDistances:
+        """Update the robot's kinematics at ``q``, then :meth:`distances`."""
+        self.robot.kinematics(q)
+        return self.distances()
+
+    def _enclosure_distances(
+        self, dist: FloatArray, p1: FloatArray, p2: FloatArray, normal: FloatArray
+    ) -> None:
+        """Fill the enclosure rows: the clearance to each body's farthest point."""
+        data = self.robot.data
+        nb = self.n_bodies
+        cores = []
+        for joint, pts in zip(self._body_joint, self._core_local, strict=True):
+            placement = data.oMi[int(joint)]
+            rot, pos = np.asarray(placement.rotation), np.asarray(placement.translation)
+            cores.append(rot @ pts + pos[:, None])
+        for e_index, enc in enumerate(self._enclosures):
+            base = self._n_filled + e_index * nb
+            for i, world in enumerate(cores):
+                offset = world - enc.center[:, None]
+                norms = np.linalg.norm(offset, axis=0)
+                k = int(np.argmax(norms))
+                u = offset[:, k] / norms[k] if norms[k] > 0.0 else np.array([1.0, 0.0, 0.0])
+                row = base + i
+                dist[row] = enc.radius - norms[k] - self._core_radius[i]
+                p1[row] = world[:, k] + self._core_radius[i] * u
+                p2[row] = enc.center + enc.radius * u
+                normal[row] = u

@@ -1,0 +1,97 @@
+"""Spatial arms from example-robot-data: loading, listing, whole-body distance gradients."""
+
+from __future__ import annotations
+
+import coal
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import robots
+from robots import BodyScene, Enclosure, ObstacleGeometry, erd
+
+PANDA = robots.load("panda")
+UR5 = robots.load("ur5")
+
+
+def scene_for(robot: robots.Robot) -> BodyScene:
+    rot = pin.rpy.rpyToMatrix(0.3, -0.2, 0.5)
+    return BodyScene(
+        robot,
+        [
+            ObstacleGeometry(
+                "box", coal.Box(0.3, 0.2, 0.4), pin.SE3(rot, np.array([0.4, 0.1, 0.5]))
+            ),
+            ObstacleGeometry(
+                "capsule", coal.Capsule(0.06, 0.5), pin.SE3(rot.T, np.array([0.2, -0.3, 0.3]))
+            ),
+            ObstacleGeometry(
+                "cylinder", coal.Cylinder(0.1, 0.4), pin.SE3(rot, np.array([-0.3, 0.3, 0.4]))
+            ),
+            ObstacleGeometry(
+                "sphere", coal.Sphere(0.15), pin.SE3(np.eye(3), np.array([0.0, 0.4, 0.8]))
+            ),
+        ],
+        [Enclosure("room", np.array([0.0, 0.0, 0.3]), 1.0)],
+    )
+
+
+def finite_difference(scene: BodyScene, q: np.ndarray, h: float = 1e-5) -> np.ndarray:
+    fd = np.empty((scene.n_pairs, q.size))
+    for j in range(q.size):
+        dq = np.zeros(q.size)
+        dq[j] = h
+        fd[:, j] = (scene.at(q + dq).distance - scene.at(q - dq).distance) / (2 * h)
+    return fd
+
+
+def test_registry_lists_the_spatial_arms() -> None:
+    assert {"panda", "ur5"} <= set(robots.names())
+    assert erd.share_dir().joinpath("example-robot-data", "robots").is_dir()
+
+
+def test_panda_is_the_reduced_seven_joint_arm() -> None:
+    info = PANDA.info()
+    assert (PANDA.nq, PANDA.nv, info.task_dim) == (7, 7, 3)
+    assert info.joint_names == tuple(f"panda_joint{i}" for i in range(1, 8))
+    assert info.tool_frame == "panda_hand_tcp"
+    assert info.upper_limits[3] == pytest.approx(-0.0698)
+    assert info.default_protect == "body"
+    assert len(info.collision_bodies) == 39  # the capsule/sphere model, fingers included
+    assert all(g.parentJoint <= 7 for g in PANDA.collision_model.geometryObjects)
+    # Fingers fixed: the tool sits 0.1034 m past the flange (the zero pose has the tool at z).
+    np.testing.assert_allclose(PANDA.tool_position(np.zeros(7)), [0.088, 0.0, 0.8226], atol=1e-9)
+
+
+def test_ur5_lists_six_joints_and_convex_bodies() -> None:
+    info = UR5.info()
+    assert (UR5.nq, info.tool_frame, len(info.joint_names)) == (6, "tool0", 6)
+    assert all(isinstance(g, coal.ConvexBase | coal.ShapeBase) for g in UR5.convex_geometries())
+
+
+def test_load_urdf_takes_any_file_and_names_a_bad_frame() -> None:
+    path = erd.urdf_path("ur_description", "ur5_robot.urdf")
+    arm = robots.load_urdf(path, "wrist_3_link", name="my_ur5")
+    assert (arm.name, arm.nq, arm.task_dim) == ("my_ur5", 6, 3)
+    with pytest.raises(robots.UnknownFrameError, match="tool_frame = 'hand' is not in the model"):
+        robots.load_urdf(path, "hand")
+    with pytest.raises(robots.RobotDataError, match="no such file"):
+        robots.load_urdf(path.with_name("missing.urdf"), "tool0")
+
+
+@pytest.mark.parametrize("robot", [PANDA, UR5], ids=["panda", "ur5"])
+def test_pair_gradients_match_finite_differences(robot: robots.Robot) -> None:
+    scene = scene_for(robot)
+    rng = np.random.default_rng(7)
+    lo, up = robot.lower_limits, robot.upper_limits
+    penetrating = 0
+    for q in rng.uniform(np.maximum(lo, -2.5), np.minimum(up, 2.5), size=(6, robot.nq)):
+        res = scene.at(q)
+        fd = finite_difference(scene, q)
+        # Where the nearest feature switches (a max over vertices, flat faces) the distance has
+        # a kink; everywhere else the Jacobian-based gradient is the derivative.
+        smooth = np.abs(finite_difference(scene, q, 2e-5) - fd).max(axis=1) < 1e-4
+        assert smooth.mean() > 0.9
+        np.testing.assert_allclose(res.gradient[smooth], fd[smooth], atol=1e-4)
+        penetrating += int(np.sum(res.distance[smooth] < 0.0))
+    assert penetrating > 0  # the check covered pairs in penetration too
