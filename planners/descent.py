@@ -9,8 +9,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planners.params import DescentParams
-from planners.potentials import PotentialValue, Total
+from planners.potentials import PotentialValue, Total, barrier_potential, pull_back
 from planners.problem import Problem
+from planners.protection import Barrier
 from planners.result import PlanResult, Status
 from planners.world import Clearance
 from robots import ToolKinematics
@@ -27,7 +28,10 @@ class StepState:
         tool: Tool position and Jacobian.
         clearance: Distances of the tool to every obstacle.
         attractive: Attractive potential at the tool (task space).
-        total: Total potential at the tool (task space).
+        total: Total potential with the tool's repulsion (task space).
+        barrier: The protected rows (tool or whole body) in joint space.
+        joint_total: The planned potential ``U_attr + α Σ U_rep`` over the barrier rows, with
+            its joint-space gradient.
     """
 
     q: FloatArray
@@ -35,6 +39,8 @@ class StepState:
     clearance: Clearance
     attractive: PotentialValue
     total: PotentialValue
+    barrier: Barrier
+    joint_total: PotentialValue
 
 
 @dataclass(frozen=True)
@@ -53,7 +59,13 @@ class Control:
 
 
 class Controller(ABC):
-    """Maps the state at one point to a joint velocity."""
+    """Maps the state at one point to a joint velocity.
+
+    Attributes:
+        clamps_to_limits: Whether the loop clips each step to the joint position limits.
+    """
+
+    clamps_to_limits = False
 
     @abstractmethod
     def compute_control(self, state: StepState) -> Control:
@@ -63,25 +75,47 @@ class Controller(ABC):
 def evaluate(problem: Problem, potential: Total, q: FloatArray) -> StepState:
     """Kinematics, distances and potentials at ``q``, each computed once."""
     tool = problem.robot.kinematics(q)
-    clearance = problem.world.clearance(tool.position)
+    barrier = problem.protection.barrier(tool)
+    clearance = barrier.tool or problem.world.clearance(tool.position)
     attractive = potential.attractive.compute(tool.position)
     repulsive = potential.repulsive.from_clearance(clearance)
+    w = potential.weight
     total = PotentialValue(
-        attractive.value + potential.weight * repulsive.value,
-        attractive.gradient + potential.weight * repulsive.gradient,
+        attractive.value + w * repulsive.value, attractive.gradient + w * repulsive.gradient
     )
-    return StepState(q, tool, clearance, attractive, total)
+    if barrier.tool is not None:
+        joint_total = pull_back(tool.jacobian, total)
+    else:
+        rows = barrier_potential(barrier.distance, barrier.gradient, barrier.influence)
+        att = pull_back(tool.jacobian, attractive)
+        joint_total = PotentialValue(att.value + w * rows.value, att.gradient + w * rows.gradient)
+    return StepState(q, tool, clearance, attractive, total, barrier, joint_total)
 
 
-def _nearest(clearance: Clearance) -> str:
-    if not clearance.distance.size:
+def _nearest(problem: Problem, barrier: Barrier) -> str:
+    if not barrier.distance.size:
         return "no obstacle"
-    i = int(np.argmin(clearance.distance))
-    return f"sphere {i} (d = {clearance.distance[i]:.4g} m)"
+    i = int(np.argmin(barrier.distance))
+    return f"{problem.protection.label(i)} (d = {barrier.distance[i]:.4g} m)"
+
+
+def _limit_note(problem: Problem, blocked: list[int], q: FloatArray) -> str:
+    robot = problem.robot
+    names = robot.joint_names
+    parts = []
+    for i in blocked:
+        side = "upper" if q[i] >= robot.upper_limits[i] else "lower"
+        parts.append(f"{names[i]!r} at its {side} limit {q[i]:.4g}")
+    return "; joint limit blocks " + ", ".join(parts) if parts else ""
 
 
 def _verdict(
-    problem: Problem, params: DescentParams, state: StepState, control: Control, k: int
+    problem: Problem,
+    params: DescentParams,
+    state: StepState,
+    control: Control,
+    k: int,
+    limits: str = "",
 ) -> tuple[Status, str] | None:
     """Why the loop stops at point ``k`` after computing its control, or ``None`` to go on."""
     if control.failure is not None:
@@ -89,7 +123,7 @@ def _verdict(
     if not np.all(np.isfinite(control.velocity)):
         return (
             Status.DIVERGED,
-            f"the control became non-finite at step {k} near {_nearest(state.clearance)}",
+            f"the control became non-finite at step {k} near {_nearest(problem, state.barrier)}",
         )
     norm = float(np.linalg.norm(control.velocity))
     dist = float(np.linalg.norm(state.tool.position - problem.goal))
@@ -102,7 +136,7 @@ def _verdict(
         reason = (
             f"stalled after {k} steps {dist:.4g} m from the goal: |control| = {norm:.3g} < "
             f"{params.tolerance:g} at a local minimum; nearest obstacle "
-            f"{_nearest(state.clearance)}"
+            f"{_nearest(problem, state.barrier)}{limits}"
         )
         if control.slack is not None:
             reason += f"; CLF slack δ = {control.slack:.4g} dominates the CLF row"
@@ -112,7 +146,7 @@ def _verdict(
         return Status.MAX_STEPS, (
             f"used all {params.nb_steps} points: {dist:.4g} m from the goal ({near} the goal "
             f"tolerance {params.goal_tolerance:g} m), |control| = {norm:.3g} >= "
-            f"{params.tolerance:g}"
+            f"{params.tolerance:g}{limits}"
         )
     return None
 
@@ -143,23 +177,32 @@ def descend(problem: Problem, controller: Controller, params: DescentParams) -> 
             state = evaluate(problem, potential, q)
             path[k] = q
             tool_path[k] = state.tool.position[:dim]
-            values[k] = state.total.value
-            clearance[k] = state.clearance.minimum
+            values[k] = state.joint_total.value
+            clearance[k] = state.barrier.minimum
             if not (np.all(np.isfinite(q)) and np.all(np.isfinite(state.tool.position))):
                 status, reason = Status.DIVERGED, f"the configuration became non-finite at step {k}"
                 break
             if clearance[k] < 0.0:
                 where = "the start is" if k == 0 else f"step {k} is"
-                status, reason = Status.COLLISION, f"{where} inside {_nearest(state.clearance)}"
+                status = Status.COLLISION
+                reason = f"{where} inside {_nearest(problem, state.barrier)}"
                 break
             control = controller.compute_control(state)
             if control.slack is not None:
                 slack[k] = control.slack
-            verdict = _verdict(problem, params, state, control, k)
+            q_next = q + params.epsilon * control.velocity
+            limits = ""
+            if controller.clamps_to_limits and control.failure is None:
+                clamped = problem.robot.clamp(q_next)
+                blocked = [int(i) for i in np.flatnonzero(clamped != q_next)]
+                limits = _limit_note(problem, blocked, clamped)
+                control = Control((clamped - q) / params.epsilon, None, control.slack)
+                q_next = clamped
+            verdict = _verdict(problem, params, state, control, k, limits)
             if verdict is not None:
                 status, reason = verdict
                 break
-            q = q + params.epsilon * control.velocity
+            q = q_next
             k += 1
         final = float(np.linalg.norm(state.tool.position - problem.goal))
     if status in (Status.DIVERGED, Status.COLLISION, Status.INFEASIBLE):

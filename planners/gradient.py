@@ -9,11 +9,21 @@ from planners.result import PlanResult
 
 
 class GradientController(Controller):
-    """``control = -J(q)ᵀ ∇_p U(p(q))``."""
+    """``control = -∇_q U``: ``-J(q)ᵀ ∇_p U(p(q))`` for the tool, plus the body rows' terms.
+
+    With ``clamps_to_limits`` the loop clips every step to the joint position limits; a stop
+    next to a limit says which joint the limit blocks.
+
+    Args:
+        clamps_to_limits: Whether to clip the steps to the joint limits.
+    """
+
+    def __init__(self, clamps_to_limits: bool = False) -> None:
+        self.clamps_to_limits = clamps_to_limits
 
     def compute_control(self, state: StepState) -> Control:
-        """Minus the total potential's gradient pulled back to joint space."""
-        return Control(-(state.tool.jacobian.T @ state.total.gradient))
+        """Minus the total potential's joint-space gradient."""
+        return Control(-state.joint_total.gradient)
 
 
 class GradientPlanner:
@@ -21,13 +31,21 @@ class GradientPlanner:
 
     Args:
         params: Step size, step budget and tolerances.
+        joint_limits: Clip every step to the joint position limits; ``None`` means yes for
+            spatial arms and no for planar robots (the classic exercise has no limits).
     """
 
     name = "potential"
 
-    def __init__(self, params: DescentParams = GRADIENT_DEFAULTS) -> None:
+    def __init__(
+        self, params: DescentParams = GRADIENT_DEFAULTS, joint_limits: bool | None = None
+    ) -> None:
         self.params = params
+        self.joint_limits = joint_limits
 
     def plan(self, problem: Problem) -> PlanResult:
         """Plan from ``problem.start`` toward ``problem.goal``."""
-        return descend(problem, GradientController(), self.params)
+        clamp = self.joint_limits
+        if clamp is None:
+            clamp = problem.robot.task_dim == 3
+        return descend(problem, GradientController(clamp), self.params)

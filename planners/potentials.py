@@ -101,7 +101,7 @@ class Repulsive(Potential):
 
     def __init__(self, world: World) -> None:
         self.world = world
-        self._influence = np.array([s.influence for s in world.spheres])
+        self._influence = world.influence
 
     def compute(self, x: FloatArray, clearance: Clearance | None = None) -> PotentialValue:
         """Value and ``-Σ_i (1/d_i - 1/d_influence,i) (1/d_i²) ∇d_i``."""
@@ -110,17 +110,32 @@ class Repulsive(Potential):
 
     def from_clearance(self, clearance: Clearance) -> PotentialValue:
         """Value and gradient from the distances of one point."""
-        d = clearance.distance
-        if d.size and d.min() <= 0.0:
-            return PotentialValue(float("nan"), np.full(3, np.nan))
-        near = d < self._influence
-        if not near.any():
-            return PotentialValue(0.0, np.zeros(3))
-        dn = d[near]
-        gap = 1.0 / dn - 1.0 / self._influence[near]
-        value = 0.5 * float(gap @ gap)
-        gradient = -((gap / (dn * dn)) @ clearance.gradient[near])
-        return PotentialValue(value, gradient)
+        return barrier_potential(clearance.distance, clearance.gradient, self._influence)
+
+
+def barrier_potential(
+    distance: FloatArray, gradient: FloatArray, influence: FloatArray
+) -> PotentialValue:
+    """``Σ_i ½ (1/d_i − 1/η_i)²`` over the rows with ``d_i < η_i``, and its gradient.
+
+    Args:
+        distance: Signed distances ``d_i`` [m], (n,).
+        gradient: Gradient of each ``d_i`` w.r.t. the variables (a point or the joints), (n, k).
+        influence: Influence distances ``η_i`` [m], (n,).
+
+    Returns:
+        Value and gradient ``−Σ_i (1/d_i − 1/η_i) (1/d_i²) ∇d_i``; NaN where any ``d_i ≤ 0``.
+    """
+    k = gradient.shape[1]
+    if distance.size and distance.min() <= 0.0:
+        return PotentialValue(float("nan"), np.full(k, np.nan))
+    near = distance < influence
+    if not near.any():
+        return PotentialValue(0.0, np.zeros(k))
+    dn = distance[near]
+    gap = 1.0 / dn - 1.0 / influence[near]
+    value = 0.5 * float(gap @ gap)
+    return PotentialValue(value, -((gap / (dn * dn)) @ gradient[near]))
 
 
 class Total(Potential):

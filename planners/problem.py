@@ -9,6 +9,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from planners.params import PotentialParams
 from planners.potentials import Attractive, Repulsive, Total
+from planners.protection import BodyProtection, Protect, Protection, ToolProtection
 from planners.world import World
 from robots import Robot
 
@@ -25,6 +26,8 @@ class Problem:
         start: Start configuration, shape (nq,).
         goal: Tool goal, shape (3,) [m] (z = 0 for planar robots).
         potential: Shape and weights of the total potential.
+        protect: ``tool`` keeps the tool point clear (the classic behaviour), ``body`` every
+            collision body of the robot.
     """
 
     robot: Robot
@@ -32,6 +35,22 @@ class Problem:
     start: FloatArray
     goal: FloatArray
     potential: PotentialParams
+    protect: Protect = Protect.TOOL
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "protect", Protect.parse(self.protect))
+        protection: Protection = (
+            BodyProtection(self.robot, self.world)
+            if self.protect is Protect.BODY
+            else ToolProtection(self.world)
+        )
+        object.__setattr__(self, "_protection", protection)
+
+    @property
+    def protection(self) -> Protection:
+        """The barrier rows of this problem, built once."""
+        found: Protection = self.__dict__["_protection"]
+        return found
 
     @classmethod
     def create(
@@ -41,6 +60,7 @@ class Problem:
         start: ArrayLike,
         goal: ArrayLike,
         potential: PotentialParams | None = None,
+        protect: Protect | str | None = None,
     ) -> Problem:
         """A validated problem.
 
@@ -50,8 +70,11 @@ class Problem:
             start: One value per joint.
             goal: ``robot.task_dim`` values [m].
             potential: Potential parameters; the defaults if omitted.
+            protect: ``tool`` or ``body``; the robot's ``default_protect`` if omitted
+                (``tool`` for planar robots, ``body`` for spatial arms).
 
         Raises:
+            UnknownChoiceError: ``protect`` is not ``tool`` or ``body``.
             robots.ConfigurationError: ``start`` or ``goal`` has the wrong size, a non-finite
                 value, or ``start`` is outside the joint limits.
         """
@@ -59,7 +82,8 @@ class Problem:
         g = robot.task_point(goal, "goal")
         q0.setflags(write=False)
         g.setflags(write=False)
-        return cls(robot, world, q0, g, potential or PotentialParams())
+        choice = Protect.parse(protect if protect is not None else robot.default_protect)
+        return cls(robot, world, q0, g, potential or PotentialParams(), choice)
 
     def total_potential(self) -> Total:
         """The total potential ``U_attr + α Σ U_rep`` of this problem."""

@@ -1,4 +1,21 @@
-"""Sphere worlds: filled and hollow spheres whose signed distances come from coal."""
+"""Worlds: filled and hollow spheres, boxes, capsules and cylinders; signed distances by coal.
+
+World file format (JSON)::
+
+    {"spheres": [{"center": [x, y(, z)], "radius": r, "influence": d}, ...],
+     "obstacles": [{"type": "box", "size": [sx, sy, sz], "position": [x, y, z],
+                    "orientation": [qx, qy, qz, qw], "influence": d},
+                   {"type": "capsule" | "cylinder", "radius": r, "length": l, ...},
+                   {"type": "sphere", "radius": r, "position": [...], "hollow": false, ...}],
+     "goals": [...], "starts": [...], "theta_starts": [...]}
+
+Lengths in [m]. ``size`` holds a box's full side lengths; a capsule's or cylinder's ``length``
+is its axis length along the local z axis (a capsule adds hemispheres of ``radius`` at both
+ends). The pose is ``position`` (default the origin) and either ``orientation``, a unit
+quaternion in (x, y, z, w) order, or ``rpy``, roll-pitch-yaw angles [rad] about the fixed x, y,
+z axes (``R = Rz(yaw) Ry(pitch) Rx(roll)``); the default is no rotation. ``spheres`` alone is
+the original format and keeps working; ``"type": "sphere"`` entries join ``spheres``.
+"""
 
 from __future__ import annotations
 
@@ -11,6 +28,7 @@ from typing import Any
 
 import coal
 import numpy as np
+import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from planners.exceptions import UnknownWorldError, WorldFormatError
@@ -63,6 +81,14 @@ class Sphere:
         """Whether the robot lives inside this sphere."""
         return self.radius < 0.0
 
+    def shape(self) -> coal.Sphere:
+        """The coal sphere of radius ``|radius|``."""
+        return coal.Sphere(abs(self.radius))
+
+    def placement(self) -> pin.SE3:
+        """Pose of the sphere's frame in the world (no rotation)."""
+        return pin.SE3(np.eye(3), np.array(self.center))
+
     def to_dict(self, dim: int = 2) -> dict[str, Any]:
         """The sphere in the world file format, with ``dim`` center coordinates."""
         return {
@@ -70,6 +96,125 @@ class Sphere:
             "radius": self.radius,
             "influence": self.influence,
         }
+
+
+SOLID_KINDS = ("box", "capsule", "cylinder")
+"""Shapes of :class:`Solid`."""
+
+
+def _finite_positive(value: float, name: str) -> None:
+    if not (math.isfinite(value) and value > 0.0):
+        raise WorldFormatError(
+            f"{name} = {value!r} is not allowed; {name} must be a finite number > 0", name
+        )
+
+
+@dataclass(frozen=True)
+class Solid:
+    """A filled box, capsule or cylinder with a pose.
+
+    Attributes:
+        kind: ``box``, ``capsule`` or ``cylinder``.
+        size: Box: full side lengths (x, y, z) [m]; capsule and cylinder: (radius, length)
+            [m], the length along the local z axis.
+        position: Center in the world, shape (3,) [m].
+        rotation: Orientation in the world, a rotation matrix (3, 3).
+        influence: Distance below which the solid repels [m].
+    """
+
+    kind: str
+    size: tuple[float, ...]
+    position: FloatArray
+    rotation: FloatArray
+    influence: float
+
+    def __post_init__(self) -> None:
+        if self.kind not in SOLID_KINDS:
+            raise WorldFormatError(
+                f"type = {self.kind!r} is not allowed; choose one of: sphere, "
+                + ", ".join(SOLID_KINDS),
+                "type",
+            )
+        want = 3 if self.kind == "box" else 2
+        if len(self.size) != want:
+            raise WorldFormatError(f"size must have {want} values, got {len(self.size)}", "size")
+        names = ("size",) * 3 if self.kind == "box" else ("radius", "length")
+        for value, name in zip(self.size, names, strict=False):
+            _finite_positive(value, name)
+        _finite_positive(self.influence, "influence")
+        rot = self.rotation
+        if rot.shape != (3, 3) or not np.allclose(rot.T @ rot, np.eye(3), atol=1e-6):
+            raise WorldFormatError("orientation must be a rotation", "orientation")
+        self.position.setflags(write=False)
+        self.rotation.setflags(write=False)
+
+    def shape(self) -> coal.ShapeBase:
+        """The coal shape in the solid's own frame."""
+        if self.kind == "box":
+            return coal.Box(*self.size)
+        if self.kind == "capsule":
+            return coal.Capsule(*self.size)
+        return coal.Cylinder(*self.size)
+
+    def placement(self) -> pin.SE3:
+        """Pose of the solid's frame in the world."""
+        return pin.SE3(np.array(self.rotation), np.array(self.position))
+
+    def to_dict(self) -> dict[str, Any]:
+        """The solid in the world file format (orientation as a quaternion x, y, z, w)."""
+        quat = pin.Quaternion(np.array(self.rotation)).coeffs()
+        out: dict[str, Any] = {"type": self.kind}
+        if self.kind == "box":
+            out["size"] = list(self.size)
+        else:
+            out["radius"], out["length"] = self.size
+        out.update(
+            position=self.position.tolist(),
+            orientation=[float(v) for v in quat],
+            influence=self.influence,
+        )
+        return out
+
+
+def _rotation(data: dict[str, Any]) -> FloatArray:
+    if "orientation" in data and "rpy" in data:
+        raise WorldFormatError("give orientation or rpy, not both", "orientation")
+    if "orientation" in data:
+        quat = np.asarray(data["orientation"], dtype=float).reshape(-1)
+        norm = float(np.linalg.norm(quat)) if quat.size == 4 else 0.0
+        if not (np.all(np.isfinite(quat)) and abs(norm - 1.0) < 1e-6):
+            raise WorldFormatError(
+                f"orientation must be a unit quaternion [x, y, z, w], got {quat.tolist()}",
+                "orientation",
+            )
+        x, y, z, w = quat
+        return np.asarray(pin.Quaternion(w, x, y, z).toRotationMatrix(), dtype=float)
+    if "rpy" in data:
+        rpy = np.asarray(data["rpy"], dtype=float).reshape(-1)
+        if rpy.size != 3 or not np.all(np.isfinite(rpy)):
+            raise WorldFormatError(f"rpy must be 3 finite angles, got {rpy.tolist()}", "rpy")
+        return np.asarray(pin.rpy.rpyToMatrix(*rpy), dtype=float)
+    return np.eye(3)
+
+
+def _parse_obstacle(data: object) -> Sphere | Solid:
+    if not isinstance(data, dict) or "type" not in data or "influence" not in data:
+        raise WorldFormatError("must be an object with type and influence", "type")
+    kind = data["type"]
+    where: ArrayLike = data.get("position", data.get("center", (0.0, 0.0, 0.0)))
+    position = _point3(where, "position")
+    influence = float(data["influence"])
+    if kind == "sphere":
+        radius = float(data["radius"])
+        _finite_positive(radius, "radius")
+        return Sphere(position, -radius if data.get("hollow", False) else radius, influence)
+    if kind == "box":
+        size: tuple[float, ...] = tuple(float(v) for v in data["size"])
+    elif kind in SOLID_KINDS:
+        size = (float(data["radius"]), float(data["length"]))
+    else:
+        size = ()
+    return Solid(str(kind), size, position, _rotation(data), influence)
 
 
 @dataclass(frozen=True)
@@ -91,34 +236,40 @@ class Clearance:
 
 
 class DistanceField:
-    """Signed distances from a point to a set of spheres, through coal.
+    """Signed distances from a point to spheres and solids, through coal.
 
     The coal shapes, transforms and request/result objects are built once and reused.
     """
 
-    def __init__(self, spheres: tuple[Sphere, ...]) -> None:
+    def __init__(self, spheres: tuple[Sphere, ...], solids: tuple[Solid, ...] = ()) -> None:
         self._spheres = spheres
         self._point = coal.Sphere(0.0)
         self._point_tf = coal.Transform3s()
-        self._shapes = [coal.Sphere(abs(s.radius)) for s in spheres]
+        self._shapes: list[coal.ShapeBase] = [coal.Sphere(abs(s.radius)) for s in spheres]
+        self._shapes += [s.shape() for s in solids]
         self._tfs = [coal.Transform3s(np.eye(3), s.center) for s in spheres]
-        self._sign = np.array([-1.0 if s.hollow else 1.0 for s in spheres])
+        self._tfs += [coal.Transform3s(s.rotation, s.position) for s in solids]
+        signs = [-1.0 if s.hollow else 1.0 for s in spheres] + [1.0] * len(solids)
+        self._sign = np.array(signs)
         self._request = coal.DistanceRequest()
         self._request.enable_signed_distance = True
+        self._request.gjk_tolerance = 1e-9
+        self._request.epa_tolerance = 1e-9
         self._result = coal.DistanceResult()
 
     def clearance(self, point: FloatArray) -> Clearance:
-        """Signed distance and gradient of ``point`` to every sphere.
+        """Signed distance and gradient of ``point`` to every sphere, then every solid.
 
-        A filled sphere's distance is coal's signed distance between a zero-radius sphere at
-        the point and the sphere; a hollow sphere's is its negation. The gradient is minus
+        A solid's distance is coal's signed distance to it. A filled sphere's distance is
+        coal's signed distance between a zero-radius sphere at the point and the sphere; a
+        hollow sphere's is its negation. The gradient is minus
         coal's normal (which points from the point toward the sphere), times the same sign,
         and the zero vector at a sphere's center.
 
         Args:
             point: Position, shape (3,) [m].
         """
-        n = len(self._spheres)
+        n = len(self._shapes)
         dist = np.empty(n)
         grad = np.empty((n, 3))
         self._point_tf.setTranslation(point)
@@ -126,7 +277,7 @@ class DistanceField:
         for i, (shape, tf) in enumerate(zip(self._shapes, self._tfs, strict=True)):
             res.clear()
             dist[i] = coal.distance(self._point, self._point_tf, shape, tf, self._request, res)
-            if np.array_equal(point, self._spheres[i].center):
+            if i < len(self._spheres) and np.array_equal(point, self._spheres[i].center):
                 grad[i] = 0.0
             else:
                 grad[i] = -res.normal
@@ -145,6 +296,7 @@ class World:
         starts: Point-robot starts, shape (k, 3) [m].
         theta_starts: Two-link arm starts, shape (k, 2) [rad].
         name: Name of a shipped world, or ``custom``.
+        solids: Boxes, capsules and cylinders; their distances follow the spheres'.
     """
 
     spheres: tuple[Sphere, ...]
@@ -152,9 +304,22 @@ class World:
     starts: FloatArray = field(default_factory=lambda: np.zeros((0, 3)))
     theta_starts: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
     name: str = "custom"
+    solids: tuple[Solid, ...] = ()
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "_field", DistanceField(self.spheres))
+        object.__setattr__(self, "_field", DistanceField(self.spheres, self.solids))
+
+    @property
+    def influence(self) -> FloatArray:
+        """Influence distance of every obstacle, spheres then solids, (n,) [m]."""
+        values = [s.influence for s in self.spheres] + [s.influence for s in self.solids]
+        return np.asarray(values, dtype=np.float64)
+
+    def label(self, index: int) -> str:
+        """How reasons name obstacle ``index`` (e.g. ``sphere 1``, ``box 0``)."""
+        if index < len(self.spheres):
+            return f"sphere {index}"
+        return f"{self.solids[index - len(self.spheres)].kind} {index - len(self.spheres)}"
 
     def clearance(self, point: FloatArray) -> Clearance:
         """Signed distances of ``point`` [m] to every sphere, with their gradients."""
@@ -165,7 +330,8 @@ class World:
     def from_dict(cls, data: dict[str, Any], name: str = "custom") -> World:
         """A world from the world file format.
 
-        The format has ``spheres`` and, optionally, ``goals``, ``starts`` and ``theta_starts``.
+        The format has ``spheres`` and, optionally, ``obstacles``, ``goals``, ``starts`` and
+        ``theta_starts`` (see the module documentation).
 
         Raises:
             WorldFormatError: A key is missing or a value has the wrong shape.
@@ -193,6 +359,22 @@ class World:
                 raise WorldFormatError(f"{where}: {exc}", where) from exc
             except WorldFormatError as exc:
                 raise WorldFormatError(f"{where}.{exc}", f"{where}.{exc.field}") from exc
+        solids = []
+        raw_obstacles = data.get("obstacles", [])
+        if not isinstance(raw_obstacles, list):
+            raise WorldFormatError("obstacles must be a list of obstacles", "obstacles")
+        for i, o in enumerate(raw_obstacles):
+            where = f"obstacles[{i}]"
+            try:
+                parsed = _parse_obstacle(o)
+            except (TypeError, ValueError, KeyError) as exc:
+                raise WorldFormatError(f"{where}: {exc!r} is missing or wrong", where) from exc
+            except WorldFormatError as exc:
+                raise WorldFormatError(f"{where}.{exc}", f"{where}.{exc.field}") from exc
+            if isinstance(parsed, Sphere):
+                spheres.append(parsed)
+            else:
+                solids.append(parsed)
         try:
             goals = [_point3(g, f"goals[{i}]") for i, g in enumerate(data.get("goals", []))]
             starts = [_point3(p, f"starts[{i}]") for i, p in enumerate(data.get("starts", []))]
@@ -205,6 +387,7 @@ class World:
             starts=np.array(starts).reshape(-1, 3),
             theta_starts=thetas,
             name=name,
+            solids=tuple(solids),
         )
 
     @classmethod
@@ -214,12 +397,15 @@ class World:
 
     def to_dict(self, dim: int = 2) -> dict[str, Any]:
         """The world in the world file format, with ``dim`` coordinates per point."""
-        return {
+        out: dict[str, Any] = {
             "spheres": [s.to_dict(dim) for s in self.spheres],
             "goals": self.goals[:, :dim].tolist(),
             "starts": self.starts[:, :dim].tolist(),
             "theta_starts": self.theta_starts.tolist(),
         }
+        if self.solids:
+            out["obstacles"] = [s.to_dict() for s in self.solids]
+        return out
 
 
 def shipped_worlds() -> list[str]:
