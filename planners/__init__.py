@@ -12,6 +12,8 @@ from planners.gradient import GradientPlanner
 from planners.params import (
     CLFCBF_DEFAULTS,
     GRADIENT_DEFAULTS,
+    SPATIAL_CLFCBF_DEFAULTS,
+    SPATIAL_SLACK_WEIGHT,
     ClfCbfParams,
     DescentParams,
     PotentialParams,
@@ -27,8 +29,9 @@ from planners.potentials import (
     pull_back,
 )
 from planners.problem import Problem
+from planners.protection import Barrier, Protect
 from planners.result import PlanResult, Status
-from planners.world import Clearance, Sphere, World, load_world, shipped_worlds
+from planners.world import Clearance, Solid, Sphere, World, load_world, shipped_worlds
 
 PLANNERS: dict[str, type[GradientPlanner] | type[ClfCbfPlanner]] = {
     GradientPlanner.name: GradientPlanner,
@@ -40,7 +43,10 @@ __all__ = [
     "CLFCBF_DEFAULTS",
     "GRADIENT_DEFAULTS",
     "PLANNERS",
+    "SPATIAL_CLFCBF_DEFAULTS",
+    "SPATIAL_SLACK_WEIGHT",
     "Attractive",
+    "Barrier",
     "Clearance",
     "ClfCbfParams",
     "ClfCbfPlanner",
@@ -54,11 +60,13 @@ __all__ = [
     "PotentialParams",
     "PotentialValue",
     "Problem",
+    "Protect",
     "QpData",
     "QpSolution",
     "QpSolver",
     "Repulsive",
     "Shape",
+    "Solid",
     "Sphere",
     "Status",
     "Total",

@@ -20,7 +20,12 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from planners.descent import Control, Controller, StepState, descend
-from planners.params import CLFCBF_DEFAULTS, ClfCbfParams, DescentParams
+from planners.params import (
+    CLFCBF_DEFAULTS,
+    SPATIAL_CLFCBF_DEFAULTS,
+    ClfCbfParams,
+    DescentParams,
+)
 from planners.problem import Problem
 from planners.result import PlanResult
 
@@ -64,6 +69,10 @@ def build_qp(
     barrier_values: FloatArray,
     params: ClfCbfParams,
     slack_weight: float,
+    *,
+    active: NDArray[np.bool_] | None = None,
+    limits: tuple[FloatArray, FloatArray, FloatArray] | None = None,
+    velocity_bound: float | None = None,
 ) -> QpData:
     """The CLF-CBF QP of one step, without solving it.
 
@@ -74,13 +83,22 @@ def build_qp(
         barrier_values: Each ``d_i`` [m], (n,).
         params: ``c_V`` and ``c_h``.
         slack_weight: ``m``.
+        active: Barrier rows to enforce; the others get infinite bounds (the row count stays
+            fixed). All rows if ``None``.
+        limits: ``(q, lower, upper)``: adds one row per joint after the barriers,
+            ``−c_h (q − lower) ≤ u ≤ c_h (upper − q)`` (a CBF on each position limit).
+        velocity_bound: Adds one row per joint last, ``|u_i| ≤ velocity_bound`` [rad/s].
     """
     nv = clf_gradient.size
     n = barrier_values.size
-    dense = np.zeros((1 + n, nv + 1))
+    eye = np.eye(nv)
+    blocks = [eye] * ((limits is not None) + (velocity_bound is not None))
+    dense = np.zeros((1 + n + nv * len(blocks), nv + 1))
     dense[0, :nv] = clf_gradient
     dense[0, nv] = -1.0
-    dense[1:, :nv] = barrier_gradients
+    dense[1 : 1 + n, :nv] = barrier_gradients
+    for b, block in enumerate(blocks):
+        dense[1 + n + b * nv : 1 + n + (b + 1) * nv, :nv] = block
     rows, cols = dense.shape
     A = sp.csc_matrix(
         (
@@ -92,8 +110,21 @@ def build_qp(
     )
     cost = np.full(nv + 1, 2.0)
     cost[nv] = 2.0 * slack_weight
-    lower = np.concatenate([[-np.inf], -params.c_h * barrier_values])
-    upper = np.concatenate([[-params.c_v * clf_value], np.full(n, np.inf)])
+    cbf_lower = -params.c_h * barrier_values
+    if active is not None:
+        cbf_lower = np.where(active, cbf_lower, -np.inf)
+    lowers = [np.array([-np.inf]), cbf_lower]
+    uppers = [np.array([-params.c_v * clf_value]), np.full(n, np.inf)]
+    if limits is not None:
+        q, lo, up = limits
+        with np.errstate(over="ignore", invalid="ignore"):
+            lowers.append(-params.c_h * (q - lo))
+            uppers.append(params.c_h * (up - q))
+    if velocity_bound is not None:
+        lowers.append(np.full(nv, -velocity_bound))
+        uppers.append(np.full(nv, velocity_bound))
+    lower = np.concatenate(lowers)
+    upper = np.concatenate(uppers)
     return QpData(sp.csc_matrix(sp.diags(cost)), np.zeros(nv + 1), A, lower, upper)
 
 
@@ -159,25 +190,40 @@ class ClfCbfController(Controller):
     """The CLF-CBF QP's velocity, one QP per plan updated every step.
 
     Args:
-        params: ``c_V``, ``c_h`` and ``m``.
+        params: ``c_V``, ``c_h``, ``m``, the velocity bound.
         slack_weight: ``m`` in force.
+        limits: Joint position limits ``(lower, upper)`` to add as barrier rows, or ``None``.
     """
 
-    def __init__(self, params: ClfCbfParams, slack_weight: float) -> None:
+    def __init__(
+        self,
+        params: ClfCbfParams,
+        slack_weight: float,
+        limits: tuple[FloatArray, FloatArray] | None = None,
+    ) -> None:
         self.params = params
         self.slack_weight = slack_weight
+        self.limits = limits
         self._solver: QpSolver | None = None
 
     def build(self, state: StepState) -> QpData:
-        """The QP at ``state``, rows pulled back through the tool Jacobian."""
+        """The QP at ``state``.
+
+        Rows: the CLF pulled back through the tool Jacobian, one per barrier (inactive ones
+        unbounded), then the limit rows and the velocity bound rows.
+        """
         jt = state.tool.jacobian.T
+        barrier = state.barrier
         return build_qp(
             jt @ state.attractive.gradient,
             state.attractive.value,
-            state.clearance.gradient @ jt.T,
-            state.clearance.distance,
+            barrier.gradient,
+            barrier.distance,
             self.params,
             self.slack_weight,
+            active=barrier.active,
+            limits=None if self.limits is None else (state.q, *self.limits),
+            velocity_bound=self.params.velocity_bound,
         )
 
     def compute_control(self, state: StepState) -> Control:
@@ -202,12 +248,24 @@ class ClfCbfPlanner:
     name = "clfcbf"
 
     def __init__(
-        self, params: DescentParams = CLFCBF_DEFAULTS, clfcbf: ClfCbfParams | None = None
+        self, params: DescentParams | None = None, clfcbf: ClfCbfParams | None = None
     ) -> None:
-        self.params = params
+        self._given = params
+        self.params = params or CLFCBF_DEFAULTS
         self.clfcbf = clfcbf or ClfCbfParams()
 
     def plan(self, problem: Problem) -> PlanResult:
-        """Plan from ``problem.start`` toward ``problem.goal``."""
-        m = self.clfcbf.slack_weight(problem.potential.repulsive_weight)
-        return descend(problem, ClfCbfController(self.clfcbf, m), self.params)
+        """Plan from ``problem.start`` toward ``problem.goal``.
+
+        Without explicit loop parameters a spatial arm uses :data:`SPATIAL_CLFCBF_DEFAULTS`
+        (the classic ones suit the 10 m sphere world, not metre-sized arms).
+        """
+        robot = problem.robot
+        spatial = robot.task_dim == 3
+        params = self._given or (SPATIAL_CLFCBF_DEFAULTS if spatial else CLFCBF_DEFAULTS)
+        m = self.clfcbf.slack_weight(problem.potential.repulsive_weight, spatial)
+        use_limits = self.clfcbf.joint_limits
+        if use_limits is None:
+            use_limits = spatial
+        limits = (robot.lower_limits, robot.upper_limits) if use_limits else None
+        return descend(problem, ClfCbfController(self.clfcbf, m, limits), params)

@@ -66,26 +66,37 @@ class ClfCbfParams:
     Attributes:
         c_v: CLF rate ``c_V``.
         c_h: CBF rate ``c_h``.
-        m: Slack weight; ``None`` means the repulsive weight ``α`` (the classic choice).
+        m: Slack weight; ``None`` means the repulsive weight ``α`` (the classic choice) for
+            planar robots and :data:`SPATIAL_SLACK_WEIGHT` for spatial arms.
+        velocity_bound: Bound on every joint velocity ``|u_i|`` [rad/s] or [m/s]; ``None``
+            for none.
+        joint_limits: Add the joint position limits as barrier rows; ``None`` means yes for
+            spatial arms and no for planar robots. Staying inside them is guaranteed for
+            ``ε · c_h ≤ 1``.
     """
 
     c_v: float = 1.0
     c_h: float = 1.0
     m: float | None = None
+    velocity_bound: float | None = None
+    joint_limits: bool | None = None
 
     def __post_init__(self) -> None:
         _positive("c_v", self.c_v)
         _positive("c_h", self.c_h)
         if self.m is not None:
             _positive("m", self.m)
+        if self.velocity_bound is not None:
+            _positive("velocity_bound", self.velocity_bound)
 
-    def slack_weight(self, repulsive_weight: float) -> float:
-        """The slack weight in force: ``m``, or ``α`` when ``m`` is not set.
+    def slack_weight(self, repulsive_weight: float, spatial: bool = False) -> float:
+        """The slack weight in force: ``m``, or else ``α`` (planar) or 1e4 (spatial).
 
         Raises:
-            InvalidParameterError: ``m`` is unset and ``α = 0``.
+            InvalidParameterError: ``m`` is unset and ``α = 0`` on a planar robot.
         """
-        m = self.m if self.m is not None else repulsive_weight
+        default = SPATIAL_SLACK_WEIGHT if spatial else repulsive_weight
+        m = self.m if self.m is not None else default
         _positive("m", m)
         return float(m)
 
@@ -94,3 +105,8 @@ GRADIENT_DEFAULTS = DescentParams(epsilon=0.01, nb_steps=1000)
 """Descent defaults of the gradient planner (the classic report's)."""
 CLFCBF_DEFAULTS = DescentParams(epsilon=0.5, nb_steps=20)
 """Descent defaults of the CLF-CBF planner (the classic report's)."""
+SPATIAL_CLFCBF_DEFAULTS = DescentParams(epsilon=0.05, nb_steps=400)
+"""Descent defaults of the CLF-CBF planner on spatial arms."""
+SPATIAL_SLACK_WEIGHT = 1e4
+"""Default CLF slack weight on spatial arms: with ``m = α`` the slack wins centimetres short
+of the goal on metre-sized arms."""

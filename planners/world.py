@@ -201,8 +201,8 @@ def _parse_obstacle(data: object) -> Sphere | Solid:
     if not isinstance(data, dict) or "type" not in data or "influence" not in data:
         raise WorldFormatError("must be an object with type and influence", "type")
     kind = data["type"]
-    where: ArrayLike = data.get("position", data.get("center", (0.0, 0.0, 0.0)))
-    position = _point3(where, "position")
+    where = data.get("position", data.get("center"))
+    position = _point3(where if where is not None else (0.0, 0.0, 0.0), "position")
     influence = float(data["influence"])
     if kind == "sphere":
         radius = float(data["radius"])

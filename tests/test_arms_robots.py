@@ -38,10 +38,11 @@ def scene_for(robot: robots.Robot) -> BodyScene:
 
 def finite_difference(scene: BodyScene, q: np.ndarray, h: float = 1e-5) -> np.ndarray:
     fd = np.empty((scene.n_pairs, q.size))
-    for j in range(q.size):
+    for j in range(q.size):  # a deep, garbage EPA result only ever lands in a rejected row
         dq = np.zeros(q.size)
         dq[j] = h
-        fd[:, j] = (scene.at(q + dq).distance - scene.at(q - dq).distance) / (2 * h)
+        with np.errstate(over="ignore", invalid="ignore"):
+            fd[:, j] = (scene.at(q + dq).distance - scene.at(q - dq).distance) / (2 * h)
     return fd
 
 
