@@ -3,7 +3,13 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 
-.PHONY: demo test lint setup
+.PHONY: demo test lint setup system
+
+# Debian packages the tests need: headless Chromium for the page checks, iproute2 for the
+# network-namespace test host.
+system:
+	@command -v chromium >/dev/null && command -v ip >/dev/null || \
+	  { apt-get update -qq && apt-get install -y -qq chromium iproute2 >/dev/null; }
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -28,6 +34,6 @@ lint: $(VENV)/.test
 	$(BIN)/mypy
 
 # pytest exits 5 when it collects no test: that is a failure here, not a pass.
-test: lint
+test: lint system
 	$(BIN)/python -m pytest; rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "pytest collected no tests" >&2; exit 1; fi; exit $$rc

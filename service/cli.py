@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -16,12 +17,38 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="armplan", description="Robot-arm planning service.")
     sub = parser.add_subparsers(dest="command", required=True)
     sub.add_parser("demo", help="run the classic sphere-world scenarios and print a table")
+    figures = sub.add_parser("figures", help="regenerate the classic report's figures 1-17")
+    figures.add_argument("--out", type=Path, default=Path("docs/figures"), help="output folder")
+    figures.add_argument("--only", type=int, nargs="+", choices=range(1, 18), metavar="N")
+    figures.add_argument("--grid", type=int, default=201, help="points per axis of the fields")
+    figures.add_argument("--control-grid", type=int, default=21, help="same, CLF-CBF field")
+    view = sub.add_parser("view", help="plan in-process and show the plan in meshcat")
+    view.add_argument("--robot", default="two_link", choices=["point", "two_link"])
+    view.add_argument("--planner", default="potential", choices=["potential", "clfcbf"])
+    view.add_argument("--start", type=float, nargs="+", required=True, help="configuration")
+    view.add_argument("--goal", type=float, nargs="+", required=True, help="tool goal [m]")
+    view.add_argument("--world", default="sphereworld", help="shipped world name")
+    view.add_argument("--shape", choices=["conic", "quadratic"], help="attractive shape")
+    view.add_argument("--alpha", type=float, help="repulsive weight")
+    view.add_argument("--epsilon", type=float, help="step size")
+    view.add_argument("--steps", type=int, help="largest number of path points")
+    view.add_argument("--html", type=Path, help="write a standalone animated HTML page here")
+    view.add_argument("--view", action="store_true", help="serve it in meshcat until Ctrl-C")
     args = parser.parse_args(argv)
     if args.command == "demo":
         from service.demo import run_demo
 
         run_demo()
         return 0
+    if args.command == "figures":
+        from service.figures import Resolution, write_figures
+
+        write_figures(args.out, Resolution(args.grid, args.control_grid), args.only)
+        return 0
+    if args.command == "view":
+        from service.view_command import run_view_command
+
+        return run_view_command(args, sys.stdout)
     parser.error(f"unknown command {args.command!r}")
     return 2
 

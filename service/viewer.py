@@ -1,0 +1,374 @@
+"""Meshcat views of plans: the robot, its sphere world, the goal, the tool path and the motion.
+
+The robot is drawn from its URDF by Pinocchio's ``MeshcatVisualizer``; the motion is a meshcat
+``Animation`` (play, pause and scrub it from the viewer's *Animations* controls), so a page
+exported with :func:`export_html` plays by itself from ``file://``.
+
+Typical use::
+
+    with MeshcatServer() as server:
+        draw_plan(server.visualizer, robot, world, goal, result)
+        print(server.url)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import meshcat.geometry as mg
+import numpy as np
+import pinocchio as pin
+from meshcat.animation import Animation
+from numpy.typing import ArrayLike, NDArray
+from pinocchio.visualize import MeshcatVisualizer
+
+from planners.result import PlanResult
+from planners.world import World
+from robots import Robot
+from service.meshcat_server import MeshcatServer
+from service.sampling import arclength_indices
+
+FloatArray = NDArray[np.float64]
+
+ROOT = "armplan"
+"""Scene node under which everything of a plan is drawn."""
+BACKGROUND = (0.96, 0.96, 0.96)
+"""Background color (top and bottom of the gradient), RGB in [0, 1]."""
+OBSTACLE_COLOR = 0x7A7A7A
+"""Filled spheres."""
+OBSTACLE_OPACITY = 0.55
+BOUNDARY_COLOR = 0x9AA5B1
+"""Hollow spheres: a see-through shell and a ring in the plane z = 0."""
+BOUNDARY_OPACITY = 0.12
+GOAL_COLOR = 0x1F9E3A
+GOAL_RADIUS = 0.3
+"""Radius of the goal marker [m]."""
+PATH_COLOR = 0xD6246E
+CAMERA_POSITION = (0.0, -7.0, 17.0)
+"""Default camera position, world frame [m]; the camera looks at the origin."""
+RING_POINTS = 181
+"""Points of each hollow sphere's ring."""
+
+
+@dataclass(frozen=True)
+class PlanArrays:
+    """The arrays of a plan that a view needs.
+
+    Attributes:
+        path: Configurations, shape (N, nq).
+        tool_path: Tool positions, shape (N, 3) [m].
+    """
+
+    path: FloatArray
+    tool_path: FloatArray
+
+    @classmethod
+    def create(
+        cls, robot: Robot, plan: PlanResult | ArrayLike, tool_path: ArrayLike | None = None
+    ) -> PlanArrays:
+        """Validated plan arrays, the tool path computed from the robot when not given.
+
+        Args:
+            robot: The robot that follows the plan.
+            plan: A plan result, or its configurations as an (N, nq) array.
+            tool_path: Tool positions, (N, task_dim) or (N, 3) [m]; ``plan``'s or computed.
+
+        Raises:
+            ValueError: Empty path, wrong shapes, or non-finite values.
+        """
+        if isinstance(plan, PlanResult):
+            path = np.asarray(plan.path, dtype=float)
+            tool_path = plan.tool_path if tool_path is None else tool_path
+        else:
+            path = np.asarray(plan, dtype=float)
+        path = np.atleast_2d(path)
+        if path.shape[0] == 0 or path.shape[1] != robot.nq:
+            raise ValueError(f"path must have shape (N >= 1, {robot.nq}), got {path.shape}")
+        if not np.all(np.isfinite(path)):
+            raise ValueError("path has non-finite configurations")
+        if tool_path is None:
+            tools = np.array([robot.tool_position(q) for q in path])
+        else:
+            raw = np.atleast_2d(np.asarray(tool_path, dtype=float))
+            if raw.shape[0] != path.shape[0] or raw.shape[1] not in (2, 3):
+                raise ValueError(
+                    f"tool_path must have shape ({path.shape[0]}, 2 or 3), got {raw.shape}"
+                )
+            tools = np.zeros((raw.shape[0], 3))
+            tools[:, : raw.shape[1]] = raw
+        if not np.all(np.isfinite(tools)):
+            raise ValueError("tool_path has non-finite positions")
+        return cls(path, tools)
+
+
+def camera_property(position: ArrayLike) -> list[float]:
+    """A world-frame camera position [m] as meshcat's rotated camera node wants it."""
+    x, y, z = np.asarray(position, dtype=float).reshape(3)
+    return [float(x), float(z), float(-y)]
+
+
+def _point3(values: ArrayLike) -> FloatArray:
+    arr = np.asarray(values, dtype=float).reshape(-1)
+    if arr.size not in (2, 3) or not np.all(np.isfinite(arr)):
+        raise ValueError(f"expected 2 or 3 finite coordinates, got {arr.tolist()}")
+    out = np.zeros(3)
+    out[: arr.size] = arr
+    return out
+
+
+def _translation(p: FloatArray) -> FloatArray:
+    tf = np.eye(4)
+    tf[:3, 3] = p
+    return tf
+
+
+class PlanScene:
+    """A robot and its surroundings in a meshcat scene, under ``/meshcat/<root>``.
+
+    Args:
+        visualizer: A ``meshcat.Visualizer`` (e.g. ``MeshcatServer.visualizer``).
+        robot: The robot; its URDF's visual geometry is loaded into the scene.
+        root: Scene node of this view; redrawing with the same root replaces it.
+    """
+
+    def __init__(self, visualizer: Any, robot: Robot, root: str = ROOT) -> None:
+        self.visualizer = visualizer
+        self.robot = robot
+        self.root = root
+        self.node = visualizer[root]
+        self.node.delete()
+        # Only the visual geometry is drawn: the collision meshes would double the page size.
+        self.pin_viz = MeshcatVisualizer(robot.model, None, robot.visual_model)
+        self.pin_viz.initViewer(viewer=visualizer)
+        self.pin_viz.loadViewerModel(rootNodeName=f"{root}/robot")
+
+    def set_view(self, camera: ArrayLike = CAMERA_POSITION) -> None:
+        """Light background, no axes triad, camera at ``camera`` [m] looking at the origin."""
+        vis = self.visualizer
+        vis["/Background"].set_property("top_color", list(BACKGROUND))
+        vis["/Background"].set_property("bottom_color", list(BACKGROUND))
+        vis["/Axes"].set_property("visible", False)
+        vis["/Cameras/default/rotated/<object>"].set_property("position", camera_property(camera))
+
+    def draw_world(self, world: World) -> None:
+        """Filled spheres as translucent balls, hollow ones as a faint shell and a ring."""
+        for i, sphere in enumerate(world.spheres):
+            node = self.node["world"][f"sphere_{i}"]
+            radius = abs(sphere.radius)
+            if sphere.hollow:
+                shell = mg.MeshLambertMaterial(
+                    color=BOUNDARY_COLOR, opacity=BOUNDARY_OPACITY, depthWrite=False
+                )
+                node["shell"].set_object(mg.Sphere(radius), shell)
+                angle = np.linspace(0.0, 2.0 * np.pi, RING_POINTS)
+                ring = np.vstack([radius * np.cos(angle), radius * np.sin(angle), 0 * angle])
+                node["ring"].set_object(
+                    mg.Line(
+                        mg.PointsGeometry(ring.astype(np.float32)),
+                        mg.LineBasicMaterial(color=BOUNDARY_COLOR, linewidth=2),
+                    )
+                )
+            else:
+                node.set_object(
+                    mg.Sphere(radius),
+                    mg.MeshLambertMaterial(color=OBSTACLE_COLOR, opacity=OBSTACLE_OPACITY),
+                )
+            node.set_transform(_translation(sphere.center))
+
+    def draw_goal(self, goal: ArrayLike) -> None:
+        """A small green ball at the goal, 2 or 3 coordinates [m]."""
+        node = self.node["goal"]
+        node.set_object(mg.Sphere(GOAL_RADIUS), mg.MeshLambertMaterial(color=GOAL_COLOR))
+        node.set_transform(_translation(_point3(goal)))
+
+    def draw_tool_path(self, tool_path: ArrayLike) -> None:
+        """The tool's path as a polyline, (N, 2) or (N, 3) [m]."""
+        raw = np.atleast_2d(np.asarray(tool_path, dtype=float))
+        points = np.zeros((raw.shape[0], 3))
+        points[:, : raw.shape[1]] = raw
+        self.node["tool_path"].set_object(
+            mg.Line(
+                mg.PointsGeometry(points.T.astype(np.float32)),
+                mg.LineBasicMaterial(color=PATH_COLOR, linewidth=3),
+            )
+        )
+
+    def display(self, q: ArrayLike) -> None:
+        """Place the robot at configuration ``q``."""
+        self.pin_viz.display(self.robot.check_configuration(q, "q"))
+
+    def link_transforms(self, q: FloatArray) -> dict[str, FloatArray]:
+        """World transforms (4×4) of the robot's visual nodes at ``q``, by scene path."""
+        viz = self.pin_viz
+        pin.forwardKinematics(viz.model, viz.data, q)
+        pin.updateGeometryPlacements(viz.model, viz.data, viz.visual_model, viz.visual_data)
+        return {
+            viz.getViewerNodeName(obj, pin.GeometryType.VISUAL): np.asarray(
+                viz.visual_data.oMg[i].homogeneous
+            )
+            for i, obj in enumerate(viz.visual_model.geometryObjects)
+        }
+
+    def animate(
+        self,
+        path: ArrayLike,
+        duration: float = 6.0,
+        max_frames: int = 240,
+        play: bool = True,
+        repetitions: int = 1,
+    ) -> int:
+        """Animate the robot along ``path`` with a meshcat animation.
+
+        Args:
+            path: Configurations, shape (N, nq).
+            duration: Length of the animation [s].
+            max_frames: At most this many key frames, evenly spread along the path's arc
+                length in configuration space, so that the robot moves at a steady pace.
+            play: Start playing as soon as a page loads the scene.
+            repetitions: How many times to play it.
+
+        Returns:
+            The number of key frames.
+        """
+        if not duration > 0.0:
+            raise ValueError(f"duration must be > 0 [s], got {duration}")
+        configs = np.atleast_2d(np.asarray(path, dtype=float))
+        indices = arclength_indices(configs, max_frames)
+        fps = max(len(indices) - 1, 1) / duration
+        anim = Animation(default_framerate=fps)
+        for frame, k in enumerate(indices):
+            with anim.at_frame(self.visualizer, frame) as at:
+                for name, tf in self.link_transforms(configs[k]).items():
+                    at[name].set_transform(tf)
+        self.display(configs[0])
+        self.visualizer.set_animation(anim, play=play, repetitions=repetitions)
+        return len(indices)
+
+
+def draw_plan(
+    visualizer: Any,
+    robot: Robot,
+    world: World,
+    goal: ArrayLike,
+    plan: PlanResult | ArrayLike,
+    tool_path: ArrayLike | None = None,
+    *,
+    root: str = ROOT,
+    animate: bool = True,
+    duration: float = 6.0,
+    repetitions: int = 1,
+) -> PlanScene:
+    """Draw a plan into a meshcat visualizer: world, goal, tool path, robot and its motion.
+
+    Args:
+        visualizer: A ``meshcat.Visualizer`` (e.g. ``MeshcatServer.visualizer``).
+        robot: The robot that follows the plan.
+        world: Its obstacles.
+        goal: Tool goal, 2 or 3 coordinates [m].
+        plan: A plan result, or its configurations as an (N, nq) array.
+        tool_path: Tool positions (N, 2 or 3) [m]; taken from ``plan`` or computed if omitted.
+        root: Scene node of the view (one per plan if several are shown side by side).
+        animate: Animate the motion; otherwise show the robot at the path's last point.
+        duration: Length of the animation [s].
+        repetitions: How many times the animation plays.
+
+    Returns:
+        The scene, to redraw or animate again.
+    """
+    arrays = PlanArrays.create(robot, plan, tool_path)
+    scene = PlanScene(visualizer, robot, root)
+    scene.set_view()
+    scene.draw_world(world)
+    scene.draw_goal(goal)
+    scene.draw_tool_path(arrays.tool_path)
+    if animate:
+        scene.animate(arrays.path, duration=duration, repetitions=repetitions)
+    else:
+        scene.display(arrays.path[-1])
+    return scene
+
+
+def plan_html(
+    robot: Robot,
+    world: World,
+    goal: ArrayLike,
+    plan: PlanResult | ArrayLike,
+    tool_path: ArrayLike | None = None,
+    *,
+    duration: float = 6.0,
+    repetitions: int = 1,
+    server: MeshcatServer | None = None,
+) -> str:
+    """A standalone HTML page of the animated plan (about 1 MB for the two-link arm).
+
+    Args:
+        robot: The robot that follows the plan.
+        world: Its obstacles.
+        goal: Tool goal, 2 or 3 coordinates [m].
+        plan: A plan result, or its configurations as an (N, nq) array.
+        tool_path: Tool positions (N, 2 or 3) [m]; taken from ``plan`` or computed if omitted.
+        duration: Length of the animation [s].
+        repetitions: How many times the animation plays.
+        server: A running server to draw into (its whole scene goes into the page); a private
+            one is started and stopped if omitted.
+    """
+    if server is None:
+        with MeshcatServer() as own:
+            return plan_html(
+                robot,
+                world,
+                goal,
+                plan,
+                tool_path,
+                duration=duration,
+                repetitions=repetitions,
+                server=own,
+            )
+    vis = server.visualizer
+    draw_plan(vis, robot, world, goal, plan, tool_path, duration=duration, repetitions=repetitions)
+    return str(vis.static_html())
+
+
+def export_html(
+    file: Path | str,
+    robot: Robot,
+    world: World,
+    goal: ArrayLike,
+    plan: PlanResult | ArrayLike,
+    tool_path: ArrayLike | None = None,
+    *,
+    duration: float = 6.0,
+    repetitions: int = 1,
+    server: MeshcatServer | None = None,
+) -> Path:
+    """Write :func:`plan_html`'s page to ``file``; it plays from ``file://``.
+
+    Args:
+        file: Destination; its folder must exist.
+        robot: The robot that follows the plan.
+        world: Its obstacles.
+        goal: Tool goal, 2 or 3 coordinates [m].
+        plan: A plan result, or its configurations as an (N, nq) array.
+        tool_path: Tool positions (N, 2 or 3) [m]; taken from ``plan`` or computed if omitted.
+        duration: Length of the animation [s].
+        repetitions: How many times the animation plays.
+        server: A running server to draw into; a private one is started and stopped if omitted.
+
+    Returns:
+        The path written.
+    """
+    html = plan_html(
+        robot,
+        world,
+        goal,
+        plan,
+        tool_path,
+        duration=duration,
+        repetitions=repetitions,
+        server=server,
+    )
+    out = Path(file)
+    out.write_text(html, encoding="utf-8")
+    return out
