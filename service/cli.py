@@ -7,6 +7,9 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from clients.cli import add_plan_arguments, run_plan
+from service.serve_command import add_serve_arguments, run_serve
+
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``armplan`` console script.
@@ -16,7 +19,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     parser = argparse.ArgumentParser(prog="armplan", description="Robot-arm planning service.")
     sub = parser.add_subparsers(dest="command", required=True)
-    sub.add_parser("demo", help="run the classic sphere-world scenarios and print a table")
+    sub.add_parser("demo", help="run the classic scenarios through the zenoh service, as a table")
+    add_serve_arguments(sub.add_parser("serve", help="run the zenoh planning service"))
+    add_plan_arguments(sub.add_parser("plan", help="send a plan request to the service"))
     figures = sub.add_parser("figures", help="regenerate the classic report's figures 1-17")
     figures.add_argument("--out", type=Path, default=Path("docs/figures"), help="output folder")
     figures.add_argument("--only", type=int, nargs="+", choices=range(1, 18), metavar="N")
@@ -36,10 +41,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     view.add_argument("--view", action="store_true", help="serve it in meshcat until Ctrl-C")
     args = parser.parse_args(argv)
     if args.command == "demo":
-        from service.demo import run_demo
+        from service.demo_service import run_service_demo
 
-        run_demo()
+        run_service_demo()
         return 0
+    if args.command == "serve":
+        return run_serve(args)
+    if args.command == "plan":
+        return run_plan(args)
     if args.command == "figures":
         from service.figures import Resolution, write_figures
 

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import sys
+from collections.abc import Sequence
+from typing import Protocol
 
 from rich.console import Console
 from rich.table import Table
@@ -22,15 +24,37 @@ STATUS_STYLE = {
 }
 
 
-def run_demo(console: Console | None = None) -> list[tuple[Scenario, PlanResult]]:
-    """Run every demo scenario in-process and print one table row per plan.
+class DemoRow(Protocol):
+    """What a table row shows of a plan: a :class:`PlanResult` or a service reply."""
 
-    Returns:
-        Each scenario with its result.
-    """
+    @property
+    def status(self) -> Status:
+        """Why the plan stopped."""
+
+    @property
+    def steps(self) -> int:
+        """Steps taken."""
+
+    @property
+    def final_distance(self) -> float | None:
+        """Last tool position to goal [m]."""
+
+    @property
+    def min_clearance(self) -> float | None:
+        """Smallest clearance along the path [m]."""
+
+    @property
+    def reason(self) -> str:
+        """Why, in one sentence."""
+
+
+def _number(value: float | None, digits: int) -> str:
+    return "n/a" if value is None else f"{value:.{digits}f}"
+
+
+def print_table(rows: Sequence[tuple[Scenario, DemoRow]], console: Console | None = None) -> None:
+    """Print one table row per scenario and its plan."""
     console = console or Console(width=None if sys.stdout.isatty() else 160)
-    world = load_world("sphereworld")
-    loaded = {name: robots.load(name) for name in ("point", "two_link")}
     table = Table(title="armplan demo: classic sphere world")
     for col in (
         "robot",
@@ -44,10 +68,7 @@ def run_demo(console: Console | None = None) -> list[tuple[Scenario, PlanResult]
         "reason",
     ):
         table.add_column(col, justify="right" if "[" in col or col == "steps" else "left")
-    rows = []
-    for sc in demo_scenarios(world):
-        res = sc.run(world, loaded[sc.robot])
-        rows.append((sc, res))
+    for sc, res in rows:
         table.add_row(
             sc.robot,
             sc.planner,
@@ -55,9 +76,21 @@ def run_demo(console: Console | None = None) -> list[tuple[Scenario, PlanResult]
             f"g{sc.goal + 1}",
             f"[{STATUS_STYLE[res.status]}]{res.status.value}[/]",
             str(res.steps),
-            f"{res.final_distance:.4f}",
-            f"{res.min_clearance:.3f}",
+            _number(res.final_distance, 4),
+            _number(res.min_clearance, 3),
             res.reason,
         )
     console.print(table)
+
+
+def run_demo(console: Console | None = None) -> list[tuple[Scenario, PlanResult]]:
+    """Run every demo scenario in-process and print one table row per plan.
+
+    Returns:
+        Each scenario with its result.
+    """
+    world = load_world("sphereworld")
+    loaded = {name: robots.load(name) for name in ("point", "two_link")}
+    rows = [(sc, sc.run(world, loaded[sc.robot])) for sc in demo_scenarios(world)]
+    print_table(rows, console)
     return rows

@@ -1,0 +1,123 @@
+"""``armplan plan``: send one plan request to the service and print the reply."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Final, TextIO
+
+from clients.errors import ClientError, PlanError, ServiceUnavailableError
+from clients.plan_client import DEFAULT_ATTEMPTS, DEFAULT_TIMEOUT_S, PlanClient
+from service.keys import DEFAULT_PREFIX
+from service.protocol import ErrorReply, PlanResponse
+from service.session import DEFAULT_ENDPOINT
+
+EXIT_OK: Final = 0
+"""The service answered with a plan (whatever its status)."""
+EXIT_ERROR_REPLY: Final = 1
+"""The service answered with an error reply."""
+EXIT_USAGE: Final = 2
+"""Bad command line, or the request file cannot be read."""
+EXIT_UNAVAILABLE: Final = 3
+"""No worker answered, or the client could not reach the service."""
+
+
+def add_plan_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``armplan plan``."""
+    parser.add_argument(
+        "--connect",
+        action="append",
+        metavar="ENDPOINT",
+        help=f"router or service endpoint, repeatable (default {DEFAULT_ENDPOINT})",
+    )
+    parser.add_argument("--config", metavar="FILE.json5", help="zenoh config file of the client")
+    parser.add_argument(
+        "--request", required=True, metavar="FILE|-", help="request JSON file, or - for stdin"
+    )
+    parser.add_argument("--json", action="store_true", help="print the reply JSON")
+    parser.add_argument("--prefix", default=DEFAULT_PREFIX, help="key prefix of the service")
+    parser.add_argument(
+        "--timeout",
+        type=float,
+        default=DEFAULT_TIMEOUT_S,
+        metavar="S",
+        help="seconds one attempt waits before asking another worker",
+    )
+    parser.add_argument(
+        "--attempts", type=int, default=DEFAULT_ATTEMPTS, help="most workers to ask"
+    )
+
+
+def _fmt(value: float | None, unit: str) -> str:
+    return "n/a" if value is None else f"{value:.4g} {unit}"
+
+
+def format_summary(reply: PlanResponse) -> str:
+    """A few lines on a plan: status, reason, numbers and the worker that planned it."""
+    first, last = reply.tool_path[0], reply.tool_path[-1]
+    point = ", ".join
+    return "\n".join(
+        [
+            f"{reply.status.value}: {reply.robot} / {reply.planner}, worker {reply.worker}, "
+            f"planned in {reply.planning_time_s:.3f} s",
+            f"  {reply.reason}",
+            f"  steps {reply.steps}, final distance {_fmt(reply.final_distance, 'm')}, "
+            f"min clearance {_fmt(reply.min_clearance, 'm')}, "
+            f"goal reached {'yes' if reply.goal_reached else 'no'}",
+            f"  tool ({point(f'{v:.4g}' for v in first if v is not None)}) -> "
+            f"({point(f'{v:.4g}' for v in last if v is not None)}) [m]",
+        ]
+    )
+
+
+def format_error(error: PlanError) -> str:
+    """One line on an error reply: code, field and message (which names what is allowed)."""
+    where = f" (field {error.field})" if error.field else ""
+    return f"error {error.code.value}{where}: {error.detail.message}"
+
+
+def _read_request(source: str, stdin: TextIO) -> bytes:
+    if source == "-":
+        return stdin.read().encode()
+    return Path(source).read_bytes()
+
+
+def run_plan(
+    args: argparse.Namespace, stdin: TextIO = sys.stdin, stdout: TextIO = sys.stdout
+) -> int:
+    """Run ``armplan plan``: print a summary (or the reply JSON) and return the exit code.
+
+    Returns:
+        :data:`EXIT_OK`, :data:`EXIT_ERROR_REPLY`, :data:`EXIT_USAGE` or
+        :data:`EXIT_UNAVAILABLE`.
+    """
+    try:
+        payload = _read_request(args.request, stdin)
+    except OSError as exc:
+        print(f"armplan plan: cannot read the request: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    client = PlanClient(
+        tuple(args.connect or ()),
+        config_file=args.config,
+        prefix=args.prefix,
+        timeout=args.timeout,
+        attempts=args.attempts,
+    )
+    try:
+        with client:
+            reply = client.plan(payload)
+    except PlanError as exc:
+        if args.json:
+            print(ErrorReply(error=exc.detail, worker=exc.worker).model_dump_json(), file=stdout)
+        else:
+            print(format_error(exc), file=stdout)
+        return EXIT_ERROR_REPLY
+    except ServiceUnavailableError as exc:
+        print(f"armplan plan: {exc}", file=sys.stderr)
+        return EXIT_UNAVAILABLE
+    except ClientError as exc:
+        print(f"armplan plan: {exc}", file=sys.stderr)
+        return EXIT_ERROR_REPLY
+    print(reply.model_dump_json() if args.json else format_summary(reply), file=stdout)
+    return EXIT_OK

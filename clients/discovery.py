@@ -1,0 +1,92 @@
+"""Which workers of a service are alive, from their liveliness tokens, and which to ask next."""
+
+from __future__ import annotations
+
+import itertools
+import random
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+import zenoh
+
+from service.keys import Keys
+
+
+class WorkerRegistry:
+    """The live workers of one service and the requests in flight to each.
+
+    Fed by a liveliness subscriber (:meth:`on_sample`). :meth:`pick` chooses the worker with the
+    fewest requests in flight from this client, taking turns between equals. When a worker's
+    token disappears, every request in flight to it is cancelled, so that it can be sent to
+    another worker at once.
+
+    Args:
+        keys: The service's keys.
+    """
+
+    def __init__(self, keys: Keys) -> None:
+        self.keys = keys
+        self._cond = threading.Condition()
+        self._alive: set[str] = set()
+        self._inflight: dict[str, list[zenoh.CancellationToken]] = {}
+        self._turn = itertools.count(random.randrange(1 << 16))
+
+    def on_sample(self, sample: zenoh.Sample) -> None:
+        """Liveliness callback: a token appeared (PUT) or disappeared (DELETE)."""
+        worker = self.keys.worker_of_token(str(sample.key_expr))
+        if worker is None:
+            return
+        with self._cond:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self._alive.add(worker)
+                self._cond.notify_all()
+                return
+            self._alive.discard(worker)
+            for token in self._inflight.get(worker, []):
+                token.cancel()  # type: ignore[no-untyped-call]
+
+    def workers(self) -> list[str]:
+        """The live workers, sorted."""
+        with self._cond:
+            return sorted(self._alive)
+
+    def wait_for(self, count: int, timeout: float) -> list[str]:
+        """Wait up to ``timeout`` [s] until ``count`` workers live; the live ones, sorted."""
+        with self._cond:
+            self._cond.wait_for(lambda: len(self._alive) >= count, timeout)
+            return sorted(self._alive)
+
+    def pick(self, avoid: set[str]) -> str | None:
+        """The worker to ask next, preferring those not in ``avoid``; ``None`` if none lives."""
+        with self._cond:
+            fresh = sorted(self._alive - avoid)
+            candidates = fresh or sorted(self._alive)
+            if not candidates:
+                return None
+            shift = next(self._turn) % len(candidates)
+            rotated = candidates[shift:] + candidates[:shift]
+            return min(rotated, key=lambda w: len(self._inflight.get(w, [])))
+
+    @contextmanager
+    def in_flight(self, worker: str | None) -> Iterator[zenoh.CancellationToken]:
+        """A cancellation token for one request to ``worker``, cancelled if it disappears.
+
+        ``None`` (a request on a shared key) gives a token that is never cancelled.
+        """
+        token = zenoh.CancellationToken()
+        if worker is None:
+            yield token
+            return
+        with self._cond:
+            self._inflight.setdefault(worker, []).append(token)
+            if worker not in self._alive:
+                token.cancel()  # type: ignore[no-untyped-call]
+        try:
+            yield token
+        finally:
+            with self._cond:
+                tokens = self._inflight.get(worker, [])
+                tokens.remove(token)
+                if not tokens:
+                    self._inflight.pop(worker, None)

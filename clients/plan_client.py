@@ -1,0 +1,305 @@
+"""``PlanClient``: plan requests over zenoh, spread over the live workers, with failover.
+
+Example::
+
+    from clients import PlanClient, PlanError
+
+    with PlanClient("tcp/127.0.0.1:7447") as client:
+        reply = client.plan({"robot": "point", "planner": "potential",
+                             "start": [-7.5, 1.5], "goal": [8.25, 0.0]})
+        print(reply.status, reply.steps, reply.worker)
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import threading
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Final
+
+import zenoh
+from pydantic import ValidationError
+
+from clients.discovery import WorkerRegistry
+from clients.errors import PlanError, ReplyFormatError, RequestFormatError, ServiceUnavailableError
+from service.keys import DEFAULT_PREFIX, Endpoint, Keys
+from service.protocol import (
+    JSON_ENCODING,
+    RETRYABLE_CODES,
+    ErrorReply,
+    HealthReply,
+    PlanRequest,
+    PlanResponse,
+    RobotsReply,
+)
+from service.session import SessionSettings
+
+LOG = logging.getLogger(__name__)
+
+DEFAULT_TIMEOUT_S: Final = 60.0
+"""How long one attempt waits for its reply before another worker is asked [s]."""
+DEFAULT_ATTEMPTS: Final = 3
+"""How many workers a request is sent to, at most, before giving up."""
+DISCOVERY_TIMEOUT_S: Final = 5.0
+"""How long the first request waits for a worker's liveliness token [s]."""
+HEALTH_TIMEOUT_S: Final = 5.0
+"""How long :meth:`PlanClient.health` waits for the workers' replies [s]."""
+
+Request = PlanRequest | Mapping[str, Any] | str | bytes
+"""A plan request: a model, a JSON-like mapping, or JSON text sent as it is."""
+
+
+def _json_default(value: object) -> Any:
+    tolist = getattr(value, "tolist", None)
+    if callable(tolist):
+        return tolist()
+    raise TypeError(f"{type(value).__name__} is not JSON serializable")
+
+
+def encode_request(request: Request) -> bytes:
+    """The JSON payload of ``request``.
+
+    Text and bytes are sent as they are (the service reports malformed JSON); mappings may
+    hold numpy arrays and non-finite floats (the service reports them).
+
+    Raises:
+        RequestFormatError: A mapping holds a value that has no JSON form.
+    """
+    if isinstance(request, bytes):
+        return request
+    if isinstance(request, str):
+        return request.encode()
+    if isinstance(request, PlanRequest):
+        return request.model_dump_json(exclude_none=True).encode()
+    try:
+        return json.dumps(dict(request), default=_json_default).encode()
+    except (TypeError, ValueError) as exc:
+        raise RequestFormatError(f"the request cannot be written as JSON: {exc}") from exc
+
+
+@dataclass(frozen=True)
+class _Retry:
+    """An attempt that another worker may answer: why it failed."""
+
+    reason: str
+
+
+class PlanClient:
+    """A client of the planning service.
+
+    Opens a zenoh session in client mode (unless a config file says otherwise), follows the
+    workers' liveliness tokens, sends each request to the live worker with the fewest requests
+    in flight from this client, and sends it to another worker when one times out, disappears
+    or is stopping. Error replies raise :class:`PlanError` with the service's code. Safe to use
+    from several threads.
+
+    Args:
+        connect: Endpoint(s) of a router or of the service, e.g. ``tcp/127.0.0.1:7447``.
+        config_file: A zenoh JSON5 config file (credentials, TLS, ...).
+        prefix: Key prefix of the service.
+        timeout: How long one attempt waits for its reply [s].
+        attempts: Most workers a request is sent to.
+        discovery_timeout: How long the first request waits for a worker to appear [s].
+    """
+
+    def __init__(
+        self,
+        connect: str | Sequence[str] = (),
+        *,
+        config_file: str | Path | None = None,
+        prefix: str = DEFAULT_PREFIX,
+        timeout: float = DEFAULT_TIMEOUT_S,
+        attempts: int = DEFAULT_ATTEMPTS,
+        discovery_timeout: float = DISCOVERY_TIMEOUT_S,
+    ) -> None:
+        endpoints = (connect,) if isinstance(connect, str) else tuple(connect)
+        self.settings = SessionSettings.for_client(connect=endpoints, config_file=config_file)
+        self.keys = Keys(prefix)
+        self.timeout = timeout
+        self.attempts = max(1, attempts)
+        self.discovery_timeout = discovery_timeout
+        self.registry = WorkerRegistry(self.keys)
+        self._session: zenoh.Session | None = None
+        self._subscriber: Any = None
+        self._lock = threading.Lock()
+        self._retries = 0
+
+    def __enter__(self) -> PlanClient:
+        self.open()
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.close()
+
+    def open(self) -> None:
+        """Open the zenoh session and start following the workers.
+
+        Raises:
+            ServiceUnavailableError: No router or service could be reached.
+        """
+        try:
+            session = zenoh.open(self.settings.config())
+        except zenoh.ZError as exc:
+            where = ", ".join(self.settings.connect or ()) or "the configured endpoints"
+            raise ServiceUnavailableError(f"cannot connect to {where}: {exc}") from exc
+        self._session = session
+        self._subscriber = session.liveliness().declare_subscriber(
+            self.keys.tokens, self.registry.on_sample, history=True
+        )
+
+    def close(self) -> None:
+        """Close the session; requests in flight end."""
+        if self._subscriber is not None:
+            self._subscriber.undeclare()
+            self._subscriber = None
+        if self._session is not None:
+            self._session.close()  # type: ignore[no-untyped-call]
+            self._session = None
+
+    @property
+    def retries(self) -> int:
+        """How many times a request was sent again to another worker."""
+        with self._lock:
+            return self._retries
+
+    def workers(self, count: int = 1, timeout: float = 0.0) -> list[str]:
+        """The live workers, after waiting up to ``timeout`` [s] for ``count`` of them."""
+        return self.registry.wait_for(count, timeout)
+
+    def plan(self, request: Request, *, timeout: float | None = None) -> PlanResponse:
+        """Plan ``request`` on one of the workers.
+
+        Args:
+            request: The request (see :class:`service.protocol.PlanRequest`).
+            timeout: How long one attempt waits [s]; the client's ``timeout`` if omitted.
+
+        Returns:
+            The plan, whatever its status (``converged``, ``stalled``, ...).
+
+        Raises:
+            PlanError: The service rejected the request (``.code``, ``.field``).
+            ServiceUnavailableError: No worker answered.
+            ReplyFormatError: The reply does not follow protocol v1.
+            RequestFormatError: The request cannot be written as JSON.
+        """
+        body, _ = self._call(Endpoint.PLAN, encode_request(request), timeout)
+        try:
+            return PlanResponse.model_validate_json(body)
+        except ValidationError as exc:
+            raise ReplyFormatError(f"the plan reply does not follow protocol v1: {exc}") from exc
+
+    def robots(self) -> RobotsReply:
+        """The robots the service can load, with their joints, limits and tool frames."""
+        body, _ = self._call(Endpoint.ROBOTS, b"", None)
+        try:
+            return RobotsReply.model_validate_json(body)
+        except ValidationError as exc:
+            raise ReplyFormatError(f"the robots reply does not follow protocol v1: {exc}") from exc
+
+    def schema(self) -> dict[str, Any]:
+        """The JSON Schemas of the messages, the caps and the shipped worlds."""
+        body, _ = self._call(Endpoint.SCHEMA, b"", None)
+        try:
+            found = json.loads(body)
+        except ValueError as exc:
+            raise ReplyFormatError(f"the schema reply is not JSON: {exc}") from exc
+        if not isinstance(found, dict):
+            raise ReplyFormatError("the schema reply is not a JSON object")
+        return found
+
+    def health(self, timeout: float = HEALTH_TIMEOUT_S) -> list[HealthReply]:
+        """The state of every worker that answers within ``timeout`` [s], by worker id."""
+        replies = self._require_session().get(
+            self.keys.worker("*", Endpoint.HEALTH),
+            target=zenoh.QueryTarget.ALL,
+            consolidation=zenoh.ConsolidationMode.NONE,
+            timeout=timeout,
+        )
+        found = []
+        for reply in replies:
+            if reply.ok is not None:
+                try:
+                    found.append(HealthReply.model_validate_json(reply.ok.payload.to_bytes()))
+                except ValidationError:
+                    LOG.warning("ignoring a health reply that does not follow protocol v1")
+        return sorted(found, key=lambda h: h.worker)
+
+    def _require_session(self) -> zenoh.Session:
+        if self._session is None:
+            raise ServiceUnavailableError("the client is not open; use it as a context manager")
+        return self._session
+
+    def _call(
+        self, endpoint: Endpoint, payload: bytes, timeout: float | None
+    ) -> tuple[bytes, str | None]:
+        """Ask the workers in turn until one answers; the reply payload and who answered."""
+        session = self._require_session()
+        if not self.registry.workers():
+            self.registry.wait_for(1, self.discovery_timeout)
+        tried: set[str] = set()
+        failures: list[str] = []
+        for attempt in range(self.attempts):
+            if attempt:
+                with self._lock:
+                    self._retries += 1
+            worker = self.registry.pick(tried)
+            key = (
+                self.keys.worker(worker, endpoint)
+                if worker is not None
+                else self.keys.shared(endpoint)
+            )
+            outcome = self._ask(session, key, worker, payload, timeout or self.timeout)
+            if isinstance(outcome, bytes):
+                return outcome, worker
+            failures.append(f"{worker or key}: {outcome.reason}")
+            LOG.info("no answer from %s (%s)", worker or key, outcome.reason)
+            if worker is not None:
+                tried.add(worker)
+        raise ServiceUnavailableError(
+            f"no worker answered on {self.keys.shared(endpoint)} after {self.attempts} "
+            f"attempt(s): {'; '.join(failures)}"
+        )
+
+    def _ask(
+        self,
+        session: zenoh.Session,
+        key: str,
+        worker: str | None,
+        payload: bytes,
+        timeout: float,
+    ) -> bytes | _Retry:
+        """One attempt on ``key``: the reply payload, or why another worker should be asked.
+
+        Raises:
+            PlanError: The worker answered with a non-retryable error reply.
+        """
+        with self.registry.in_flight(worker) as token:
+            replies = session.get(
+                key,
+                payload=payload or None,
+                encoding=zenoh.Encoding(JSON_ENCODING),
+                timeout=timeout,
+                cancellation_token=token,
+            )
+            for reply in replies:
+                if reply.ok is not None:
+                    return reply.ok.payload.to_bytes()
+                if reply.err is not None:
+                    return self._error(reply.err.payload.to_bytes(), worker)
+            cancelled = token.is_cancelled
+        return _Retry("the worker disappeared" if cancelled else "no reply")
+
+    @staticmethod
+    def _error(body: bytes, worker: str | None) -> _Retry:
+        """Raise the service's error reply, or say why another worker should be asked."""
+        try:
+            error = ErrorReply.model_validate_json(body)
+        except ValidationError:
+            text = body.decode("utf-8", "replace")[:200]
+            return _Retry(f"transport error: {text}")
+        if error.error.code in RETRYABLE_CODES:
+            return _Retry(f"{error.error.code.value}: {error.error.message}")
+        raise PlanError(error.error, error.worker or worker)

@@ -1,0 +1,179 @@
+"""Errors of the service, and the one place where every exception becomes an error code."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+
+from pydantic import ValidationError
+from pydantic_core import ErrorDetails
+
+import planners
+import robots
+from service.protocol import UNION_TAGS, ErrorCode, ErrorDetail, ErrorReply
+
+LOG = logging.getLogger(__name__)
+
+
+class ServiceError(Exception):
+    """Base class of the errors raised by the service package."""
+
+
+class StartupError(ServiceError):
+    """The service or one of its workers could not start."""
+
+
+class RequestError(ServiceError):
+    """A request that the service answers with an error reply.
+
+    Attributes:
+        code: The error code sent to the client.
+        field: Dotted path of the offending field, or ``None`` for the whole request.
+    """
+
+    code: ErrorCode = ErrorCode.INTERNAL
+
+    def __init__(self, message: str, field: str | None = None) -> None:
+        self.field = field
+        super().__init__(message)
+
+
+class MalformedJsonError(RequestError):
+    """The payload is empty, not UTF-8 or not JSON."""
+
+    code = ErrorCode.MALFORMED_JSON
+
+
+class PayloadTooLargeError(RequestError):
+    """The payload is above :data:`service.protocol.MAX_REQUEST_BYTES`."""
+
+    code = ErrorCode.TOO_LARGE
+
+
+class StartInCollisionError(RequestError):
+    """The tool is inside an obstacle at the start configuration."""
+
+    code = ErrorCode.START_IN_COLLISION
+
+    def __init__(self, obstacle: str, distance: float) -> None:
+        super().__init__(
+            f"start is in collision: {obstacle} (signed distance {distance:.6g} m < 0); "
+            "choose a start in free space",
+            "start",
+        )
+
+
+class WorkerStoppingError(RequestError):
+    """The worker is shutting down and plans no more."""
+
+    code = ErrorCode.UNAVAILABLE
+
+    def __init__(self) -> None:
+        super().__init__("this worker is stopping; send the request to another worker")
+
+
+def field_path(loc: Sequence[int | str]) -> str | None:
+    """A pydantic error location as a dotted path with indices, e.g. ``world.spheres[0]``.
+
+    Validation tags of unions (:data:`service.protocol.UNION_TAGS`) are dropped.
+    """
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        elif part not in UNION_TAGS:
+            out += f".{part}" if out else part
+    return out or None
+
+
+_CUSTOM_CODES = {
+    ErrorCode.NON_FINITE.value: ErrorCode.NON_FINITE,
+    ErrorCode.TOO_LARGE.value: ErrorCode.TOO_LARGE,
+}
+"""Pydantic error types raised by the protocol's own validators, by their code.
+
+The protocol's validators may also put ``field`` (a sub-field to append to the location) and
+``allowed`` (a comma-separated list) in an error's context.
+"""
+
+
+def _validation_detail(exc: ValidationError) -> ErrorDetail:
+    """The first error of a failed request validation."""
+    errors = exc.errors(include_url=False)
+    first: ErrorDetails = errors[0]
+    ctx = first.get("ctx") or {}
+    loc = tuple(first["loc"])
+    if "field" in ctx:
+        loc = (*loc, str(ctx["field"]))
+    allowed = str(ctx["allowed"]).split(", ") if "allowed" in ctx else None
+    path = field_path(loc)
+    code = _CUSTOM_CODES.get(first["type"], ErrorCode.INVALID_REQUEST)
+    message = f"{path}: {first['msg']}" if path else f"request: {first['msg']}"
+    if len(errors) > 1:
+        message += f" (and {len(errors) - 1} more problem{'s' if len(errors) > 2 else ''})"
+    return ErrorDetail(code=code, message=message, field=path, allowed=allowed)
+
+
+def error_detail(exc: BaseException) -> ErrorDetail:
+    """The error code, message and field of any exception raised while answering.
+
+    This is the only place where exceptions are mapped to error codes.
+
+    Args:
+        exc: What was raised.
+
+    Returns:
+        The detail sent to the client. Unexpected exceptions become ``internal``.
+    """
+    match exc:
+        case RequestError():
+            return ErrorDetail(code=exc.code, message=str(exc), field=exc.field)
+        case ValidationError():
+            return _validation_detail(exc)
+        case robots.UnknownRobotError():
+            return ErrorDetail(
+                code=ErrorCode.UNKNOWN_ROBOT,
+                message=str(exc),
+                field="robot",
+                allowed=list(exc.known),
+            )
+        case planners.UnknownWorldError():
+            return ErrorDetail(
+                code=ErrorCode.UNKNOWN_WORLD,
+                message=str(exc),
+                field="world",
+                allowed=list(exc.choices),
+            )
+        case robots.WrongDimensionError():
+            return ErrorDetail(code=ErrorCode.WRONG_DIMENSION, message=str(exc), field=exc.field)
+        case robots.NonFiniteError():
+            return ErrorDetail(code=ErrorCode.NON_FINITE, message=str(exc), field=exc.field)
+        case robots.OutOfLimitsError():
+            return ErrorDetail(code=ErrorCode.OUT_OF_LIMITS, message=str(exc), field=exc.field)
+        case planners.WorldFormatError():
+            return ErrorDetail(
+                code=ErrorCode.INVALID_REQUEST,
+                message=f"world.{exc}",
+                field=f"world.{exc.field}",
+            )
+        case planners.UnknownChoiceError():
+            return ErrorDetail(
+                code=ErrorCode.INVALID_REQUEST,
+                message=str(exc),
+                field=exc.field,
+                allowed=list(exc.choices),
+            )
+        case planners.PlannerError():
+            return ErrorDetail(code=ErrorCode.INVALID_REQUEST, message=str(exc), field=exc.field)
+        case _:
+            LOG.error("internal error", exc_info=exc)
+            return ErrorDetail(
+                code=ErrorCode.INTERNAL,
+                message=f"internal error ({type(exc).__name__}: {exc}); the service is still "
+                "running and the request may be sent again",
+            )
+
+
+def error_reply(exc: BaseException, worker: str | None) -> ErrorReply:
+    """The error reply of ``exc``, answered by ``worker``."""
+    return ErrorReply(error=error_detail(exc), worker=worker)

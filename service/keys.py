@@ -1,0 +1,75 @@
+"""Key expressions of the service: shared keys, per-worker keys and liveliness tokens."""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from enum import StrEnum
+from typing import Final
+
+DEFAULT_PREFIX: Final = "armplan"
+"""Prefix of every key of the service unless configured otherwise."""
+
+_CHUNK = re.compile(r"[A-Za-z0-9_.\-]+")
+
+
+class Endpoint(StrEnum):
+    """What a key answers."""
+
+    PLAN = "plan"
+    """A plan request (protocol v1)."""
+    ROBOTS = "robots"
+    """The robots the service can load, with joints, limits and tool frame."""
+    HEALTH = "health"
+    """One worker's state."""
+    SCHEMA = "schema"
+    """JSON Schemas of the messages, and the caps."""
+
+
+class InvalidPrefixError(ValueError):
+    """A key prefix that is not a plain key expression (no wildcards, no empty chunks)."""
+
+
+@dataclass(frozen=True)
+class Keys:
+    """The keys of one service, under ``prefix``.
+
+    ``<prefix>/<endpoint>`` is answered by every worker; ``<prefix>/worker/<id>/<endpoint>``
+    by worker ``<id>`` only; ``<prefix>/worker/<id>`` is worker ``<id>``'s liveliness token.
+
+    Attributes:
+        prefix: Key prefix, e.g. ``armplan`` or ``site/armplan``.
+    """
+
+    prefix: str = DEFAULT_PREFIX
+
+    def __post_init__(self) -> None:
+        chunks = self.prefix.split("/")
+        if not all(_CHUNK.fullmatch(c) for c in chunks):
+            raise InvalidPrefixError(
+                f"prefix {self.prefix!r} is not allowed; use '/'-separated chunks of letters, "
+                "digits, '_', '.' and '-'"
+            )
+
+    def shared(self, endpoint: Endpoint) -> str:
+        """The key of ``endpoint`` answered by every worker."""
+        return f"{self.prefix}/{endpoint}"
+
+    def worker(self, worker_id: str, endpoint: Endpoint) -> str:
+        """The key of ``endpoint`` answered by worker ``worker_id`` only."""
+        return f"{self.prefix}/worker/{worker_id}/{endpoint}"
+
+    def token(self, worker_id: str) -> str:
+        """The liveliness token of worker ``worker_id``."""
+        return f"{self.prefix}/worker/{worker_id}"
+
+    @property
+    def tokens(self) -> str:
+        """Key expression matching every worker's liveliness token."""
+        return f"{self.prefix}/worker/*"
+
+    def worker_of_token(self, key: str) -> str | None:
+        """The worker id of a liveliness token key, or ``None`` if it is not one."""
+        head = f"{self.prefix}/worker/"
+        rest = key[len(head) :] if key.startswith(head) else ""
+        return rest if rest and "/" not in rest else None

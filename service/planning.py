@@ -1,0 +1,174 @@
+"""Answering plan requests, without any transport: bytes in, a plan or an exception out."""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+
+import numpy as np
+
+import planners
+import robots
+from service.errors import MalformedJsonError, PayloadTooLargeError, StartInCollisionError
+from service.protocol import (
+    MAX_REQUEST_BYTES,
+    JointInfo,
+    PlanRequest,
+    PlanResponse,
+    RobotInfo,
+    RobotsReply,
+    WorldSpec,
+)
+
+LOG = logging.getLogger(__name__)
+
+
+def parse_request(payload: bytes) -> PlanRequest:
+    """A validated plan request from its JSON payload.
+
+    ``NaN``, ``Infinity`` and numbers too large for a float (``1e400``) are read as
+    non-finite numbers, so that they are reported as such by the validation.
+
+    Raises:
+        PayloadTooLargeError: The payload is above :data:`MAX_REQUEST_BYTES`.
+        MalformedJsonError: The payload is empty, not UTF-8 or not JSON.
+        pydantic.ValidationError: The JSON does not follow the request schema.
+    """
+    if len(payload) > MAX_REQUEST_BYTES:
+        raise PayloadTooLargeError(
+            f"the request is {len(payload)} bytes, above the cap of {MAX_REQUEST_BYTES} bytes"
+        )
+    if not payload.strip():
+        raise MalformedJsonError("the request is empty; send a JSON object")
+    try:
+        data = json.loads(payload.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise MalformedJsonError(f"the request is not UTF-8 text: {exc}") from exc
+    except (json.JSONDecodeError, ValueError) as exc:
+        raise MalformedJsonError(f"the request is not valid JSON: {exc}") from exc
+    return PlanRequest.model_validate(data)
+
+
+class PlanExecutor:
+    """Plans requests for one worker; owns the worker's robots and shipped worlds.
+
+    Every registered robot is loaded once; one whose files are missing is left out (and
+    reported as unknown). Not thread-safe: a robot's Pinocchio data is updated in place, so
+    one thread plans.
+
+    Args:
+        worker_id: Id written in every reply.
+    """
+
+    def __init__(self, worker_id: str) -> None:
+        self.worker_id = worker_id
+        self._robots: dict[str, robots.Robot] = {}
+        for name in robots.names():
+            try:
+                self._robots[name] = robots.load(name)
+            except robots.RobotError as exc:
+                LOG.warning("robot %s is not available on this worker: %s", name, exc)
+        self._worlds = {name: planners.load_world(name) for name in planners.shipped_worlds()}
+        self.robots_reply = RobotsReply(
+            robots=[self._robot_info(r) for r in self._robots.values()],
+            worlds=sorted(self._worlds),
+        )
+
+    @staticmethod
+    def _robot_info(robot: robots.Robot) -> RobotInfo:
+        info = robot.info()
+        return RobotInfo(
+            name=info.name,
+            description=info.description,
+            nq=robot.nq,
+            task_dim=info.task_dim,
+            tool_frame=info.tool_frame,
+            default_protect="body" if info.default_protect == "body" else "tool",
+            joints=[
+                JointInfo(name=n, lower=lo, upper=hi, velocity=v)
+                for n, lo, hi, v in zip(
+                    info.joint_names,
+                    info.lower_limits,
+                    info.upper_limits,
+                    info.velocity_limits,
+                    strict=True,
+                )
+            ],
+            collision_bodies=list(info.collision_bodies),
+        )
+
+    def robot(self, name: str) -> robots.Robot:
+        """The loaded robot ``name``.
+
+        Raises:
+            robots.UnknownRobotError: No robot has that name.
+        """
+        robot = self._robots.get(name)
+        if robot is None:
+            raise robots.UnknownRobotError(name, sorted(self._robots))
+        return robot
+
+    def world(self, spec: str | WorldSpec) -> planners.World:
+        """The world of a request: a shipped one by name, or an inline one.
+
+        Raises:
+            planners.UnknownWorldError: No shipped world has that name.
+            planners.WorldFormatError: An inline sphere the core rejects (e.g. radius 0).
+        """
+        if isinstance(spec, str):
+            world = self._worlds.get(spec)
+            if world is None:
+                raise planners.UnknownWorldError(spec, sorted(self._worlds))
+            return world
+        return planners.World.from_dict(spec.model_dump(exclude_none=True))
+
+    def problem(self, request: PlanRequest) -> planners.Problem:
+        """The validated problem of ``request``, with a start in free space.
+
+        Raises:
+            robots.RobotError: Unknown robot, or a start or goal the robot cannot take.
+            planners.PlannerError: Unknown world or invalid parameter.
+            StartInCollisionError: The tool is inside an obstacle at the start.
+        """
+        robot = self.robot(request.robot)
+        world = self.world(request.world)
+        problem = planners.Problem.create(
+            robot,
+            world,
+            request.start,
+            request.goal,
+            request.potential.params(),
+            request.protect,
+        )
+        barrier = problem.protection.barrier(robot.kinematics(problem.start))
+        if barrier.minimum < 0.0:
+            row = int(np.argmin(barrier.distance))
+            raise StartInCollisionError(problem.protection.label(row), float(barrier.distance[row]))
+        return problem
+
+    def plan(self, payload: bytes) -> PlanResponse:
+        """Validate and plan one request.
+
+        Args:
+            payload: The request's JSON.
+
+        Returns:
+            The plan, whatever its status.
+
+        Raises:
+            Exception: Any failure; :func:`service.errors.error_detail` gives its code.
+        """
+        request = parse_request(payload)
+        problem = self.problem(request)
+        descent = request.descent_params(spatial=problem.robot.task_dim == 3)
+        planner: planners.GradientPlanner | planners.ClfCbfPlanner
+        if request.planner == planners.ClfCbfPlanner.name:
+            planner = planners.ClfCbfPlanner(descent, request.clfcbf_params())
+        else:
+            planner = planners.GradientPlanner(descent)
+        began = time.perf_counter()
+        result = planner.plan(problem)
+        return PlanResponse.from_result(
+            result, request, self.worker_id, time.perf_counter() - began
+        )

@@ -1,0 +1,591 @@
+"""Protocol v1 of the planning service: JSON messages as pydantic models, and their caps.
+
+Every message is a JSON object sent with the ``application/json`` encoding. A plan request is a
+:class:`PlanRequest`; the service answers with a :class:`PlanResponse`, or with an
+:class:`ErrorReply` sent as a zenoh error reply. :func:`schemas` gives the JSON Schemas that the
+service publishes on its ``schema`` key.
+
+Numbers in replies are ``null`` where they are not finite (NaN or infinity), so that every
+reply is strict JSON.
+"""
+
+from __future__ import annotations
+
+import math
+from enum import StrEnum
+from typing import Annotated, Any, Final, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Discriminator,
+    Field,
+    Tag,
+    model_validator,
+)
+from pydantic_core import PydanticCustomError
+
+import planners
+from planners import PlanResult, Status
+
+PROTOCOL_VERSION: Final = 1
+"""Version of the messages described here."""
+JSON_ENCODING: Final = "application/json"
+"""Encoding of every payload of the service."""
+
+MAX_REQUEST_BYTES: Final = 65_536
+"""Largest plan request payload the service accepts [bytes]."""
+MAX_NB_STEPS: Final = 20_000
+"""Largest ``nb_steps`` the service accepts (a reply holds up to this many points)."""
+MAX_OBSTACLES: Final = 64
+"""Most obstacles (spheres and other obstacles together) an inline world may have."""
+
+SHIPPED_WORLD_TAG: Final = "shipped_world"
+"""Validation tag of a world given by name (dropped from error field paths)."""
+INLINE_WORLD_TAG: Final = "inline_world"
+"""Validation tag of a world given inline (dropped from error field paths)."""
+OBSTACLE_KINDS: Final = ("box", "capsule", "cylinder", "sphere")
+"""Values of an obstacle's ``type``."""
+UNION_TAGS: Final = frozenset(
+    {SHIPPED_WORLD_TAG, INLINE_WORLD_TAG, *(f"{kind}_obstacle" for kind in OBSTACLE_KINDS)}
+)
+"""Every validation tag that may appear in a pydantic error location."""
+
+PlannerName = Literal["potential", "clfcbf"]
+"""Name of a planner in a request."""
+ShapeName = Literal["conic", "quadratic"]
+"""Shape of the attractive potential in a request."""
+ProtectName = Literal["tool", "body"]
+"""What a plan keeps clear of obstacles: the tool point or every collision body."""
+
+
+class ErrorCode(StrEnum):
+    """What went wrong, as carried by every error reply."""
+
+    MALFORMED_JSON = "malformed_json"
+    """The payload is empty, not UTF-8 or not JSON."""
+    INVALID_REQUEST = "invalid_request"
+    """The JSON does not follow the request schema (the field and what it allows are named)."""
+    UNKNOWN_ROBOT = "unknown_robot"
+    """No robot has that name (the known ones are listed)."""
+    UNKNOWN_WORLD = "unknown_world"
+    """No shipped world has that name (the shipped ones are listed)."""
+    WRONG_DIMENSION = "wrong_dimension"
+    """``start`` or ``goal`` has the wrong number of values for the robot."""
+    NON_FINITE = "non_finite"
+    """A number is NaN or infinite (``1e400`` parses as infinity)."""
+    OUT_OF_LIMITS = "out_of_limits"
+    """``start`` is outside the robot's joint limits."""
+    START_IN_COLLISION = "start_in_collision"
+    """The tool is inside an obstacle at ``start``."""
+    TOO_LARGE = "too_large"
+    """The payload, ``nb_steps`` or the number of obstacles is above its cap."""
+    UNAVAILABLE = "unavailable"
+    """The worker is stopping; ask another one (clients retry this on their own)."""
+    INTERNAL = "internal"
+    """An unexpected failure of the service; the request may be sent again."""
+
+
+RETRYABLE_CODES: Final = frozenset({ErrorCode.UNAVAILABLE})
+"""Error codes that another worker may answer differently."""
+
+
+def _reject_non_finite(value: Any) -> Any:
+    """Reject NaN, infinities and integers beyond the float range before range checks."""
+    if isinstance(value, int) and not isinstance(value, bool):
+        try:
+            float(value)
+        except OverflowError:
+            raise PydanticCustomError(
+                ErrorCode.NON_FINITE.value,
+                "must be a finite number, got an integer of {digits} digits",
+                {"digits": len(str(abs(value)))},
+            ) from None
+    elif isinstance(value, float) and not math.isfinite(value):
+        raise PydanticCustomError(
+            ErrorCode.NON_FINITE.value,
+            "must be a finite number, got {value}",
+            {"value": repr(value)},
+        )
+    return value
+
+
+def _cap_nb_steps(value: int) -> int:
+    if value > MAX_NB_STEPS:
+        raise PydanticCustomError(
+            ErrorCode.TOO_LARGE.value,
+            "nb_steps = {value} is above the cap of {cap} steps",
+            {"value": value, "cap": MAX_NB_STEPS},
+        )
+    return value
+
+
+Finite = Annotated[float, BeforeValidator(_reject_non_finite)]
+"""A finite number (integers are accepted)."""
+Positive = Annotated[float, Field(gt=0.0), BeforeValidator(_reject_non_finite)]
+"""A finite number > 0."""
+NonNegative = Annotated[float, Field(ge=0.0), BeforeValidator(_reject_non_finite)]
+"""A finite number >= 0."""
+
+
+class Message(BaseModel):
+    """Base of the request models: strict types, unknown fields named with the allowed ones."""
+
+    model_config = ConfigDict(strict=True, extra="forbid", frozen=True)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _known_fields(cls, data: Any) -> Any:
+        if isinstance(data, dict):
+            unknown = sorted(str(k) for k in data if k not in cls.model_fields)
+            if unknown:
+                allowed = ", ".join(cls.model_fields)
+                raise PydanticCustomError(
+                    "unknown_field",
+                    "unknown field '{field}'; allowed fields: {allowed}",
+                    {"field": unknown[0], "allowed": allowed},
+                )
+        return data
+
+
+class SphereSpec(Message):
+    """A spherical obstacle of an inline world."""
+
+    center: list[Finite] = Field(
+        min_length=2, max_length=3, description="Center, 2 or 3 coordinates [m]."
+    )
+    radius: Finite = Field(
+        description="Radius [m], non-zero; negative for a hollow sphere whose inside is free."
+    )
+    influence: Positive = Field(description="Distance below which the sphere repels [m].")
+
+
+class PlacedSpec(Message):
+    """Pose of an obstacle: a position and at most one of orientation and rpy."""
+
+    position: list[Finite] | None = Field(
+        default=None, min_length=2, max_length=3, description="Center [m]; the origin if omitted."
+    )
+    orientation: list[Finite] | None = Field(
+        default=None, min_length=4, max_length=4, description="Unit quaternion (x, y, z, w)."
+    )
+    rpy: list[Finite] | None = Field(
+        default=None,
+        min_length=3,
+        max_length=3,
+        description="Roll, pitch, yaw about the fixed x, y, z axes [rad].",
+    )
+    influence: Positive = Field(description="Distance below which the obstacle repels [m].")
+
+    @model_validator(mode="after")
+    def _one_rotation(self) -> PlacedSpec:
+        if self.orientation is not None and self.rpy is not None:
+            raise PydanticCustomError(
+                "invalid_pose", "give orientation or rpy, not both", {"field": "orientation"}
+            )
+        return self
+
+
+class BoxSpec(PlacedSpec):
+    """A filled box."""
+
+    type: Literal["box"]
+    size: list[Positive] = Field(
+        min_length=3, max_length=3, description="Full side lengths (x, y, z) [m]."
+    )
+
+
+class CapsuleSpec(PlacedSpec):
+    """A filled capsule along its local z axis."""
+
+    type: Literal["capsule"]
+    radius: Positive = Field(description="Radius [m].")
+    length: Positive = Field(description="Axis length, hemispheres excluded [m].")
+
+
+class CylinderSpec(PlacedSpec):
+    """A filled cylinder along its local z axis."""
+
+    type: Literal["cylinder"]
+    radius: Positive = Field(description="Radius [m].")
+    length: Positive = Field(description="Axis length [m].")
+
+
+class BallSpec(PlacedSpec):
+    """A sphere, filled or hollow (the robot inside)."""
+
+    type: Literal["sphere"]
+    radius: Positive = Field(description="Radius [m].")
+    hollow: bool = Field(default=False, description="Whether the free space is inside the sphere.")
+
+
+def _obstacle_tag(value: Any) -> str | None:
+    kind = value.get("type") if isinstance(value, dict) else getattr(value, "type", None)
+    return f"{kind}_obstacle" if kind in OBSTACLE_KINDS else None
+
+
+ObstacleField = Annotated[
+    Annotated[BoxSpec, Tag("box_obstacle")]
+    | Annotated[CapsuleSpec, Tag("capsule_obstacle")]
+    | Annotated[CylinderSpec, Tag("cylinder_obstacle")]
+    | Annotated[BallSpec, Tag("sphere_obstacle")],
+    Discriminator(
+        _obstacle_tag,
+        custom_error_type="invalid_obstacle",
+        custom_error_message=(
+            "an obstacle must be an object whose type is one of: " + ", ".join(OBSTACLE_KINDS)
+        ),
+    ),
+]
+"""A box, capsule, cylinder or sphere obstacle, by its ``type``."""
+
+
+class WorldSpec(Message):
+    """An inline world: spheres and, optionally, other obstacles."""
+
+    spheres: list[SphereSpec] = Field(
+        default_factory=list,
+        description=f"Spherical obstacles; with obstacles, at most {MAX_OBSTACLES} in all.",
+    )
+    obstacles: list[ObstacleField] = Field(
+        default_factory=list,
+        description="Boxes, capsules, cylinders and spheres with a pose.",
+    )
+
+    @model_validator(mode="after")
+    def _cap_obstacles(self) -> WorldSpec:
+        count = len(self.spheres) + len(self.obstacles)
+        if count > MAX_OBSTACLES:
+            raise PydanticCustomError(
+                ErrorCode.TOO_LARGE.value,
+                "{count} obstacles are above the cap of {cap} obstacles",
+                {"count": count, "cap": MAX_OBSTACLES},
+            )
+        return self
+
+
+def _world_tag(value: Any) -> str | None:
+    if isinstance(value, str):
+        return SHIPPED_WORLD_TAG
+    if isinstance(value, dict | WorldSpec):
+        return INLINE_WORLD_TAG
+    return None
+
+
+WorldField = Annotated[
+    Annotated[str, Tag(SHIPPED_WORLD_TAG)] | Annotated[WorldSpec, Tag(INLINE_WORLD_TAG)],
+    Discriminator(
+        _world_tag,
+        custom_error_type="invalid_world",
+        custom_error_message=(
+            'world must be the name of a shipped world or an object {"spheres": [...]}'
+        ),
+    ),
+]
+"""A shipped world by name, or an inline world."""
+
+
+class PotentialSpec(Message):
+    """Shape and weight of the total potential ``U = U_attr + α Σ U_rep``."""
+
+    shape: ShapeName = Field(default="quadratic", description="Attractive shape.")
+    repulsive_weight: NonNegative = Field(default=1.0, description="Repulsive weight α.")
+
+    def params(self) -> planners.PotentialParams:
+        """The planners' potential parameters."""
+        return planners.PotentialParams(planners.Shape(self.shape), self.repulsive_weight)
+
+
+class PlanRequest(Message):
+    """A plan request.
+
+    ``epsilon`` and ``nb_steps`` default to the classic values of the chosen planner
+    (potential: ε = 0.01, 1000 steps; clfcbf: ε = 0.5, 20 steps, or ε = 0.05, 400 steps on
+    spatial arms). ``c_v``, ``c_h``, ``m``, ``velocity_bound`` and ``joint_limits`` are read by
+    the CLF-CBF planner only.
+    """
+
+    version: Literal[1] = Field(default=PROTOCOL_VERSION, description="Protocol version.")
+    id: str | None = Field(
+        default=None, max_length=128, description="Caller's tag, echoed back in the reply."
+    )
+    robot: str = Field(max_length=64, description="Robot name, e.g. point or two_link.")
+    planner: PlannerName = Field(description="Planner.")
+    start: list[Finite] = Field(
+        description="Start configuration, one value per joint [m] or [rad]."
+    )
+    goal: list[Finite] = Field(description="Tool goal, task_dim values (2 for planar) [m].")
+    world: WorldField = Field(
+        default="sphereworld", description="A shipped world by name, or an inline world."
+    )
+    potential: PotentialSpec = Field(
+        default_factory=PotentialSpec, description="Potential shape and repulsive weight."
+    )
+    epsilon: Positive | None = Field(
+        default=None, description="Step size ε; the planner's classic default if omitted."
+    )
+    nb_steps: Annotated[int, Field(ge=1), AfterValidator(_cap_nb_steps)] | None = Field(
+        default=None,
+        description=(
+            f"Most points of the path, start included, at most {MAX_NB_STEPS}; the planner's "
+            "classic default if omitted."
+        ),
+        json_schema_extra={"maximum": MAX_NB_STEPS},
+    )
+    tolerance: NonNegative = Field(default=1e-3, description="Stop when |control| < tolerance.")
+    goal_tolerance: Positive = Field(
+        default=0.01, description="A stop this close to the goal is converged [m]."
+    )
+    c_v: Positive = Field(default=1.0, description="CLF rate c_V (clfcbf).")
+    c_h: Positive = Field(default=1.0, description="CBF rate c_h (clfcbf).")
+    m: Positive | None = Field(
+        default=None,
+        description=(
+            "CLF slack weight (clfcbf); if omitted, the repulsive weight α on planar robots "
+            f"and {planners.SPATIAL_SLACK_WEIGHT:g} on spatial arms."
+        ),
+    )
+    velocity_bound: Positive | None = Field(
+        default=None, description="Bound on every joint velocity (clfcbf) [rad/s] or [m/s]."
+    )
+    joint_limits: bool | None = Field(
+        default=None,
+        description=(
+            "Add the joint limits as barrier rows (clfcbf); if omitted, yes on spatial arms "
+            "and no on planar robots."
+        ),
+    )
+    protect: ProtectName | None = Field(
+        default=None,
+        description=(
+            "Keep the tool point or every collision body clear; the robot's default (tool "
+            "for planar robots, body for spatial arms) if omitted."
+        ),
+    )
+
+    def descent_params(self, spatial: bool) -> planners.DescentParams:
+        """Loop parameters, with the planner's defaults where the request has none.
+
+        Args:
+            spatial: Whether the robot is a spatial arm (its goals have 3 coordinates).
+        """
+        if self.planner == planners.GradientPlanner.name:
+            defaults = planners.GRADIENT_DEFAULTS
+        elif spatial:
+            defaults = planners.SPATIAL_CLFCBF_DEFAULTS
+        else:
+            defaults = planners.CLFCBF_DEFAULTS
+        return planners.DescentParams(
+            epsilon=self.epsilon if self.epsilon is not None else defaults.epsilon,
+            nb_steps=self.nb_steps if self.nb_steps is not None else defaults.nb_steps,
+            tolerance=self.tolerance,
+            goal_tolerance=self.goal_tolerance,
+        )
+
+    def clfcbf_params(self) -> planners.ClfCbfParams:
+        """QP weights of the CLF-CBF planner."""
+        return planners.ClfCbfParams(
+            c_v=self.c_v,
+            c_h=self.c_h,
+            m=self.m,
+            velocity_bound=self.velocity_bound,
+            joint_limits=self.joint_limits,
+        )
+
+
+def _nullable(values: NDArray[np.float64]) -> Any:
+    """``values`` as nested lists, ``None`` where not finite."""
+    out = values.astype(object)
+    out[~np.isfinite(values)] = None
+    return out.tolist()
+
+
+def _finite_or_none(value: float) -> float | None:
+    return value if math.isfinite(value) else None
+
+
+class PlanResponse(BaseModel):
+    """A plan: the path and how it ended, with who planned it and how long it took."""
+
+    model_config = ConfigDict(frozen=True)
+
+    version: Literal[1] = Field(default=PROTOCOL_VERSION, description="Protocol version.")
+    id: str | None = Field(default=None, description="The request's id, if it had one.")
+    robot: str = Field(description="Robot name.")
+    planner: PlannerName = Field(description="Planner.")
+    status: Status = Field(description="Why the plan stopped.")
+    reason: str = Field(description="One sentence on why, with the numbers behind it.")
+    succeeded: bool = Field(description="Whether the status is converged.")
+    path: list[list[float | None]] = Field(description="Configurations, N × nq.")
+    tool_path: list[list[float | None]] = Field(description="Tool positions, N × task_dim [m].")
+    potential: list[float | None] = Field(
+        description="Total potential U per point (null where undefined)."
+    )
+    clearance: list[float | None] = Field(
+        description="Smallest signed obstacle distance per point [m]."
+    )
+    slack: list[float | None] | None = Field(
+        description="CLF slack δ per point (clfcbf), else null."
+    )
+    steps: int = Field(description="Steps taken, N - 1.")
+    min_clearance: float | None = Field(
+        description="Smallest clearance along the path [m] (null without obstacles)."
+    )
+    final_distance: float | None = Field(description="Last tool position to goal [m].")
+    goal_reached: bool = Field(description="Whether final_distance <= goal_tolerance.")
+    failed_step: int | None = Field(
+        description="Point of a collision, divergence or QP failure, else null."
+    )
+    planning_time_s: float = Field(description="Time spent planning [s].")
+    worker: str = Field(description="Id of the worker that planned.")
+
+    @classmethod
+    def from_result(
+        cls, result: PlanResult, request: PlanRequest, worker: str, planning_time_s: float
+    ) -> PlanResponse:
+        """The reply of ``request`` planned as ``result``.
+
+        Args:
+            result: The plan.
+            request: What was asked.
+            worker: Id of the worker that planned.
+            planning_time_s: Time spent planning [s].
+        """
+        return cls(
+            id=request.id,
+            robot=request.robot,
+            planner=request.planner,
+            status=result.status,
+            reason=result.reason,
+            succeeded=result.succeeded,
+            path=_nullable(result.path),
+            tool_path=_nullable(result.tool_path),
+            potential=_nullable(result.potential),
+            clearance=_nullable(result.clearance),
+            slack=None if result.slack is None else _nullable(result.slack),
+            steps=result.steps,
+            min_clearance=_finite_or_none(result.min_clearance),
+            final_distance=_finite_or_none(result.final_distance),
+            goal_reached=result.goal_reached,
+            failed_step=result.failed_step,
+            planning_time_s=planning_time_s,
+            worker=worker,
+        )
+
+    def array(
+        self, name: Literal["path", "tool_path", "potential", "clearance"]
+    ) -> NDArray[np.float64]:
+        """One of the per-point fields as a float array, NaN where the reply has null.
+
+        Args:
+            name: ``path`` (N, nq), ``tool_path`` (N, task_dim), ``potential`` or
+                ``clearance`` (N,).
+
+        Returns:
+            A ``numpy`` float64 array.
+        """
+        return np.array(getattr(self, name), dtype=float)
+
+
+class ErrorDetail(BaseModel):
+    """What went wrong with a request."""
+
+    model_config = ConfigDict(frozen=True)
+
+    code: ErrorCode = Field(description="Machine-readable error code.")
+    message: str = Field(description="What is wrong and what is allowed.")
+    field: str | None = Field(
+        default=None,
+        description="Dotted path of the offending field, e.g. world.spheres[2].radius.",
+    )
+    allowed: list[str] | None = Field(default=None, description="The allowed values, when a few.")
+
+
+class ErrorReply(BaseModel):
+    """The payload of every error reply."""
+
+    model_config = ConfigDict(frozen=True)
+
+    version: Literal[1] = Field(default=PROTOCOL_VERSION, description="Protocol version.")
+    error: ErrorDetail
+    worker: str | None = Field(default=None, description="Id of the worker that answered.")
+
+
+class JointInfo(BaseModel):
+    """One joint of a robot."""
+
+    model_config = ConfigDict(frozen=True)
+
+    name: str
+    lower: float = Field(description="Lower position limit [m] or [rad].")
+    upper: float = Field(description="Upper position limit [m] or [rad].")
+    velocity: float = Field(description="Velocity limit of the URDF [m/s] or [rad/s].")
+
+
+class RobotInfo(BaseModel):
+    """A robot the service can load."""
+
+    model_config = ConfigDict(frozen=True)
+
+    name: str
+    description: str
+    nq: int = Field(description="Number of configuration values (length of start).")
+    task_dim: int = Field(description="Number of goal coordinates.")
+    tool_frame: str
+    default_protect: ProtectName = Field(description="What a plan protects unless told.")
+    joints: list[JointInfo] = Field(description="Actuated joints, in configuration order.")
+    collision_bodies: list[str] = Field(description="Names of the collision geometries.")
+
+
+class RobotsReply(BaseModel):
+    """The reply of the ``robots`` key."""
+
+    model_config = ConfigDict(frozen=True)
+
+    version: Literal[1] = Field(default=PROTOCOL_VERSION, description="Protocol version.")
+    robots: list[RobotInfo]
+    worlds: list[str] = Field(description="Names of the shipped worlds.")
+
+
+class HealthReply(BaseModel):
+    """The reply of the ``health`` key: one worker's state."""
+
+    model_config = ConfigDict(frozen=True)
+
+    version: Literal[1] = Field(default=PROTOCOL_VERSION, description="Protocol version.")
+    status: Literal["ok", "stopping"]
+    worker: str = Field(description="Worker id (its zenoh session id).")
+    pid: int = Field(description="Process id of the worker on its host.")
+    host: str
+    uptime_s: float = Field(description="Time since the worker started [s].")
+    pending: int = Field(description="Plan requests received and not answered yet.")
+    answered: int = Field(description="Plan requests answered with a plan.")
+    rejected: int = Field(description="Plan requests answered with an error.")
+
+
+def caps() -> dict[str, int]:
+    """The documented caps of a plan request."""
+    return {
+        "max_request_bytes": MAX_REQUEST_BYTES,
+        "max_nb_steps": MAX_NB_STEPS,
+        "max_obstacles": MAX_OBSTACLES,
+    }
+
+
+def schemas() -> dict[str, Any]:
+    """The reply of the ``schema`` key: JSON Schemas of every message, with the caps."""
+    return {
+        "version": PROTOCOL_VERSION,
+        "encoding": JSON_ENCODING,
+        "caps": caps(),
+        "request": PlanRequest.model_json_schema(),
+        "response": PlanResponse.model_json_schema(),
+        "error": ErrorReply.model_json_schema(),
+        "robots": RobotsReply.model_json_schema(),
+        "health": HealthReply.model_json_schema(),
+        "worlds": planners.shipped_worlds(),
+    }

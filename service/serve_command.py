@@ -1,0 +1,59 @@
+"""``armplan serve``: its options, turned into :class:`service.server.ServiceOptions`."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+
+from service.keys import DEFAULT_PREFIX
+from service.session import DEFAULT_ENDPOINT
+
+
+def add_serve_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``armplan serve``."""
+    parser.add_argument(
+        "--listen",
+        action="append",
+        metavar="ENDPOINT",
+        help=f"endpoint to listen on, repeatable (default {DEFAULT_ENDPOINT} for a peer)",
+    )
+    parser.add_argument(
+        "--connect", action="append", metavar="ENDPOINT", help="router to connect to, repeatable"
+    )
+    parser.add_argument(
+        "--mode",
+        choices=["peer", "client", "router"],
+        help="zenoh mode (default peer; client: every worker connects to --connect)",
+    )
+    parser.add_argument("--config", metavar="FILE.json5", help="zenoh config file")
+    parser.add_argument("--workers", type=int, default=1, help="planner processes (default 1)")
+    parser.add_argument("--prefix", default=DEFAULT_PREFIX, help="key prefix (default armplan)")
+    parser.add_argument("--log-level", default="INFO", help="logging level (default INFO)")
+
+
+def run_serve(args: argparse.Namespace) -> int:
+    """Run ``armplan serve`` until SIGINT or SIGTERM; the exit code."""
+    from service.server import ServiceOptions, serve
+    from service.session import SessionSettings
+
+    logging.basicConfig(
+        level=args.log_level,
+        stream=sys.stderr,
+        format="%(asctime)s armplan[%(process)d] %(levelname)s %(message)s",
+    )
+    if args.mode == "client" and not (args.connect or args.config):
+        logging.error("--mode client needs --connect ENDPOINT (a router) or --config")
+        return 2
+    settings = SessionSettings.for_service(
+        config_file=args.config,
+        mode=args.mode,
+        listen=tuple(args.listen) if args.listen else None,
+        connect=tuple(args.connect) if args.connect else None,
+    )
+    try:
+        options = ServiceOptions(settings, args.prefix, args.workers, args.log_level)
+    except ValueError as exc:
+        logging.error("%s", exc)
+        return 2
+    return serve(options)

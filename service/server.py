@@ -1,0 +1,255 @@
+"""``armplan serve``: the planning service, a supervisor of N worker processes.
+
+In ``peer`` and ``router`` mode the supervisor opens the service's zenoh session (listening on
+``--listen``, connecting to ``--connect``) and an extra loopback endpoint to which its workers
+connect as zenoh clients, so that nothing else has to run. In ``client`` mode there is no such
+session: every worker connects to the configured routers itself. A worker that dies is
+replaced; SIGINT or SIGTERM stops the workers and the session cleanly.
+"""
+
+from __future__ import annotations
+
+import logging
+import select
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from types import FrameType
+from typing import Final
+
+import zenoh
+
+from service.errors import StartupError
+from service.keys import DEFAULT_PREFIX, Keys
+from service.ports import free_port, tcp_endpoint
+from service.session import SessionSettings
+from service.worker import READY_LINE
+
+LOG = logging.getLogger(__name__)
+
+STARTUP_TIMEOUT_S: Final = 60.0
+"""Longest wait for a worker process to answer queries [s]."""
+STOP_TIMEOUT_S: Final = 10.0
+"""Longest wait for a worker to exit after SIGTERM before it is killed [s]."""
+SUPERVISE_POLL_S: Final = 0.2
+"""How often the supervisor checks its workers [s]."""
+MAX_QUICK_FAILURES: Final = 3
+"""A worker slot whose process fails this many times in a row before serving stops the
+service."""
+
+
+@dataclass(frozen=True)
+class ServiceOptions:
+    """What ``armplan serve`` runs.
+
+    Attributes:
+        session: The service's zenoh session (see :meth:`SessionSettings.for_service`).
+        prefix: Key prefix.
+        workers: Number of planner processes.
+        log_level: Logging level name of the workers.
+    """
+
+    session: SessionSettings = field(default_factory=SessionSettings.for_service)
+    prefix: str = DEFAULT_PREFIX
+    workers: int = 1
+    log_level: str = "INFO"
+
+    def __post_init__(self) -> None:
+        Keys(self.prefix)
+        if not (isinstance(self.workers, int) and self.workers >= 1):
+            raise ValueError(f"workers = {self.workers!r} is not allowed; workers must be >= 1")
+
+
+@dataclass
+class _Slot:
+    """One worker place: its current process, whether it got ready, its failures in a row."""
+
+    index: int
+    process: subprocess.Popen[str] | None = None
+    ready: bool = False
+    quick_failures: int = 0
+
+
+class Service:
+    """The planning service: the supervisor's session and N worker processes.
+
+    Use as a context manager, or call :meth:`start` and :meth:`stop`.
+
+    Args:
+        options: What to run.
+    """
+
+    def __init__(self, options: ServiceOptions) -> None:
+        self.options = options
+        self.keys = Keys(options.prefix)
+        self._hub: zenoh.Session | None = None
+        self._worker_settings = options.session
+        self._slots = [_Slot(i) for i in range(options.workers)]
+        self._stopping = False
+
+    def __enter__(self) -> Service:
+        self.start()
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.stop()
+
+    @property
+    def worker_pids(self) -> list[int]:
+        """Process ids of the running workers."""
+        return [s.process.pid for s in self._slots if s.process and s.process.poll() is None]
+
+    def start(self) -> None:
+        """Open the session and start every worker; return once they all answer.
+
+        Raises:
+            StartupError: The session could not be opened or a worker did not start.
+        """
+        session = self.options.session
+        try:
+            if session.effective_mode() != "client":
+                internal = tcp_endpoint(free_port())
+                self._hub = zenoh.open(session.with_extra_listen(internal).config())
+                self._worker_settings = session.as_client_of(internal)
+        except zenoh.ZError as exc:
+            raise StartupError(f"cannot open the service's zenoh session: {exc}") from exc
+        try:
+            for slot in self._slots:
+                self._spawn(slot)
+            for slot in self._slots:
+                self._await_ready(slot)
+        except BaseException:
+            self.stop()
+            raise
+        LOG.info(
+            "armplan service ready: %d worker(s), keys %s/*, listening on %s",
+            len(self._slots),
+            self.keys.prefix,
+            ", ".join(session.listen_endpoints()) or "nothing (zenoh client)",
+        )
+
+    def _spawn(self, slot: _Slot) -> None:
+        command = [
+            sys.executable,
+            "-m",
+            "service.worker",
+            "--settings",
+            self._worker_settings.to_json(),
+            "--prefix",
+            self.keys.prefix,
+            "--log-level",
+            self.options.log_level,
+        ]
+        slot.process = subprocess.Popen(
+            command, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, text=True
+        )
+        slot.ready = False
+
+    @staticmethod
+    def _await_ready(slot: _Slot) -> None:
+        """Wait for the ready line of ``slot``'s process.
+
+        Raises:
+            StartupError: It exited or took more than :data:`STARTUP_TIMEOUT_S`.
+        """
+        process = slot.process
+        if process is None or process.stdout is None:
+            raise StartupError(f"worker {slot.index} was not started")
+        deadline = time.monotonic() + STARTUP_TIMEOUT_S
+        while time.monotonic() < deadline:
+            readable, _, _ = select.select([process.stdout], [], [], SUPERVISE_POLL_S)
+            line = process.stdout.readline() if readable else ""
+            if line.startswith(READY_LINE):
+                slot.ready = True
+                LOG.info("worker %d (pid %d) ready: %s", slot.index, process.pid, line.strip())
+                return
+            if process.poll() is not None:
+                raise StartupError(
+                    f"worker {slot.index} exited with code {process.returncode} while starting; "
+                    "see its log above"
+                )
+        raise StartupError(f"worker {slot.index} did not start within {STARTUP_TIMEOUT_S:g} s")
+
+    def supervise(self, stop: threading.Event) -> None:
+        """Replace workers that die until ``stop`` is set.
+
+        Raises:
+            StartupError: A worker slot failed :data:`MAX_QUICK_FAILURES` times in a row.
+        """
+        while not stop.wait(SUPERVISE_POLL_S):
+            for slot in self._slots:
+                self._check(slot)
+
+    def _check(self, slot: _Slot) -> None:
+        process = slot.process
+        if process is None or process.poll() is None or self._stopping:
+            return
+        slot.quick_failures = 0 if slot.ready else slot.quick_failures + 1
+        LOG.warning(
+            "worker %d (pid %d) exited with code %s; starting a new one",
+            slot.index,
+            process.pid,
+            process.returncode,
+        )
+        self._release(process)
+        if slot.quick_failures >= MAX_QUICK_FAILURES:
+            raise StartupError(
+                f"worker {slot.index} failed to start {slot.quick_failures} times in a row"
+            )
+        self._spawn(slot)
+        self._await_ready(slot)
+
+    @staticmethod
+    def _release(process: subprocess.Popen[str]) -> None:
+        if process.stdout is not None:
+            process.stdout.close()
+
+    def stop(self) -> None:
+        """Stop every worker (SIGTERM, then SIGKILL after :data:`STOP_TIMEOUT_S`), close."""
+        self._stopping = True
+        running = [s.process for s in self._slots if s.process is not None]
+        for process in running:
+            if process.poll() is None:
+                process.terminate()
+        deadline = time.monotonic() + STOP_TIMEOUT_S
+        for process in running:
+            try:
+                process.wait(max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                LOG.warning("worker pid %d did not stop; killing it", process.pid)
+                process.kill()
+                process.wait()
+            self._release(process)
+        for slot in self._slots:
+            slot.process = None
+        if self._hub is not None:
+            self._hub.close()  # type: ignore[no-untyped-call]
+            self._hub = None
+
+
+def serve(options: ServiceOptions) -> int:
+    """Run the service until SIGINT or SIGTERM.
+
+    Returns:
+        The process exit code: 0 after a clean stop, 1 if the service could not run.
+    """
+    stop = threading.Event()
+
+    def on_signal(_signum: int, _frame: FrameType | None) -> None:
+        stop.set()
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        with Service(options) as service:
+            service.supervise(stop)
+    except StartupError as exc:
+        LOG.error("%s", exc)
+        return 1
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    LOG.info("armplan service stopped")
+    return 0

@@ -1,0 +1,300 @@
+"""One planner worker: a zenoh session, its queryables, its liveliness token and a plan thread.
+
+A worker answers ``<prefix>/{plan,robots,health,schema}`` (shared by every worker) and
+``<prefix>/worker/<id>/{plan,robots,health,schema}`` (its own), and holds the liveliness token
+``<prefix>/worker/<id>``. Plan queries are queued to one planning thread (planning is CPU-bound;
+parallelism comes from several worker processes); the other keys are answered at once, so a
+busy worker still reports its health. Every query gets exactly one reply: a plan, or an error
+reply whose payload is an :class:`service.protocol.ErrorReply`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import queue
+import signal
+import socket
+import sys
+import threading
+import time
+import uuid
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from functools import partial
+from types import FrameType
+from typing import Final
+
+import zenoh
+
+from service.errors import WorkerStoppingError, error_reply
+from service.keys import Endpoint, Keys
+from service.planning import PlanExecutor
+from service.protocol import JSON_ENCODING, HealthReply, schemas
+from service.session import SessionSettings
+
+LOG = logging.getLogger(__name__)
+
+STOP_GRACE_S: Final = 5.0
+"""How long a stopping worker waits for the plan in progress before closing its session [s]."""
+PARENT_POLL_S: Final = 1.0
+"""How often a worker process checks that its supervisor is still alive [s]."""
+READY_LINE: Final = "ready"
+"""What a worker process writes on its standard output once it answers queries."""
+
+
+def new_worker_id() -> str:
+    """A new, unique worker id (12 hex digits)."""
+    return uuid.uuid4().hex[:12]
+
+
+@dataclass(frozen=True)
+class _Pending:
+    """A plan query waiting for the plan thread."""
+
+    key: str
+    query: zenoh.Query
+
+
+class Worker:
+    """Serves plan requests on a zenoh session until stopped.
+
+    Args:
+        settings: How to open the zenoh session.
+        keys: The service's keys.
+        executor: Plans the requests; its ``worker_id`` names this worker.
+    """
+
+    def __init__(self, settings: SessionSettings, keys: Keys, executor: PlanExecutor) -> None:
+        self.settings = settings
+        self.keys = keys
+        self.executor = executor
+        self.worker_id = executor.worker_id
+        self._queue: queue.Queue[_Pending | None] = queue.Queue()
+        self._lock = threading.Lock()
+        self._stopping = False
+        self._pending = 0
+        self._answered = 0
+        self._rejected = 0
+        self._started = time.monotonic()
+        self._static = {
+            Endpoint.ROBOTS: executor.robots_reply.model_dump_json().encode(),
+            Endpoint.SCHEMA: json.dumps(schemas()).encode(),
+        }
+        self._session: zenoh.Session | None = None
+        self._queryables: list[zenoh.Queryable[None]] = []
+        self._token: zenoh.LivelinessToken | None = None
+        self._thread = threading.Thread(
+            target=self._plan_loop, name=f"plan-{self.worker_id}", daemon=True
+        )
+
+    def __enter__(self) -> Worker:
+        self.start()
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.stop()
+
+    def start(self) -> None:
+        """Open the session, declare the queryables and the liveliness token.
+
+        Raises:
+            zenoh.ZError: The session could not be opened (e.g. no router to connect to).
+        """
+        self._session = session = zenoh.open(self.settings.config())
+        for endpoint in Endpoint:
+            for key in (self.keys.shared(endpoint), self.keys.worker(self.worker_id, endpoint)):
+                self._queryables.append(
+                    session.declare_queryable(
+                        key, partial(self._on_query, endpoint, key), complete=True
+                    )
+                )
+        self._thread.start()
+        self._token = session.liveliness().declare_token(self.keys.token(self.worker_id))
+        LOG.info("worker %s (pid %d) serving %s/*", self.worker_id, os.getpid(), self.keys.prefix)
+
+    def stop(self) -> None:
+        """Stop answering: withdraw the token, answer queued plans ``unavailable``, close.
+
+        The plan in progress may finish for up to :data:`STOP_GRACE_S`; a query still open
+        then is dropped with the session, and its client asks another worker.
+        """
+        with self._lock:
+            if self._stopping:
+                return
+            self._stopping = True
+        if self._token is not None:
+            self._token.undeclare()  # type: ignore[no-untyped-call]
+        for q in self._queryables:
+            q.undeclare()  # type: ignore[no-untyped-call]
+        self._queryables.clear()
+        self._queue.put(None)
+        if self._thread.is_alive():
+            self._thread.join(STOP_GRACE_S)
+        if self._session is not None:
+            self._session.close()  # type: ignore[no-untyped-call]
+        LOG.info("worker %s stopped", self.worker_id)
+
+    def health(self) -> HealthReply:
+        """This worker's state."""
+        with self._lock:
+            return HealthReply(
+                status="stopping" if self._stopping else "ok",
+                worker=self.worker_id,
+                pid=os.getpid(),
+                host=socket.gethostname(),
+                uptime_s=time.monotonic() - self._started,
+                pending=self._pending,
+                answered=self._answered,
+                rejected=self._rejected,
+            )
+
+    def _on_query(self, endpoint: Endpoint, key: str, query: zenoh.Query) -> None:
+        """Queue a plan query, or answer any other query at once; never raises."""
+        if endpoint is Endpoint.PLAN:
+            with self._lock:
+                stopping = self._stopping
+                if not stopping:
+                    self._pending += 1
+                    self._queue.put(_Pending(key, query))
+            if stopping:
+                self._reply(query, key, None, WorkerStoppingError())
+            return
+        try:
+            body = self._static.get(endpoint) or self.health().model_dump_json().encode()
+        except Exception as exc:  # every failure becomes an error reply
+            self._reply(query, key, None, exc)
+        else:
+            self._reply(query, key, body, None)
+
+    def _plan_loop(self) -> None:
+        while (item := self._queue.get()) is not None:
+            self._plan_one(item)
+        while True:
+            try:
+                rest = self._queue.get_nowait()
+            except queue.Empty:
+                return
+            if rest is not None:
+                self._finish(rest, None, WorkerStoppingError())
+
+    def _plan_one(self, item: _Pending) -> None:
+        try:
+            if self._stopping:
+                raise WorkerStoppingError()
+            payload = item.query.payload
+            response = self.executor.plan(payload.to_bytes() if payload is not None else b"")
+            body = response.model_dump_json().encode()
+        except Exception as exc:  # every failure becomes an error reply
+            self._finish(item, None, exc)
+        else:
+            self._finish(item, body, None)
+
+    def _finish(self, item: _Pending, body: bytes | None, exc: BaseException | None) -> None:
+        ok = self._reply(item.query, item.key, body, exc)
+        with self._lock:
+            self._pending -= 1
+            if ok and body is not None:
+                self._answered += 1
+            else:
+                self._rejected += 1
+
+    def _reply(
+        self, query: zenoh.Query, key: str, body: bytes | None, exc: BaseException | None
+    ) -> bool:
+        """Send ``body``, or the error reply of ``exc``, and release the query.
+
+        Returns:
+            Whether a reply was sent.
+        """
+        try:
+            if body is not None:
+                query.reply(key, body, encoding=zenoh.Encoding(JSON_ENCODING))
+            else:
+                error = error_reply(exc or RuntimeError("no reply"), self.worker_id)
+                LOG.info("%s: %s %s", key, error.error.code.value, error.error.message)
+                query.reply_err(
+                    error.model_dump_json().encode(), encoding=zenoh.Encoding(JSON_ENCODING)
+                )
+            return True
+        except Exception:  # the querier may be gone, or the session closed
+            LOG.warning("could not reply on %s", key, exc_info=True)
+            return False
+        finally:
+            query.drop()  # type: ignore[no-untyped-call]
+
+
+def _watch_parent(parent: int, stop: threading.Event) -> None:
+    """Set ``stop`` when the process that started this one has exited."""
+    while not stop.wait(PARENT_POLL_S):
+        if os.getppid() != parent:
+            LOG.warning("supervisor %d is gone; stopping", parent)
+            stop.set()
+
+
+def run_worker(
+    settings: SessionSettings,
+    prefix: str,
+    on_ready: Callable[[str], None],
+    stop: threading.Event,
+) -> int:
+    """Serve until ``stop`` is set.
+
+    Args:
+        settings: How to open the zenoh session.
+        prefix: Key prefix of the service.
+        on_ready: Called with the worker id once the worker answers queries.
+        stop: Set to stop the worker.
+
+    Returns:
+        The exit code: 0 after a clean stop, 1 if the worker could not start.
+    """
+    try:
+        worker = Worker(settings, Keys(prefix), PlanExecutor(new_worker_id()))
+        worker.start()
+    except Exception:
+        LOG.exception("worker could not start")
+        return 1
+    try:
+        on_ready(worker.worker_id)
+        stop.wait()
+    finally:
+        worker.stop()
+    return 0
+
+
+def _announce(worker_id: str) -> None:
+    print(READY_LINE, worker_id, flush=True)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of a worker process (``python -m service.worker``) started by the service.
+
+    It serves until SIGTERM, SIGINT or the exit of the process that started it, and writes
+    :data:`READY_LINE` and its id on its standard output once it answers queries.
+    """
+    parser = argparse.ArgumentParser(prog="python -m service.worker")
+    parser.add_argument("--settings", required=True, help="SessionSettings as JSON")
+    parser.add_argument("--prefix", required=True)
+    parser.add_argument("--log-level", default="INFO")
+    args = parser.parse_args(argv)
+    logging.basicConfig(
+        level=args.log_level,
+        stream=sys.stderr,
+        format=f"%(asctime)s worker[{os.getpid()}] %(levelname)s %(message)s",
+    )
+    stop = threading.Event()
+
+    def on_signal(_signum: int, _frame: FrameType | None) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+    threading.Thread(target=_watch_parent, args=(os.getppid(), stop), daemon=True).start()
+    return run_worker(SessionSettings.from_json(args.settings), args.prefix, _announce, stop)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

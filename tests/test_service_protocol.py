@@ -1,0 +1,285 @@
+"""Protocol v1 without a network: validation, error codes, replies, settings and worker choice."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from typing import Any, cast
+
+import numpy as np
+import pytest
+import zenoh
+
+import planners
+import robots
+from clients import encode_request
+from clients.discovery import WorkerRegistry
+from service.errors import error_detail, field_path
+from service.keys import Endpoint, InvalidPrefixError, Keys
+from service.planning import PlanExecutor
+from service.protocol import (
+    MAX_NB_STEPS,
+    MAX_OBSTACLES,
+    MAX_REQUEST_BYTES,
+    ErrorCode,
+    PlanRequest,
+    PlanResponse,
+    schemas,
+)
+from service.session import DEFAULT_ENDPOINT, SessionSettings
+
+BASE: dict[str, Any] = {
+    "robot": "point",
+    "planner": "potential",
+    "start": [-7.5, 1.5],
+    "goal": [8.25, 0.0],
+}
+SPHERE = {"center": [0.0, 9.0], "radius": 0.5, "influence": 1.0}
+
+
+@pytest.fixture(scope="module")
+def executor() -> PlanExecutor:
+    return PlanExecutor("test-worker")
+
+
+def raw(**changes: Any) -> bytes:
+    return json.dumps({**BASE, **changes}).encode()
+
+
+def text(body: str) -> bytes:
+    return body.encode()
+
+
+ERROR_CASES: list[tuple[str, bytes, ErrorCode, str | None]] = [
+    ("not json", b'{"robot": "point",', ErrorCode.MALFORMED_JSON, None),
+    ("empty payload", b"", ErrorCode.MALFORMED_JSON, None),
+    ("not utf-8", '{"robot": "pöint"}'.encode("latin-1"), ErrorCode.MALFORMED_JSON, None),
+    ("not an object", b"[1, 2]", ErrorCode.INVALID_REQUEST, None),
+    ("missing robot", json.dumps({"planner": "potential"}).encode(), ErrorCode.INVALID_REQUEST,
+     "robot"),
+    ("unknown planner", raw(planner="rrt"), ErrorCode.INVALID_REQUEST, "planner"),
+    ("unknown shape", raw(potential={"shape": "cubic"}), ErrorCode.INVALID_REQUEST,
+     "potential.shape"),
+    ("unknown field", raw(alpha=1.0), ErrorCode.INVALID_REQUEST, "alpha"),
+    ("string number", raw(epsilon="0.1"), ErrorCode.INVALID_REQUEST, "epsilon"),
+    ("bool number", raw(epsilon=True), ErrorCode.INVALID_REQUEST, "epsilon"),
+    ("float steps", raw(nb_steps=10.0), ErrorCode.INVALID_REQUEST, "nb_steps"),
+    ("negative epsilon", raw(epsilon=-0.1), ErrorCode.INVALID_REQUEST, "epsilon"),
+    ("world type", raw(world=3), ErrorCode.INVALID_REQUEST, "world"),
+    ("zero radius", raw(world={"spheres": [{**SPHERE, "radius": 0.0}]}),
+     ErrorCode.INVALID_REQUEST, "world.spheres[0].radius"),
+    ("negative influence", raw(world={"spheres": [SPHERE, {**SPHERE, "influence": -1}]}),
+     ErrorCode.INVALID_REQUEST, "world.spheres[1].influence"),
+    ("unknown obstacle", raw(world={"obstacles": [{"type": "cone", "influence": 1}]}),
+     ErrorCode.INVALID_REQUEST, "world.obstacles[0]"),
+    ("two rotations", raw(world={"obstacles": [{"type": "box", "size": [1, 1, 1],
+     "rpy": [0, 0, 0], "orientation": [0, 0, 0, 1], "influence": 1}]}),
+     ErrorCode.INVALID_REQUEST, "world.obstacles[0].orientation"),
+    ("clfcbf without slack weight", raw(planner="clfcbf", potential={"repulsive_weight": 0}),
+     ErrorCode.INVALID_REQUEST, "m"),
+    ("unknown robot", raw(robot="r2d2"), ErrorCode.UNKNOWN_ROBOT, "robot"),
+    ("unknown world", raw(world="mars"), ErrorCode.UNKNOWN_WORLD, "world"),
+    ("start of 3", raw(start=[1.0, 2.0, 3.0]), ErrorCode.WRONG_DIMENSION, "start"),
+    ("goal of 3", raw(goal=[1.0, 2.0, 3.0]), ErrorCode.WRONG_DIMENSION, "goal"),
+    ("NaN start", text('{"robot": "point", "planner": "potential", "start": [NaN, 1.5], '
+     '"goal": [8.25, 0.0]}'), ErrorCode.NON_FINITE, "start[0]"),
+    ("infinite goal", text('{"robot": "point", "planner": "potential", "start": [-7.5, 1.5], '
+     '"goal": [8.25, -Infinity]}'), ErrorCode.NON_FINITE, "goal[1]"),
+    ("1e400 goal", text('{"robot": "point", "planner": "potential", "start": [-7.5, 1.5], '
+     '"goal": [1e400, 0.0]}'), ErrorCode.NON_FINITE, "goal[0]"),
+    ("huge integer", text('{"robot": "point", "planner": "potential", "start": [-7.5, 1.5], '
+     '"goal": [1' + "0" * 400 + ', 0.0]}'), ErrorCode.NON_FINITE, "goal[0]"),
+    ("infinite epsilon", text('{"robot": "point", "planner": "potential", "start": [-7.5, 1.5], '
+     '"goal": [8.25, 0.0], "epsilon": Infinity}'), ErrorCode.NON_FINITE, "epsilon"),
+    ("NaN radius", text('{"robot": "point", "planner": "potential", "start": [-7.5, 1.5], '
+     '"goal": [8.25, 0.0], "world": {"spheres": [{"center": [0, 9], "radius": NaN, '
+     '"influence": 1}]}}'), ErrorCode.NON_FINITE, "world.spheres[0].radius"),
+    ("start beyond limits", raw(start=[13.0, 0.0]), ErrorCode.OUT_OF_LIMITS, "start"),
+    ("arm beyond limits", raw(robot="two_link", start=[0.0, 4.0]), ErrorCode.OUT_OF_LIMITS,
+     "start"),
+    ("start inside sphere 1", raw(start=[3.75, 0.0]), ErrorCode.START_IN_COLLISION, "start"),
+    ("start outside the hollow sphere", raw(start=[11.0, 0.0]), ErrorCode.START_IN_COLLISION,
+     "start"),
+    ("payload above the cap", raw(id="x" * MAX_REQUEST_BYTES), ErrorCode.TOO_LARGE, None),
+    ("nb_steps above the cap", raw(nb_steps=MAX_NB_STEPS + 1), ErrorCode.TOO_LARGE, "nb_steps"),
+    ("too many obstacles", raw(world={"spheres": [SPHERE] * (MAX_OBSTACLES + 1)}),
+     ErrorCode.TOO_LARGE, "world"),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("payload", "code", "field"),
+    [pytest.param(p, c, f, id=name) for name, p, c, f in ERROR_CASES],
+)
+def test_bad_request_gets_its_code_and_field(
+    executor: PlanExecutor, payload: bytes, code: ErrorCode, field: str | None
+) -> None:
+    with pytest.raises(Exception) as caught:
+        executor.plan(payload)
+    detail = error_detail(caught.value)
+    assert (detail.code, detail.field) == (code, field), detail.message
+    assert detail.message
+
+
+def test_messages_name_what_is_allowed(executor: PlanExecutor) -> None:
+    details = {}
+    for name, payload in [
+        ("planner", raw(planner="rrt")),
+        ("robot", raw(robot="r2d2")),
+        ("world", raw(world="mars")),
+        ("field", raw(potential={"shape": "conic", "alpha": 2})),
+    ]:
+        with pytest.raises(Exception) as caught:
+            executor.plan(payload)
+        details[name] = error_detail(caught.value)
+    assert "'potential' or 'clfcbf'" in details["planner"].message
+    assert details["robot"].allowed == robots.names()
+    assert details["world"].allowed == planners.shipped_worlds()
+    assert details["field"].field == "potential.alpha"
+    assert details["field"].allowed == ["shape", "repulsive_weight"]
+
+
+def test_unexpected_exception_is_internal() -> None:
+    detail = error_detail(ZeroDivisionError("division by zero"))
+    assert detail.code is ErrorCode.INTERNAL
+    assert "ZeroDivisionError" in detail.message
+
+
+def test_field_path_drops_union_tags() -> None:
+    assert field_path(("world", "inline_world", "spheres", 2, "radius")) == (
+        "world.spheres[2].radius"
+    )
+    assert field_path(("start", 0)) == "start[0]"
+    assert field_path(()) is None
+
+
+def test_reply_json_round_trip_is_exact(executor: PlanExecutor) -> None:
+    request = {**BASE, "potential": {"shape": "quadratic", "repulsive_weight": 0.1}}
+    reply = PlanResponse.model_validate_json(
+        executor.plan(json.dumps(request).encode()).model_dump_json()
+    )
+    world = planners.load_world("sphereworld")
+    problem = planners.Problem.create(
+        robots.load("point"),
+        world,
+        BASE["start"],
+        BASE["goal"],
+        planners.PotentialParams(planners.Shape.QUADRATIC, 0.1),
+    )
+    result = planners.GradientPlanner(planners.DescentParams(0.01, 1000)).plan(problem)
+    assert (reply.status, reply.steps, reply.reason) == (result.status, result.steps, result.reason)
+    np.testing.assert_array_equal(reply.array("path"), result.path)
+    np.testing.assert_array_equal(reply.array("tool_path"), result.tool_path)
+    np.testing.assert_array_equal(reply.array("potential"), result.potential)
+    np.testing.assert_array_equal(reply.array("clearance"), result.clearance)
+    assert reply.worker == "test-worker"
+
+
+def test_non_finite_reply_values_are_null(executor: PlanExecutor) -> None:
+    reply = executor.plan(raw(world={"spheres": []}, nb_steps=3))
+    body = json.loads(reply.model_dump_json())
+    assert body["min_clearance"] is None
+    assert body["clearance"] == [None] * len(body["path"])
+    assert np.isnan(reply.array("clearance")).all()
+
+
+@pytest.mark.parametrize(
+    ("robot", "planner", "expected"),
+    [
+        ("point", "potential", planners.GRADIENT_DEFAULTS),
+        ("point", "clfcbf", planners.CLFCBF_DEFAULTS),
+        ("ur5", "clfcbf", planners.SPATIAL_CLFCBF_DEFAULTS),
+    ],
+)
+def test_defaults_are_the_planners_classic_ones(
+    robot: str, planner: str, expected: planners.DescentParams
+) -> None:
+    request = PlanRequest.model_validate({**BASE, "robot": robot, "planner": planner})
+    assert request.descent_params(spatial=robot == "ur5") == expected
+    assert request.potential.params() == planners.PotentialParams()
+    assert request.clfcbf_params() == planners.ClfCbfParams()
+    assert request.world == "sphereworld"
+
+
+def test_schemas_describe_the_messages() -> None:
+    found = schemas()
+    assert found["request"] == PlanRequest.model_json_schema()
+    assert found["response"] == PlanResponse.model_json_schema()
+    assert found["caps"] == {
+        "max_request_bytes": MAX_REQUEST_BYTES,
+        "max_nb_steps": MAX_NB_STEPS,
+        "max_obstacles": MAX_OBSTACLES,
+    }
+    assert found["request"]["properties"]["nb_steps"]["maximum"] == MAX_NB_STEPS
+    assert set(found["request"]["required"]) == {"robot", "planner", "start", "goal"}
+    json.dumps(found, allow_nan=False)
+
+
+def test_robots_reply_lists_joints_and_tool_frames(executor: PlanExecutor) -> None:
+    listed = {r.name: r for r in executor.robots_reply.robots}
+    assert sorted(listed) == robots.names()
+    arm = robots.load("two_link")
+    info = listed["two_link"]
+    assert (info.nq, info.task_dim, info.tool_frame) == (arm.nq, 2, arm.tool_frame)
+    assert [j.name for j in info.joints] == arm.joint_names
+    assert [j.lower for j in info.joints] == arm.lower_limits.tolist()
+    assert [j.upper for j in info.joints] == arm.upper_limits.tolist()
+
+
+def test_encode_request_accepts_numpy_and_keeps_nan() -> None:
+    body = json.loads(encode_request({**BASE, "start": np.array([np.nan, 1.5])}))
+    assert np.isnan(body["start"][0]) and body["start"][1] == 1.5
+    model = PlanRequest.model_validate(BASE)
+    assert json.loads(encode_request(model))["robot"] == "point"
+    assert encode_request("{oops") == b"{oops"
+
+
+def test_service_settings_default_to_a_loopback_peer_without_multicast() -> None:
+    settings = SessionSettings.for_service()
+    config = settings.config()
+    assert json.loads(config.get_json("mode")) == "peer"
+    assert json.loads(config.get_json("listen/endpoints")) == [DEFAULT_ENDPOINT]
+    assert json.loads(config.get_json("scouting/multicast/enabled")) is False
+    worker = settings.as_client_of("tcp/127.0.0.1:9")
+    assert worker.effective_mode() == "client"
+    assert SessionSettings.from_json(worker.to_json()) == worker
+    client = SessionSettings.for_client(connect=("tcp/127.0.0.1:9",))
+    assert json.loads(client.config().get_json("connect/endpoints")) == ["tcp/127.0.0.1:9"]
+
+
+def test_keys_under_a_prefix() -> None:
+    keys = Keys("site/armplan")
+    assert keys.shared(Endpoint.PLAN) == "site/armplan/plan"
+    assert keys.worker("abc", Endpoint.HEALTH) == "site/armplan/worker/abc/health"
+    assert keys.worker_of_token(keys.token("abc")) == "abc"
+    assert keys.worker_of_token("site/armplan/worker/abc/plan") is None
+    for bad in ("", "a/*", "a//b", "a/$x"):
+        with pytest.raises(InvalidPrefixError):
+            Keys(bad)
+
+
+@dataclass(frozen=True)
+class _Sample:
+    key_expr: str
+    kind: zenoh.SampleKind
+
+
+def test_registry_spreads_requests_and_cancels_on_loss() -> None:
+    keys = Keys()
+    registry = WorkerRegistry(keys)
+
+    def event(worker: str, kind: zenoh.SampleKind) -> None:
+        registry.on_sample(cast(zenoh.Sample, _Sample(keys.token(worker), kind)))
+
+    event("a", zenoh.SampleKind.PUT)
+    event("b", zenoh.SampleKind.PUT)
+    assert registry.wait_for(2, 0.0) == ["a", "b"]
+    with registry.in_flight("a") as token_a:
+        assert {registry.pick(set()) for _ in range(4)} == {"b"}
+        assert registry.pick({"b"}) == "a"
+        event("a", zenoh.SampleKind.DELETE)
+        assert token_a.is_cancelled
+        assert registry.pick(set()) == "b"
+    assert registry.workers() == ["b"]
+    event("b", zenoh.SampleKind.DELETE)
+    assert registry.pick(set()) is None

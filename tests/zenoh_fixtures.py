@@ -1,0 +1,129 @@
+"""Real zenoh processes on loopback ports for the service tests: routers and services.
+
+Every process is started with explicit loopback endpoints (multicast scouting off) and stopped
+by its own PID when the ``with`` block ends, also on failure: SIGTERM, then SIGKILL.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Final
+
+from service.ports import port_is_free, tcp_endpoint
+
+STOP_TIMEOUT_S: Final = 20.0
+"""How long a stopped process may take to exit before it is killed [s]."""
+START_TIMEOUT_S: Final = 60.0
+"""How long a process may take to listen on its port [s]."""
+
+
+@dataclass
+class RunningProcess:
+    """A process started by a test, with its combined output in a log file.
+
+    Attributes:
+        process: The process.
+        log: Its standard output and error.
+        endpoint: Where it listens, if it does.
+    """
+
+    process: subprocess.Popen[bytes]
+    log: Path
+    endpoint: str | None = None
+
+    @property
+    def pid(self) -> int:
+        """The process id."""
+        return self.process.pid
+
+    def log_text(self) -> str:
+        """Everything the process wrote so far."""
+        return self.log.read_text(errors="replace")
+
+    def signal(self, signum: int) -> None:
+        """Send ``signum`` to this process (by its PID) if it still runs."""
+        if self.process.poll() is None:
+            os.kill(self.process.pid, signum)
+
+    def wait(self, timeout: float = STOP_TIMEOUT_S) -> int:
+        """Wait for the exit code."""
+        return self.process.wait(timeout)
+
+    def stop(self) -> int:
+        """SIGTERM, then SIGKILL if it has not exited after :data:`STOP_TIMEOUT_S`."""
+        self.signal(signal.SIGTERM)
+        try:
+            return self.process.wait(STOP_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            self.signal(signal.SIGKILL)
+            return self.process.wait(STOP_TIMEOUT_S)
+
+    def children(self) -> list[int]:
+        """PIDs of this process's direct children (from /proc)."""
+        found = []
+        for entry in Path("/proc").iterdir():
+            if not entry.name.isdigit():
+                continue
+            try:
+                stat = (entry / "stat").read_text()
+            except OSError:
+                continue
+            fields = stat[stat.rindex(")") + 2 :].split()
+            if int(fields[1]) == self.process.pid:
+                found.append(int(entry.name))
+        return sorted(found)
+
+    def wait_listening(self, port: int) -> None:
+        """Wait until the process listens on ``port`` of the loopback address.
+
+        Raises:
+            RuntimeError: The process exited or took more than :data:`START_TIMEOUT_S`.
+        """
+        deadline = time.monotonic() + START_TIMEOUT_S
+        while port_is_free(port):
+            if self.process.poll() is not None:
+                raise RuntimeError(
+                    f"process exited ({self.process.returncode}):\n{self.log_text()}"
+                )
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"process does not listen on {port}:\n{self.log_text()}")
+            time.sleep(0.1)
+
+
+@contextmanager
+def running(command: Sequence[str], log: Path, port: int | None = None) -> Iterator[RunningProcess]:
+    """Run ``command`` for the duration of the block; wait until it listens on ``port``."""
+    with log.open("wb") as out:
+        process = subprocess.Popen(
+            list(command), stdin=subprocess.DEVNULL, stdout=out, stderr=subprocess.STDOUT
+        )
+    proc = RunningProcess(process, log, tcp_endpoint(port) if port is not None else None)
+    try:
+        if port is not None:
+            proc.wait_listening(port)
+        yield proc
+    finally:
+        proc.stop()
+
+
+def router_command(port: int) -> list[str]:
+    """A zenoh router listening on ``port`` of the loopback address."""
+    return [sys.executable, "-m", "service.router", "--listen", tcp_endpoint(port)]
+
+
+def serve_command(*args: str) -> list[str]:
+    """``armplan serve`` with ``args``."""
+    return [sys.executable, "-m", "service.cli", "serve", *args]
+
+
+def plan_command(*args: str) -> list[str]:
+    """``armplan plan`` with ``args``."""
+    return [sys.executable, "-m", "service.cli", "plan", *args]
