@@ -156,27 +156,41 @@ class QpSolver:
 
     def __init__(self, initial: QpData) -> None:
         self._nv = initial.q.size - 1
-        self._solver = osqp.OSQP()
-        self._solver.setup(
-            initial.P, initial.q, initial.A, initial.lower, initial.upper, **OSQP_SETTINGS
-        )
-        self._fresh = True
+        self._data = initial
+        self._solver: osqp.OSQP | None = None
+
+    def _failed(self, status: str) -> QpSolution:
+        return QpSolution(False, status, np.full(self._nv, np.nan), np.nan, 0)
 
     def solve(self, data: QpData | None = None) -> QpSolution:
         """Solve the current QP, after replacing its ``A``, ``l`` and ``u`` by ``data``'s.
 
+        OSQP is set up on the first solve and only updated afterwards. Data that OSQP would
+        reject (non-finite entries, a lower bound above its upper bound) is reported as a
+        failed solve, never passed on.
+
         Args:
             data: The new step's QP (same sizes and pattern), or ``None`` to solve as is.
         """
-        if data is not None and not self._fresh:
-            self._solver.update(Ax=data.A.data, l=data.lower, u=data.upper)
-        self._fresh = False
-        res = self._solver.solve(raise_error=False)
-        found = res.info.status_val == osqp.SolverStatus.OSQP_SOLVED
-        if not found:
-            return QpSolution(
-                False, str(res.info.status), np.full(self._nv, np.nan), np.nan, int(res.info.iter)
-            )
+        if data is not None:
+            self._data = data
+        problem = invalid_data(self._data)
+        if problem is not None:
+            return self._failed(problem)
+        d = self._data
+        try:
+            if self._solver is None:
+                self._solver = osqp.OSQP()
+                self._solver.setup(d.P, d.q, d.A, d.lower, d.upper, **OSQP_SETTINGS)
+            else:
+                self._solver.update(Ax=d.A.data, l=d.lower, u=d.upper)
+            res = self._solver.solve(raise_error=False)
+        except (osqp.OSQPException, ValueError) as exc:
+            self._solver = None
+            return self._failed(f"OSQP error {exc!r}")
+        if res.info.status_val != osqp.SolverStatus.OSQP_SOLVED:
+            failed = self._failed(str(res.info.status))
+            return QpSolution(False, failed.status, failed.velocity, np.nan, int(res.info.iter))
         return QpSolution(
             True,
             str(res.info.status),
@@ -184,6 +198,20 @@ class QpSolver:
             float(res.x[self._nv]),
             int(res.info.iter),
         )
+
+
+def invalid_data(data: QpData) -> str | None:
+    """Why OSQP would reject ``data``, or ``None`` if it is well formed."""
+    if not np.all(np.isfinite(data.A.data)):
+        return "non-finite constraint matrix"
+    lower, upper = data.lower, data.upper
+    if np.any(np.isnan(lower)) or np.any(np.isnan(upper)):
+        return "NaN bound"
+    bad = np.flatnonzero((lower > upper) | (lower == np.inf) | (upper == -np.inf))
+    if bad.size:
+        i = int(bad[0])
+        return f"row {i} has no feasible value (l = {lower[i]:.4g}, u = {upper[i]:.4g})"
+    return None
 
 
 class ClfCbfController(Controller):
@@ -233,7 +261,7 @@ class ClfCbfController(Controller):
             self._solver = QpSolver(data)
         sol = self._solver.solve(data)
         if not sol.found:
-            return Control(sol.velocity, failure=f"OSQP status {sol.status!r}")
+            return Control(sol.velocity, failure=f"QP not solved: {sol.status}")
         return Control(sol.velocity, slack=sol.slack)
 
 

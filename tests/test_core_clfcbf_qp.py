@@ -160,4 +160,16 @@ def test_infeasible_qp_reports_infeasible_without_a_solution() -> None:
     assert sol.status == "primal infeasible"
     assert np.all(np.isnan(sol.velocity))
     control = controller.compute_control(state)
-    assert control.failure == "OSQP status 'primal infeasible'"
+    assert control.failure == "QP not solved: primal infeasible"
+
+
+def test_qp_data_osqp_would_reject_ends_the_plan_as_infeasible() -> None:
+    # A goal so far away that U_attr overflows: the CLF row's bound is -inf.
+    point = robots.load("point")
+    problem = Problem.create(point, WORLD, WORLD.starts[0, :2], [1e300, 0.0])
+    result = ClfCbfPlanner().plan(problem)
+    assert result.status == "infeasible"
+    assert result.failed_step == 0
+    assert result.reason == (
+        "no control at step 0: QP not solved: row 0 has no feasible value (l = -inf, u = -inf)"
+    )
