@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+import time
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
@@ -171,6 +173,7 @@ def descend(problem: Problem, controller: Controller, params: DescentParams) -> 
     slack = np.full(n, np.nan)
     q = problem.start.copy()
     failed: int | None = None
+    deadline = math.inf if params.time_limit is None else time.perf_counter() + params.time_limit
     k = 0
     with np.errstate(over="ignore", invalid="ignore"):
         while True:
@@ -186,6 +189,13 @@ def descend(problem: Problem, controller: Controller, params: DescentParams) -> 
                 where = "the start is" if k == 0 else f"step {k} is"
                 status = Status.COLLISION
                 reason = f"{where} inside {_nearest(problem, state.barrier)}"
+                break
+            if time.perf_counter() > deadline:
+                status = Status.TIMED_OUT
+                reason = (
+                    f"stopped at step {k}: the compute deadline of {params.time_limit:g} s "
+                    "passed; the path so far is returned"
+                )
                 break
             control = controller.compute_control(state)
             if control.slack is not None:
@@ -205,7 +215,7 @@ def descend(problem: Problem, controller: Controller, params: DescentParams) -> 
             q = q_next
             k += 1
         final = float(np.linalg.norm(state.tool.position - problem.goal))
-    if status in (Status.DIVERGED, Status.COLLISION, Status.INFEASIBLE):
+    if status in (Status.DIVERGED, Status.COLLISION, Status.INFEASIBLE, Status.TIMED_OUT):
         failed = k
     m = k + 1
     return PlanResult(

@@ -42,16 +42,21 @@ class DescentParams:
         nb_steps: Maximum number of points of the path, start included.
         tolerance: Stop when ``||control|| < tolerance``.
         goal_tolerance: A stop this close to the goal is ``converged`` [m].
+        time_limit: Compute deadline of the plan [s]; the plan stops ``timed_out`` when it
+            passes. ``None`` for none.
     """
 
     epsilon: float = 0.01
     nb_steps: int = 1000
     tolerance: float = 1e-3
     goal_tolerance: float = 0.01
+    time_limit: float | None = None
 
     def __post_init__(self) -> None:
         _positive("epsilon", self.epsilon)
         _positive("goal_tolerance", self.goal_tolerance)
+        if self.time_limit is not None:
+            _positive("time_limit", self.time_limit)
         if not (isinstance(self.nb_steps, int) and self.nb_steps >= 1):
             raise InvalidParameterError("nb_steps", self.nb_steps, "an integer >= 1")
         t = self.tolerance

@@ -257,3 +257,20 @@ def test_hollow_sphere_outside_is_collision() -> None:
     problem = Problem.create(POINT, world, [3.0, 0.0], [0.0, 0.0])
     r = GradientPlanner().plan(problem)
     assert r.status is Status.COLLISION
+
+
+def test_compute_deadline_stops_with_the_partial_path() -> None:
+    problem = Problem.create(
+        POINT, WORLD, WORLD.starts[0, :2], WORLD.goals[G2, :2], PotentialParams(Shape.CONIC, 0.1)
+    )
+    params = DescentParams(epsilon=0.01, nb_steps=20000, time_limit=0.02)
+    r = GradientPlanner(params).plan(problem)
+    assert r.status is Status.TIMED_OUT, r.reason
+    assert 0 < r.steps < 19999
+    assert r.failed_step == r.steps and len(r.path) == r.steps + 1
+    assert r.reason == (
+        f"stopped at step {r.steps}: the compute deadline of 0.02 s passed; "
+        "the path so far is returned"
+    )
+    full = GradientPlanner(DescentParams(epsilon=0.01, nb_steps=r.steps + 1)).plan(problem)
+    np.testing.assert_array_equal(full.path, r.path)
