@@ -21,6 +21,8 @@ EXIT_USAGE: Final = 2
 """Bad command line, or the request file cannot be read."""
 EXIT_UNAVAILABLE: Final = 3
 """No worker answered, or the client could not reach the service."""
+EXIT_VIEW_FAILED: Final = 4
+"""The plan was received (and printed) but could not be shown or written as a page."""
 
 
 def add_plan_arguments(parser: argparse.ArgumentParser) -> None:
@@ -35,7 +37,23 @@ def add_plan_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--request", required=True, metavar="FILE|-", help="request JSON file, or - for stdin"
     )
-    parser.add_argument("--json", action="store_true", help="print the reply JSON")
+    parser.add_argument(
+        "--json",
+        action="store_true",
+        help="print the reply JSON (messages of --view and --html then go to standard error)",
+    )
+    parser.add_argument(
+        "--view",
+        action="store_true",
+        help="draw and animate the plan in a meshcat server on 127.0.0.1, print its URL and "
+        "serve it until Ctrl-C",
+    )
+    parser.add_argument(
+        "--html",
+        type=Path,
+        metavar="FILE",
+        help="write the plan as a standalone animated HTML page (plays from file://)",
+    )
     parser.add_argument("--prefix", default=DEFAULT_PREFIX, help="key prefix of the service")
     parser.add_argument(
         "--timeout",
@@ -83,15 +101,38 @@ def _read_request(source: str, stdin: TextIO) -> bytes:
     return Path(source).read_bytes()
 
 
+def _show(payload: bytes, reply: PlanResponse, args: argparse.Namespace, out: TextIO) -> int:
+    """Show the plan as ``--view`` and ``--html`` ask; the exit code."""
+    from clients.plan_view import ReplyView, show_reply
+    from planners import PlannerError
+    from robots import RobotError
+    from service.errors import ServiceError
+    from service.meshcat_server import MeshcatServerError
+
+    try:
+        show_reply(ReplyView.create(payload, reply), args.html, args.view, out)
+    except (RobotError, PlannerError, ServiceError, MeshcatServerError, OSError, ValueError) as exc:
+        print(f"armplan plan: the plan could not be shown: {exc}", file=sys.stderr)
+        return EXIT_VIEW_FAILED
+    return EXIT_OK
+
+
 def run_plan(
     args: argparse.Namespace, stdin: TextIO = sys.stdin, stdout: TextIO = sys.stdout
 ) -> int:
     """Run ``armplan plan``: print a summary (or the reply JSON) and return the exit code.
 
+    With ``--html`` the plan is also written as a page; with ``--view`` it is served in meshcat
+    until Ctrl-C or ``SIGTERM``.
+
     Returns:
-        :data:`EXIT_OK`, :data:`EXIT_ERROR_REPLY`, :data:`EXIT_USAGE` or
-        :data:`EXIT_UNAVAILABLE`.
+        :data:`EXIT_OK`, :data:`EXIT_ERROR_REPLY`, :data:`EXIT_USAGE`,
+        :data:`EXIT_UNAVAILABLE` or :data:`EXIT_VIEW_FAILED`.
     """
+    html: Path | None = args.html
+    if html is not None and not html.parent.is_dir():
+        print(f"armplan plan: --html {html}: no folder {html.parent}", file=sys.stderr)
+        return EXIT_USAGE
     try:
         payload = _read_request(args.request, stdin)
     except OSError as exc:
@@ -119,5 +160,7 @@ def run_plan(
     except ClientError as exc:
         print(f"armplan plan: {exc}", file=sys.stderr)
         return EXIT_ERROR_REPLY
-    print(reply.model_dump_json() if args.json else format_summary(reply), file=stdout)
-    return EXIT_OK
+    print(reply.model_dump_json() if args.json else format_summary(reply), file=stdout, flush=True)
+    if html is None and not args.view:
+        return EXIT_OK
+    return _show(payload, reply, args, sys.stderr if args.json else stdout)

@@ -18,9 +18,11 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
-from types import TracebackType
+from types import FrameType, TracebackType
 from typing import IO, Any
 
 LOOPBACK = "127.0.0.1"
@@ -31,6 +33,8 @@ STOP_TIMEOUT = 5.0
 """Bound on each wait for the child to exit while stopping it [s]."""
 REQUEST_TIMEOUT_MS = 60_000
 """Bound on each ZMQ request to the server (e.g. a scene upload) [ms]."""
+POLL_INTERVAL = 0.5
+"""How often :func:`wait_for_interrupt` checks that the server is still running [s]."""
 
 
 class MeshcatServerError(RuntimeError):
@@ -170,6 +174,40 @@ class MeshcatServer:
     def __repr__(self) -> str:
         state = "running" if self.running else "stopped"
         return f"MeshcatServer(url={self.url!r}, pid={self.pid}, {state})"
+
+
+def _interrupt(_signum: int, _frame: FrameType | None) -> None:
+    raise KeyboardInterrupt
+
+
+def wait_for_interrupt(
+    server: MeshcatServer,
+    poll: float = POLL_INTERVAL,
+    on_ready: Callable[[], None] | None = None,
+) -> None:
+    """Block until Ctrl-C or ``SIGTERM`` (then return), or until the server's child exits.
+
+    ``SIGTERM`` is handled like Ctrl-C while waiting (from the main thread only), so that the
+    caller's ``with MeshcatServer()`` block stops the server on the way out.
+
+    Args:
+        server: The server being shown.
+        poll: How often to check that it is still running [s].
+        on_ready: Called once the signal handler is in place (e.g. to print the URL), so that a
+            ``SIGTERM`` sent after it is always handled.
+    """
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _interrupt) if main else None
+    try:
+        if on_ready is not None:
+            on_ready()
+        while server.running:
+            time.sleep(poll)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        if main:
+            signal.signal(signal.SIGTERM, previous)
 
 
 def _loopback_bridge() -> Any:

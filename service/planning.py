@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import logging
 import time
+from collections.abc import Mapping
 
 import numpy as np
 
@@ -20,6 +21,7 @@ from service.protocol import (
     RobotsReply,
     WorldSpec,
 )
+from service.worker_view import WorkerView
 
 LOG = logging.getLogger(__name__)
 
@@ -50,19 +52,45 @@ def parse_request(payload: bytes) -> PlanRequest:
     return PlanRequest.model_validate(data)
 
 
+def build_world(
+    spec: str | WorldSpec, shipped: Mapping[str, planners.World] | None = None
+) -> planners.World:
+    """The world of a request: a shipped one by name, or an inline one.
+
+    Args:
+        spec: The request's ``world``.
+        shipped: Shipped worlds already loaded, by name; read from the package if omitted.
+
+    Raises:
+        planners.UnknownWorldError: No shipped world has that name.
+        planners.WorldFormatError: An inline obstacle the core rejects (e.g. radius 0).
+    """
+    if isinstance(spec, str):
+        if shipped is None:
+            return planners.load_world(spec)
+        world = shipped.get(spec)
+        if world is None:
+            raise planners.UnknownWorldError(spec, sorted(shipped))
+        return world
+    return planners.World.from_dict(spec.model_dump(exclude_none=True))
+
+
 class PlanExecutor:
     """Plans requests for one worker; owns the worker's robots and shipped worlds.
 
     Every registered robot is loaded once; one whose files are missing is left out (and
     reported as unknown). Not thread-safe: a robot's Pinocchio data is updated in place, so
-    one thread plans.
+    one thread plans. Requests with ``visualize`` are drawn in ``view``; :meth:`close` stops
+    its meshcat server.
 
     Args:
         worker_id: Id written in every reply.
+        view: The worker's meshcat scene; a new one (started on first use) if omitted.
     """
 
-    def __init__(self, worker_id: str) -> None:
+    def __init__(self, worker_id: str, view: WorkerView | None = None) -> None:
         self.worker_id = worker_id
+        self.view = view if view is not None else WorkerView()
         self._robots: dict[str, robots.Robot] = {}
         for name in robots.names():
             try:
@@ -116,12 +144,7 @@ class PlanExecutor:
             planners.UnknownWorldError: No shipped world has that name.
             planners.WorldFormatError: An inline sphere the core rejects (e.g. radius 0).
         """
-        if isinstance(spec, str):
-            world = self._worlds.get(spec)
-            if world is None:
-                raise planners.UnknownWorldError(spec, sorted(self._worlds))
-            return world
-        return planners.World.from_dict(spec.model_dump(exclude_none=True))
+        return build_world(spec, self._worlds)
 
     def problem(self, request: PlanRequest) -> planners.Problem:
         """The validated problem of ``request``, with a start in free space.
@@ -169,6 +192,19 @@ class PlanExecutor:
             planner = planners.GradientPlanner(descent)
         began = time.perf_counter()
         result = planner.plan(problem)
+        elapsed = time.perf_counter() - began
+        if not request.visualize:
+            return PlanResponse.from_result(result, request, self.worker_id, elapsed)
+        shown = self.view.draw(problem, result)
         return PlanResponse.from_result(
-            result, request, self.worker_id, time.perf_counter() - began
+            result,
+            request,
+            self.worker_id,
+            elapsed,
+            viewer_url=shown.url,
+            viewer_error=shown.error,
         )
+
+    def close(self) -> None:
+        """Stop the meshcat server of :attr:`view`, if it was started."""
+        self.view.close()

@@ -366,6 +366,13 @@ class PlanRequest(Message):
             "for planar robots, body for spatial arms) if omitted."
         ),
     )
+    visualize: bool = Field(
+        default=False,
+        description=(
+            "Also draw the plan, animated, in the answering worker's meshcat scene; the reply's "
+            "viewer_url is the page (served on the worker's host, on 127.0.0.1 only)."
+        ),
+    )
 
     def descent_params(self, spatial: bool) -> planners.DescentParams:
         """Loop parameters, with the planner's defaults where the request has none.
@@ -442,10 +449,32 @@ class PlanResponse(BaseModel):
     )
     planning_time_s: float = Field(description="Time spent planning [s].")
     worker: str = Field(description="Id of the worker that planned.")
+    viewer_url: str | None = Field(
+        default=None,
+        description=(
+            "With visualize: the page of the worker's meshcat scene, which shows this plan "
+            "until the worker draws another one (http://127.0.0.1:<port>/static/, reachable on "
+            "the worker's host only); null without visualize or when drawing failed."
+        ),
+    )
+    viewer_error: str | None = Field(
+        default=None,
+        description=(
+            "With visualize: why the plan could not be drawn (the plan is still in this "
+            "reply); null otherwise."
+        ),
+    )
 
     @classmethod
     def from_result(
-        cls, result: PlanResult, request: PlanRequest, worker: str, planning_time_s: float
+        cls,
+        result: PlanResult,
+        request: PlanRequest,
+        worker: str,
+        planning_time_s: float,
+        *,
+        viewer_url: str | None = None,
+        viewer_error: str | None = None,
     ) -> PlanResponse:
         """The reply of ``request`` planned as ``result``.
 
@@ -454,6 +483,8 @@ class PlanResponse(BaseModel):
             request: What was asked.
             worker: Id of the worker that planned.
             planning_time_s: Time spent planning [s].
+            viewer_url: Page of the scene that shows the plan, if it was drawn.
+            viewer_error: Why the plan could not be drawn, if drawing was asked and failed.
         """
         return cls(
             id=request.id,
@@ -474,6 +505,8 @@ class PlanResponse(BaseModel):
             failed_step=result.failed_step,
             planning_time_s=planning_time_s,
             worker=worker,
+            viewer_url=viewer_url,
+            viewer_error=viewer_error,
         )
 
     def array(

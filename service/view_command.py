@@ -3,13 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
-import threading
-import time
 from dataclasses import dataclass, replace
 from pathlib import Path
-from types import FrameType
 from typing import TextIO
 
 import robots
@@ -22,7 +18,7 @@ from planners.potentials import Shape
 from planners.problem import Problem
 from planners.result import PlanResult
 from planners.world import World, load_world
-from service.meshcat_server import MeshcatServer, MeshcatServerError
+from service.meshcat_server import MeshcatServer, MeshcatServerError, wait_for_interrupt
 from service.viewer import draw_plan, export_html
 
 DEFAULTS: dict[tuple[str, str], tuple[PotentialParams, DescentParams]] = {
@@ -34,8 +30,6 @@ DEFAULTS: dict[tuple[str, str], tuple[PotentialParams, DescentParams]] = {
 """Classic parameters per (robot, planner) when none are given."""
 PLANNER_NAMES = (GradientPlanner.name, ClfCbfPlanner.name)
 """Planners that ``armplan view`` runs."""
-POLL_INTERVAL = 0.5
-"""How often ``--view`` checks that its server is still running [s]."""
 
 
 @dataclass(frozen=True)
@@ -132,24 +126,6 @@ def request_from_args(
     return replace(base, potential=pot, descent=desc)
 
 
-def _interrupt(signum: int, frame: FrameType | None) -> None:
-    raise KeyboardInterrupt
-
-
-def _wait_for_interrupt(server: MeshcatServer) -> None:
-    """Block until Ctrl-C or ``SIGTERM`` (then return), or until the server dies."""
-    main = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGTERM, _interrupt) if main else None
-    try:
-        while server.running:
-            time.sleep(POLL_INTERVAL)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        if main:
-            signal.signal(signal.SIGTERM, previous)
-
-
 def run_view(
     request: ViewRequest, html: Path | None, serve: bool, out: TextIO, wait: bool = True
 ) -> PlannedView:
@@ -178,11 +154,16 @@ def run_view(
     if serve:
         with MeshcatServer() as server:
             draw_plan(server.visualizer, view.robot, view.world, view.problem.goal, res)
-            out.write(f"meshcat: {server.url}  (Ctrl-C to stop)\n")
-            out.flush()
+
+            def announce() -> None:
+                out.write(f"meshcat: {server.url}  (Ctrl-C to stop)\n")
+                out.flush()
+
             if wait:
-                _wait_for_interrupt(server)
+                wait_for_interrupt(server, on_ready=announce)
                 out.write("stopping the meshcat server\n")
+            else:
+                announce()
     return view
 
 

@@ -103,6 +103,36 @@ class PlanArrays:
         return cls(path, tools)
 
 
+def finite_prefix(path: ArrayLike, tool_path: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    """The leading points of a plan whose configuration and tool position are all finite.
+
+    A diverged plan ends with non-finite points (``null`` in a service reply); its view shows
+    the motion up to them.
+
+    Args:
+        path: Configurations, shape (N, nq).
+        tool_path: Tool positions, shape (N, 2 or 3) [m].
+
+    Returns:
+        The first K rows of both, K the number of leading finite points.
+
+    Raises:
+        ValueError: The shapes disagree, or the first point is not finite.
+    """
+    configs = np.atleast_2d(np.asarray(path, dtype=float))
+    tools = np.atleast_2d(np.asarray(tool_path, dtype=float))
+    if configs.shape[0] != tools.shape[0]:
+        raise ValueError(
+            f"path and tool_path must have as many points, got {configs.shape[0]} and "
+            f"{tools.shape[0]}"
+        )
+    finite = np.all(np.isfinite(configs), axis=1) & np.all(np.isfinite(tools), axis=1)
+    count = int(np.argmin(finite)) if not finite.all() else finite.size
+    if count == 0:
+        raise ValueError("the plan has no finite point to show")
+    return configs[:count], tools[:count]
+
+
 def camera_property(position: ArrayLike) -> list[float]:
     """A world-frame camera position [m] as meshcat's rotated camera node wants it."""
     x, y, z = np.asarray(position, dtype=float).reshape(3)

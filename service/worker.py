@@ -119,7 +119,8 @@ class Worker:
         """Stop answering: withdraw the token, answer queued plans ``unavailable``, close.
 
         The plan in progress may finish for up to :data:`STOP_GRACE_S`; a query still open
-        then is dropped with the session, and its client asks another worker.
+        then is dropped with the session, and its client asks another worker. The executor's
+        meshcat server, if one was started, is stopped last.
         """
         with self._lock:
             if self._stopping:
@@ -135,6 +136,7 @@ class Worker:
             self._thread.join(STOP_GRACE_S)
         if self._session is not None:
             self._session.close()  # type: ignore[no-untyped-call]
+        self.executor.close()
         LOG.info("worker %s stopped", self.worker_id)
 
     def health(self) -> HealthReply:

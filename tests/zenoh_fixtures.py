@@ -25,6 +25,40 @@ START_TIMEOUT_S: Final = 60.0
 """How long a process may take to listen on its port [s]."""
 
 
+def children_of(pid: int) -> list[int]:
+    """PIDs of the live direct children of process ``pid`` (from /proc), zombies excluded."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / "stat").read_text()
+        except OSError:
+            continue
+        fields = stat[stat.rindex(")") + 2 :].split()
+        if int(fields[1]) == pid and fields[0] != "Z":
+            found.append(int(entry.name))
+    return sorted(found)
+
+
+def command_line(pid: int) -> list[str]:
+    """The command line of process ``pid`` (empty once it has exited)."""
+    try:
+        raw = Path(f"/proc/{pid}/cmdline").read_bytes()
+    except OSError:
+        return []
+    return [part.decode(errors="replace") for part in raw.split(b"\0") if part]
+
+
+def is_alive(pid: int) -> bool:
+    """Whether process ``pid`` exists and is not a zombie."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return stat[stat.rindex(")") + 2 :].split()[0] != "Z"
+
+
 @dataclass
 class RunningProcess:
     """A process started by a test, with its combined output in a log file.
@@ -68,18 +102,7 @@ class RunningProcess:
 
     def children(self) -> list[int]:
         """PIDs of this process's direct children (from /proc)."""
-        found = []
-        for entry in Path("/proc").iterdir():
-            if not entry.name.isdigit():
-                continue
-            try:
-                stat = (entry / "stat").read_text()
-            except OSError:
-                continue
-            fields = stat[stat.rindex(")") + 2 :].split()
-            if int(fields[1]) == self.process.pid:
-                found.append(int(entry.name))
-        return sorted(found)
+        return children_of(self.process.pid)
 
     def wait_listening(self, port: int) -> None:
         """Wait until the process listens on ``port`` of the loopback address.

@@ -1,0 +1,98 @@
+"""Showing a plan reply: a live meshcat scene on 127.0.0.1 and/or a standalone HTML page.
+
+The robot is loaded locally by name (:func:`robots.load`) and the world is built from the
+request exactly as the service builds it (:func:`service.planning.build_world`), so that the
+view shows what was planned.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TextIO
+
+import numpy as np
+from numpy.typing import NDArray
+
+import planners
+import robots
+from service.meshcat_server import MeshcatServer, wait_for_interrupt
+from service.planning import build_world, parse_request
+from service.protocol import PlanResponse
+from service.viewer import draw_plan, export_html, finite_prefix
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class ReplyView:
+    """A plan reply with what it takes to draw it.
+
+    Attributes:
+        robot: The robot, loaded locally.
+        world: The request's world.
+        goal: Tool goal, shape (3,) [m].
+        path: Configurations, (K, nq): the reply's path up to its last finite point.
+        tool_path: Tool positions, (K, task_dim) [m].
+    """
+
+    robot: robots.Robot
+    world: planners.World
+    goal: FloatArray
+    path: FloatArray
+    tool_path: FloatArray
+
+    @classmethod
+    def create(cls, payload: bytes, reply: PlanResponse) -> ReplyView:
+        """The view of ``reply``, the service's answer to the request ``payload``.
+
+        Args:
+            payload: The request's JSON, as sent.
+            reply: The plan.
+
+        Raises:
+            robots.RobotError: The robot cannot be loaded here.
+            planners.PlannerError: The world cannot be built here.
+            service.errors.ServiceError: The request does not parse here.
+            ValueError: The request does not validate here, or the plan has no finite point.
+        """
+        request = parse_request(payload)
+        robot = robots.load(request.robot)
+        world = build_world(request.world)
+        goal = robot.task_point(request.goal)
+        path, tool_path = finite_prefix(reply.array("path"), reply.array("tool_path"))
+        return cls(robot, world, goal, path, tool_path)
+
+
+def show_reply(view: ReplyView, html: Path | None, live: bool, out: TextIO) -> None:
+    """Write the page and/or serve the scene until Ctrl-C or ``SIGTERM``.
+
+    Args:
+        view: What to draw.
+        html: Where to write a standalone animated page (it plays from ``file://``), or
+            ``None``.
+        live: Start a meshcat server on 127.0.0.1, draw and animate the plan, write its URL
+            and wait for Ctrl-C or ``SIGTERM``; the server is stopped on the way out.
+        out: Where the written file and the URL are reported.
+
+    Raises:
+        service.meshcat_server.MeshcatServerError: The meshcat server did not start or answer.
+        OSError: The page could not be written.
+    """
+    drawn = (view.robot, view.world, view.goal, view.path, view.tool_path)
+    if not live:
+        if html is not None:
+            out.write(f"wrote {export_html(html, *drawn)}\n")
+        return
+    with MeshcatServer() as server:
+        if html is not None:
+            out.write(f"wrote {export_html(html, *drawn, server=server)}\n")
+        else:
+            draw_plan(server.visualizer, *drawn)
+
+        def announce() -> None:
+            out.write(f"meshcat: {server.url}  (Ctrl-C to stop)\n")
+            out.flush()
+
+        wait_for_interrupt(server, on_ready=announce)
+        out.write("stopping the meshcat server\n")
