@@ -1,8 +1,9 @@
 """Showing a plan reply: a live meshcat scene on 127.0.0.1 and/or a standalone HTML page.
 
-The robot is loaded locally by name (:func:`robots.load`) and the world is built from the
-request exactly as the service builds it (:func:`service.planning.build_world`), so that the
-view shows what was planned.
+The robot is loaded locally: by name (:func:`robots.load`), or a URDF robot from the same path
+(:func:`robots.load_urdf`, so the file must be there too). The world is built from the request
+exactly as the service builds it (:func:`service.planning.build_world`), so that the view
+shows what was planned.
 """
 
 from __future__ import annotations
@@ -18,10 +19,23 @@ import planners
 import robots
 from service.meshcat_server import MeshcatServer, wait_for_interrupt
 from service.planning import build_world, parse_request
-from service.protocol import PlanResponse
+from service.protocol import PlanResponse, UrdfRobotSpec
 from service.viewer import draw_plan, export_html, finite_prefix
 
 FloatArray = NDArray[np.float64]
+
+
+def local_robot(spec: str | UrdfRobotSpec) -> robots.Robot:
+    """The robot of a request, loaded here: by name, or from its URDF file.
+
+    Raises:
+        robots.RobotError: No such robot, or its URDF cannot be loaded here.
+    """
+    if isinstance(spec, str):
+        return robots.load(spec)
+    return robots.load_urdf(
+        spec.urdf, spec.tool_frame, spec.package_dirs, task_dim=spec.task_dim, name=spec.name
+    )
 
 
 @dataclass(frozen=True)
@@ -57,7 +71,7 @@ class ReplyView:
             ValueError: The request does not validate here, or the plan has no finite point.
         """
         request = parse_request(payload)
-        robot = robots.load(request.robot)
+        robot = local_robot(request.robot)
         world = build_world(request.world)
         goal = robot.task_point(request.goal)
         path, tool_path = finite_prefix(reply.array("path"), reply.array("tool_path"))

@@ -125,7 +125,8 @@ def load_urdf(
         name: Name of the robot; the file's stem if omitted.
 
     Raises:
-        RobotDataError: The file does not exist or ``task_dim`` is not 2 or 3.
+        RobotDataError: The file does not exist, is not a valid URDF (or one of its meshes
+            cannot be loaded), or ``task_dim`` is not 2 or 3.
         UnknownFrameError: ``tool_frame`` or a locked joint is not in the model.
     """
     urdf = Path(path)
@@ -136,15 +137,18 @@ def load_urdf(
     dirs = [str(d) for d in package_dirs]
     with contextlib.suppress(RobotDataError):
         dirs.append(str(erd.share_dir()))
-    return Robot(
-        name or urdf.stem,
-        urdf,
-        tool_frame,
-        task_dim,
-        dirs,
-        locked_joints=locked_joints,
-        description=f"URDF {urdf.name}",
-    )
+    try:
+        return Robot(
+            name or urdf.stem,
+            urdf,
+            tool_frame,
+            task_dim,
+            dirs,
+            locked_joints=locked_joints,
+            description=f"URDF {urdf.name}",
+        )
+    except (ValueError, RuntimeError) as exc:  # Pinocchio's parse and mesh errors
+        raise RobotDataError(f"urdf = {str(urdf)!r} cannot be loaded: {exc}") from exc
 
 
 __all__ = [

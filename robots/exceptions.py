@@ -73,10 +73,12 @@ class UnknownFrameError(RobotError):
     Attributes:
         field: Name of the offending input (e.g. ``tool_frame``).
         value: The name that was asked for.
+        known: The names the model has.
     """
 
     def __init__(self, field: str, value: str, known: Sequence[str]) -> None:
         self.field = field
         self.value = value
+        self.known = tuple(known)
         shown = ", ".join(list(known)[:12]) + (", …" if len(known) > 12 else "")
         super().__init__(f"{field} = {value!r} is not in the model; choose one of: {shown}")

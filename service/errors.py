@@ -63,6 +63,18 @@ class StartInCollisionError(RequestError):
         )
 
 
+class ForbiddenError(RequestError):
+    """The request asks for something this service does not allow (e.g. a URDF file)."""
+
+    code = ErrorCode.FORBIDDEN
+
+
+class InvalidUrdfError(RequestError):
+    """A URDF robot whose file or folders cannot be used (missing, not absolute, ...)."""
+
+    code = ErrorCode.INVALID_REQUEST
+
+
 class WorkerStoppingError(RequestError):
     """The worker is shutting down and plans no more."""
 
@@ -143,6 +155,18 @@ def error_detail(exc: BaseException) -> ErrorDetail:
                 message=str(exc),
                 field="world",
                 allowed=list(exc.choices),
+            )
+        case robots.UnknownFrameError():
+            # Only a request's URDF robot is loaded while answering: its field is under robot.
+            return ErrorDetail(
+                code=ErrorCode.INVALID_REQUEST,
+                message=f"robot.{exc}",
+                field=f"robot.{exc.field}",
+                allowed=list(exc.known),
+            )
+        case robots.RobotDataError():
+            return ErrorDetail(
+                code=ErrorCode.INVALID_REQUEST, message=f"robot.{exc}", field="robot.urdf"
             )
         case robots.WrongDimensionError():
             return ErrorDetail(code=ErrorCode.WRONG_DIMENSION, message=str(exc), field=exc.field)

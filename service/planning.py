@@ -19,8 +19,10 @@ from service.protocol import (
     PlanResponse,
     RobotInfo,
     RobotsReply,
+    UrdfRobotSpec,
     WorldSpec,
 )
+from service.urdf_robots import UrdfAccess, UrdfRobots
 from service.worker_view import WorkerView
 
 LOG = logging.getLogger(__name__)
@@ -81,16 +83,21 @@ class PlanExecutor:
     Every registered robot is loaded once; one whose files are missing is left out (and
     reported as unknown). Not thread-safe: a robot's Pinocchio data is updated in place, so
     one thread plans. Requests with ``visualize`` are drawn in ``view``; :meth:`close` stops
-    its meshcat server.
+    its meshcat server. URDF robots of requests are loaded from the folders of ``urdf`` only,
+    and the last :data:`service.urdf_robots.URDF_CACHE_SIZE` of them are kept loaded.
 
     Args:
         worker_id: Id written in every reply.
         view: The worker's meshcat scene; a new one (started on first use) if omitted.
+        urdf: The folders whose URDF files requests may use; none if omitted.
     """
 
-    def __init__(self, worker_id: str, view: WorkerView | None = None) -> None:
+    def __init__(
+        self, worker_id: str, view: WorkerView | None = None, urdf: UrdfAccess | None = None
+    ) -> None:
         self.worker_id = worker_id
         self.view = view if view is not None else WorkerView()
+        self.urdf_robots = UrdfRobots(urdf if urdf is not None else UrdfAccess())
         self._robots: dict[str, robots.Robot] = {}
         for name in robots.names():
             try:
@@ -126,15 +133,21 @@ class PlanExecutor:
             collision_bodies=list(info.collision_bodies),
         )
 
-    def robot(self, name: str) -> robots.Robot:
-        """The loaded robot ``name``.
+    def robot(self, spec: str | UrdfRobotSpec) -> robots.Robot:
+        """The robot of a request: a registered one by name, or a URDF robot.
 
         Raises:
             robots.UnknownRobotError: No robot has that name.
+            service.errors.ForbiddenError: URDF robots are not allowed, or not from there.
+            service.errors.InvalidUrdfError: The URDF file or a package folder is missing.
+            robots.RobotDataError: The URDF cannot be loaded.
+            robots.UnknownFrameError: The tool frame is not in the URDF.
         """
-        robot = self._robots.get(name)
+        if not isinstance(spec, str):
+            return self.urdf_robots.get(spec)
+        robot = self._robots.get(spec)
         if robot is None:
-            raise robots.UnknownRobotError(name, sorted(self._robots))
+            raise robots.UnknownRobotError(spec, sorted(self._robots))
         return robot
 
     def world(self, spec: str | WorldSpec) -> planners.World:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from enum import StrEnum
+from pathlib import PurePath
 from typing import Annotated, Any, Final, Literal
 
 import numpy as np
@@ -48,10 +49,24 @@ SHIPPED_WORLD_TAG: Final = "shipped_world"
 """Validation tag of a world given by name (dropped from error field paths)."""
 INLINE_WORLD_TAG: Final = "inline_world"
 """Validation tag of a world given inline (dropped from error field paths)."""
+NAMED_ROBOT_TAG: Final = "named_robot"
+"""Validation tag of a robot given by name (dropped from error field paths)."""
+URDF_ROBOT_TAG: Final = "urdf_robot"
+"""Validation tag of a robot given by its URDF file (dropped from error field paths)."""
+URDF_ROBOT_PREFIX: Final = "urdf:"
+"""Prefix of the name of a URDF robot in replies, e.g. ``urdf:two_link``."""
+MAX_PACKAGE_DIRS: Final = 16
+"""Most ``package_dirs`` a URDF robot may have."""
 OBSTACLE_KINDS: Final = ("box", "capsule", "cylinder", "sphere")
 """Values of an obstacle's ``type``."""
 UNION_TAGS: Final = frozenset(
-    {SHIPPED_WORLD_TAG, INLINE_WORLD_TAG, *(f"{kind}_obstacle" for kind in OBSTACLE_KINDS)}
+    {
+        SHIPPED_WORLD_TAG,
+        INLINE_WORLD_TAG,
+        NAMED_ROBOT_TAG,
+        URDF_ROBOT_TAG,
+        *(f"{kind}_obstacle" for kind in OBSTACLE_KINDS),
+    }
 )
 """Every validation tag that may appear in a pydantic error location."""
 
@@ -72,6 +87,10 @@ class ErrorCode(StrEnum):
     """The JSON does not follow the request schema (the field and what it allows are named)."""
     UNKNOWN_ROBOT = "unknown_robot"
     """No robot has that name (the known ones are listed)."""
+    FORBIDDEN = "forbidden"
+    """The service does not allow what was asked: a URDF robot while it was started without
+    ``--allow-urdf DIR``, or a URDF file or package folder outside the folders it allows (the
+    message says how to allow it)."""
     UNKNOWN_WORLD = "unknown_world"
     """No shipped world has that name (the shipped ones are listed)."""
     WRONG_DIMENSION = "wrong_dimension"
@@ -289,6 +308,68 @@ WorldField = Annotated[
 """A shipped world by name, or an inline world."""
 
 
+class UrdfRobotSpec(Message):
+    """A robot from a URDF file on the service's host.
+
+    Allowed only when the service was started with ``armplan serve --allow-urdf DIR``: the
+    file and the package folders, symlinks and ``..`` resolved, must lie inside such a folder.
+    """
+
+    urdf: str = Field(
+        min_length=1,
+        max_length=4096,
+        description=(
+            "Absolute path of the URDF file on the service's host, inside a folder the "
+            "service allows (armplan serve --allow-urdf DIR)."
+        ),
+    )
+    tool_frame: str = Field(
+        min_length=1, max_length=256, description="Frame whose origin is the tool point."
+    )
+    package_dirs: list[Annotated[str, Field(min_length=1, max_length=4096)]] = Field(
+        default_factory=list,
+        max_length=MAX_PACKAGE_DIRS,
+        description=(
+            "Folders holding the packages of package:// mesh paths, also inside the allowed "
+            "folders; the URDF's own folder is always searched."
+        ),
+    )
+    task_dim: Literal[2, 3] = Field(
+        default=3,
+        description=(
+            "Goal coordinates: 3 for a spatial arm, 2 for a robot that moves in the plane z = 0."
+        ),
+    )
+
+    @property
+    def name(self) -> str:
+        """The robot's name in replies: ``urdf:`` and the file's stem."""
+        return URDF_ROBOT_PREFIX + PurePath(self.urdf).stem
+
+
+def _robot_tag(value: Any) -> str | None:
+    if isinstance(value, str):
+        return NAMED_ROBOT_TAG
+    if isinstance(value, dict | UrdfRobotSpec):
+        return URDF_ROBOT_TAG
+    return None
+
+
+RobotField = Annotated[
+    Annotated[str, Field(max_length=64), Tag(NAMED_ROBOT_TAG)]
+    | Annotated[UrdfRobotSpec, Tag(URDF_ROBOT_TAG)],
+    Discriminator(
+        _robot_tag,
+        custom_error_type="invalid_robot",
+        custom_error_message=(
+            'robot must be a robot name or an object {"urdf": "/path/robot.urdf", '
+            '"tool_frame": "..."}'
+        ),
+    ),
+]
+"""A robot by name, or a URDF robot."""
+
+
 class PotentialSpec(Message):
     """Shape and weight of the total potential ``U = U_attr + α Σ U_rep``."""
 
@@ -313,7 +394,12 @@ class PlanRequest(Message):
     id: str | None = Field(
         default=None, max_length=128, description="Caller's tag, echoed back in the reply."
     )
-    robot: str = Field(max_length=64, description="Robot name, e.g. point or two_link.")
+    robot: RobotField = Field(
+        description=(
+            "Robot name, e.g. point, two_link, panda or ur5 (see the robots key), or a URDF "
+            "robot on the service's host (when the service allows it)."
+        )
+    )
     planner: PlannerName = Field(description="Planner.")
     start: list[Finite] = Field(
         description="Start configuration, one value per joint [m] or [rad]."
@@ -374,6 +460,11 @@ class PlanRequest(Message):
         ),
     )
 
+    @property
+    def robot_name(self) -> str:
+        """The robot's name in the reply: its name, or ``urdf:<stem>`` for a URDF robot."""
+        return self.robot if isinstance(self.robot, str) else self.robot.name
+
     def descent_params(self, spatial: bool) -> planners.DescentParams:
         """Loop parameters, with the planner's defaults where the request has none.
 
@@ -422,7 +513,7 @@ class PlanResponse(BaseModel):
 
     version: Literal[1] = Field(default=PROTOCOL_VERSION, description="Protocol version.")
     id: str | None = Field(default=None, description="The request's id, if it had one.")
-    robot: str = Field(description="Robot name.")
+    robot: str = Field(description="Robot name (urdf:<file stem> for a URDF robot).")
     planner: PlannerName = Field(description="Planner.")
     status: Status = Field(description="Why the plan stopped.")
     reason: str = Field(description="One sentence on why, with the numbers behind it.")
@@ -488,7 +579,7 @@ class PlanResponse(BaseModel):
         """
         return cls(
             id=request.id,
-            robot=request.robot,
+            robot=request.robot_name,
             planner=request.planner,
             status=result.status,
             reason=result.reason,

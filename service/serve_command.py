@@ -30,6 +30,13 @@ def add_serve_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--workers", type=int, default=1, help="planner processes (default 1)")
     parser.add_argument("--prefix", default=DEFAULT_PREFIX, help="key prefix (default armplan)")
     parser.add_argument("--log-level", default="INFO", help="logging level (default INFO)")
+    parser.add_argument(
+        "--allow-urdf",
+        action="append",
+        metavar="DIR",
+        help="let requests load URDF robots from files under DIR, repeatable (paths are "
+        "resolved first: no symlink or .. leads out of DIR); default: robots by name only",
+    )
 
 
 def run_serve(args: argparse.Namespace) -> int:
@@ -52,7 +59,13 @@ def run_serve(args: argparse.Namespace) -> int:
         connect=tuple(args.connect) if args.connect else None,
     )
     try:
-        options = ServiceOptions(settings, args.prefix, args.workers, args.log_level)
+        options = ServiceOptions(
+            settings,
+            args.prefix,
+            args.workers,
+            args.log_level,
+            allow_urdf=tuple(args.allow_urdf or ()),
+        )
     except ValueError as exc:
         logging.error("%s", exc)
         return 2

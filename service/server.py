@@ -26,6 +26,7 @@ from service.errors import StartupError
 from service.keys import DEFAULT_PREFIX, Keys
 from service.ports import free_port, tcp_endpoint
 from service.session import SessionSettings
+from service.urdf_robots import ALLOW_OPTION, UrdfAccess
 from service.worker import READY_LINE
 
 LOG = logging.getLogger(__name__)
@@ -50,17 +51,28 @@ class ServiceOptions:
         prefix: Key prefix.
         workers: Number of planner processes.
         log_level: Logging level name of the workers.
+        allow_urdf: Folders whose URDF files requests may use (resolved on construction);
+            none: requests may name registered robots only.
     """
 
     session: SessionSettings = field(default_factory=SessionSettings.for_service)
     prefix: str = DEFAULT_PREFIX
     workers: int = 1
     log_level: str = "INFO"
+    allow_urdf: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
+        """Check the options.
+
+        Raises:
+            ValueError: A bad prefix or number of workers, or an allowed URDF folder that does
+                not exist.
+        """
         Keys(self.prefix)
         if not (isinstance(self.workers, int) and self.workers >= 1):
             raise ValueError(f"workers = {self.workers!r} is not allowed; workers must be >= 1")
+        access = UrdfAccess.create(self.allow_urdf)
+        object.__setattr__(self, "allow_urdf", tuple(str(f) for f in access.folders))
 
 
 @dataclass
@@ -125,10 +137,13 @@ class Service:
             self.stop()
             raise
         LOG.info(
-            "armplan service ready: %d worker(s), keys %s/*, listening on %s",
+            "armplan service ready: %d worker(s), keys %s/*, listening on %s; URDF robots %s",
             len(self._slots),
             self.keys.prefix,
             ", ".join(session.listen_endpoints()) or "nothing (zenoh client)",
+            f"from {', '.join(self.options.allow_urdf)}"
+            if self.options.allow_urdf
+            else f"not allowed (see {ALLOW_OPTION})",
         )
 
     def _spawn(self, slot: _Slot) -> None:
@@ -143,6 +158,8 @@ class Service:
             "--log-level",
             self.options.log_level,
         ]
+        for folder in self.options.allow_urdf:
+            command += [ALLOW_OPTION, folder]
         slot.process = subprocess.Popen(
             command, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, text=True
         )

@@ -34,6 +34,7 @@ from service.keys import Endpoint, Keys
 from service.planning import PlanExecutor
 from service.protocol import JSON_ENCODING, HealthReply, schemas
 from service.session import SessionSettings
+from service.urdf_robots import ALLOW_OPTION, UrdfAccess
 
 LOG = logging.getLogger(__name__)
 
@@ -241,6 +242,7 @@ def run_worker(
     prefix: str,
     on_ready: Callable[[str], None],
     stop: threading.Event,
+    allow_urdf: Sequence[str] = (),
 ) -> int:
     """Serve until ``stop`` is set.
 
@@ -249,12 +251,14 @@ def run_worker(
         prefix: Key prefix of the service.
         on_ready: Called with the worker id once the worker answers queries.
         stop: Set to stop the worker.
+        allow_urdf: Folders whose URDF files requests may use.
 
     Returns:
         The exit code: 0 after a clean stop, 1 if the worker could not start.
     """
     try:
-        worker = Worker(settings, Keys(prefix), PlanExecutor(new_worker_id()))
+        executor = PlanExecutor(new_worker_id(), urdf=UrdfAccess.create(allow_urdf))
+        worker = Worker(settings, Keys(prefix), executor)
         worker.start()
     except Exception:
         LOG.exception("worker could not start")
@@ -281,6 +285,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--settings", required=True, help="SessionSettings as JSON")
     parser.add_argument("--prefix", required=True)
     parser.add_argument("--log-level", default="INFO")
+    parser.add_argument(ALLOW_OPTION, action="append", default=[], metavar="DIR", dest="allow_urdf")
     args = parser.parse_args(argv)
     logging.basicConfig(
         level=args.log_level,
@@ -295,7 +300,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)
     threading.Thread(target=_watch_parent, args=(os.getppid(), stop), daemon=True).start()
-    return run_worker(SessionSettings.from_json(args.settings), args.prefix, _announce, stop)
+    settings = SessionSettings.from_json(args.settings)
+    return run_worker(settings, args.prefix, _announce, stop, args.allow_urdf)
 
 
 if __name__ == "__main__":

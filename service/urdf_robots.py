@@ -1,0 +1,176 @@
+"""URDF robots of plan requests: which files a service may load, and a small cache of them.
+
+A request may name a URDF file instead of a registered robot only when the service was started
+with ``armplan serve --allow-urdf DIR`` (repeatable). The file and every package folder of the
+request are resolved first (symlinks and ``..``, as :func:`os.path.realpath` does), and the
+result must lie inside one of the allowed folders, themselves resolved when the service starts.
+"""
+
+from __future__ import annotations
+
+import os
+from collections import OrderedDict
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Final
+
+import robots
+from service.errors import ForbiddenError, InvalidUrdfError
+from service.protocol import UrdfRobotSpec
+
+URDF_CACHE_SIZE: Final = 8
+"""Most URDF robots a worker keeps loaded."""
+ALLOW_OPTION: Final = "--allow-urdf"
+"""The ``armplan serve`` option that allows URDF robots from a folder."""
+
+
+def _real(path: str) -> Path:
+    """``path`` with symlinks and ``..`` resolved.
+
+    Raises:
+        ValueError: The path holds a NUL byte.
+    """
+    return Path(os.path.realpath(path))
+
+
+@dataclass(frozen=True)
+class UrdfAccess:
+    """The folders whose URDF files and packages requests may use.
+
+    Attributes:
+        folders: Allowed folders, resolved (no symlinks, no ``..``); empty: URDF robots are
+            not allowed.
+    """
+
+    folders: tuple[Path, ...] = ()
+
+    @classmethod
+    def create(cls, folders: Sequence[str | Path]) -> UrdfAccess:
+        """The access to ``folders``, each resolved.
+
+        Raises:
+            ValueError: A folder does not exist or is not a folder.
+        """
+        resolved: list[Path] = []
+        for folder in folders:
+            real = _real(str(folder))
+            if not real.is_dir():
+                raise ValueError(f"{ALLOW_OPTION} {folder}: no such folder")
+            if real not in resolved:
+                resolved.append(real)
+        return cls(tuple(resolved))
+
+    @property
+    def enabled(self) -> bool:
+        """Whether any URDF robot is allowed."""
+        return bool(self.folders)
+
+    def check(self, path: str, field: str) -> Path:
+        """The resolved ``path``, if it lies inside an allowed folder.
+
+        Args:
+            path: A path from a request.
+            field: Its dotted field path, for errors.
+
+        Raises:
+            ForbiddenError: URDF robots are not allowed, or the resolved path is outside
+                every allowed folder.
+            InvalidUrdfError: The path is not absolute or holds a NUL byte.
+        """
+        if not self.enabled:
+            raise ForbiddenError(
+                "URDF robots are not allowed by this service; start it with "
+                f"`armplan serve {ALLOW_OPTION} DIR` (repeatable) to allow the URDF files "
+                "under DIR, or ask for a robot by name",
+                field,
+            )
+        if not Path(path).is_absolute():
+            raise InvalidUrdfError(
+                f"{field} = {path!r} is not an absolute path; give the file's absolute path "
+                "on the service's host",
+                field,
+            )
+        try:
+            real = _real(path)
+        except ValueError as exc:
+            raise InvalidUrdfError(f"{field} = {path!r} is not a path: {exc}", field) from exc
+        if not any(real.is_relative_to(folder) for folder in self.folders):
+            allowed = ", ".join(str(f) for f in self.folders)
+            raise ForbiddenError(
+                f"{field} = {path!r} resolves to {str(real)!r}, outside the folders this "
+                f"service allows URDF files from ({allowed}); start it with another "
+                f"`{ALLOW_OPTION} DIR` to allow that folder",
+                field,
+            )
+        return real
+
+
+@dataclass(frozen=True)
+class _Key:
+    """What identifies a loaded URDF robot: the file as it is now and how it was loaded."""
+
+    urdf: Path
+    mtime_ns: int
+    tool_frame: str
+    package_dirs: tuple[Path, ...]
+    task_dim: int
+
+
+class UrdfRobots:
+    """The URDF robots of one worker, loaded on demand and kept for the next requests.
+
+    At most ``size`` robots are kept, the least recently used dropped first. A robot is
+    loaded again when its file's modification time changes. Not thread-safe (one planning
+    thread per worker).
+
+    Args:
+        access: The folders requests may use.
+        size: Most robots kept loaded.
+    """
+
+    def __init__(self, access: UrdfAccess, size: int = URDF_CACHE_SIZE) -> None:
+        if size < 1:
+            raise ValueError(f"size = {size!r} is not allowed; size must be >= 1")
+        self.access = access
+        self.size = size
+        self._robots: OrderedDict[_Key, robots.Robot] = OrderedDict()
+
+    def __len__(self) -> int:
+        return len(self._robots)
+
+    def get(self, spec: UrdfRobotSpec) -> robots.Robot:
+        """The robot of a request's ``robot`` object, loaded or from the cache.
+
+        Raises:
+            ForbiddenError: URDF robots are not allowed, or a path lies outside the allowed
+                folders (field ``robot.urdf`` or ``robot.package_dirs[i]``).
+            InvalidUrdfError: The file or a package folder does not exist, or a path is not
+                absolute.
+            robots.RobotDataError: The file is not a valid URDF, or a mesh cannot be loaded.
+            robots.UnknownFrameError: The tool frame is not in the model (``known`` lists
+                the frames).
+        """
+        urdf = self.access.check(spec.urdf, "robot.urdf")
+        dirs = tuple(
+            self.access.check(d, f"robot.package_dirs[{i}]")
+            for i, d in enumerate(spec.package_dirs)
+        )
+        if not urdf.is_file():
+            raise InvalidUrdfError(f"robot.urdf = {spec.urdf!r}: no such file", "robot.urdf")
+        for i, folder in enumerate(dirs):
+            if not folder.is_dir():
+                field = f"robot.package_dirs[{i}]"
+                raise InvalidUrdfError(f"{field} = {spec.package_dirs[i]!r}: no such folder", field)
+        key = _Key(urdf, urdf.stat().st_mtime_ns, spec.tool_frame, dirs, spec.task_dim)
+        robot = self._robots.get(key)
+        if robot is not None:
+            self._robots.move_to_end(key)
+            return robot
+        robot = robots.load_urdf(
+            urdf, spec.tool_frame, dirs, task_dim=spec.task_dim, name=spec.name
+        )
+        self._robots[key] = robot
+        while len(self._robots) > self.size:
+            self._robots.popitem(last=False)
+        return robot
