@@ -44,10 +44,16 @@ BOUNDARY_COLOR = 0x9AA5B1
 BOUNDARY_OPACITY = 0.12
 GOAL_COLOR = 0x1F9E3A
 GOAL_RADIUS = 0.3
-"""Radius of the goal marker [m]."""
+"""Radius of the goal marker in the 10 m sphere world [m]; scaled with the scene."""
 PATH_COLOR = 0xD6246E
 CAMERA_POSITION = (0.0, -7.0, 17.0)
-"""Default camera position, world frame [m]; the camera looks at the origin."""
+"""Camera position for the 10 m sphere world [m]; the camera looks at the origin."""
+SPHERE_WORLD_EXTENT = 10.0
+"""Extent of the scene that ``CAMERA_POSITION`` and ``GOAL_RADIUS`` are made for [m]."""
+SPATIAL_CAMERA = (1.3, -1.3, 1.0)
+"""Camera direction for 3-D arms, in units of the scene's extent: an oblique view."""
+CYLINDER_TO_Z = np.array([[1.0, 0, 0, 0], [0, 0, -1.0, 0], [0, 1.0, 0, 0], [0, 0, 0, 1.0]])
+"""Rotation taking meshcat's cylinder axis (y) to the solids' axis (z)."""
 RING_POINTS = 181
 """Points of each hollow sphere's ring."""
 
@@ -206,11 +212,28 @@ class PlanScene:
                     mg.MeshLambertMaterial(color=OBSTACLE_COLOR, opacity=OBSTACLE_OPACITY),
                 )
             node.set_transform(_translation(sphere.center))
+        material = mg.MeshLambertMaterial(color=OBSTACLE_COLOR, opacity=OBSTACLE_OPACITY)
+        for i, solid in enumerate(world.solids):
+            node = self.node["world"][f"solid_{i}"]
+            pose = np.eye(4)
+            pose[:3, :3] = solid.rotation
+            pose[:3, 3] = solid.position
+            node.set_transform(pose)
+            if solid.kind == "box":
+                node["shape"].set_object(mg.Box(list(solid.size)), material)
+                continue
+            radius, length = solid.size
+            node["shaft"].set_object(mg.Cylinder(length, radius), material)
+            node["shaft"].set_transform(CYLINDER_TO_Z)
+            if solid.kind == "capsule":
+                for end, z in (("cap_top", length / 2), ("cap_bottom", -length / 2)):
+                    node[end].set_object(mg.Sphere(radius), material)
+                    node[end].set_transform(_translation(np.array([0.0, 0.0, z])))
 
-    def draw_goal(self, goal: ArrayLike) -> None:
-        """A small green ball at the goal, 2 or 3 coordinates [m]."""
+    def draw_goal(self, goal: ArrayLike, radius: float = GOAL_RADIUS) -> None:
+        """A small green ball of ``radius`` [m] at the goal, 2 or 3 coordinates [m]."""
         node = self.node["goal"]
-        node.set_object(mg.Sphere(GOAL_RADIUS), mg.MeshLambertMaterial(color=GOAL_COLOR))
+        node.set_object(mg.Sphere(radius), mg.MeshLambertMaterial(color=GOAL_COLOR))
         node.set_transform(_translation(_point3(goal)))
 
     def draw_tool_path(self, tool_path: ArrayLike) -> None:
@@ -277,6 +300,17 @@ class PlanScene:
         return len(indices)
 
 
+def scene_extent(world: World, tool_path: ArrayLike) -> float:
+    """How far the scene reaches from the origin [m]: obstacles, and the tool's path.
+
+    The hollow sphere of the sphere world gives 10 m; a Panda scene about a metre.
+    """
+    reach = [float(np.max(np.linalg.norm(np.atleast_2d(tool_path), axis=1)))]
+    reach += [float(np.linalg.norm(s.center)) + abs(s.radius) for s in world.spheres]
+    reach += [float(np.linalg.norm(s.position)) + max(s.size) for s in world.solids]
+    return max(max(reach), 0.1)
+
+
 def draw_plan(
     visualizer: Any,
     robot: Robot,
@@ -309,9 +343,14 @@ def draw_plan(
     """
     arrays = PlanArrays.create(robot, plan, tool_path)
     scene = PlanScene(visualizer, robot, root)
-    scene.set_view()
+    extent = scene_extent(world, arrays.tool_path)
+    scale = extent / SPHERE_WORLD_EXTENT
+    if robot.task_dim == 3:
+        scene.set_view(extent * np.asarray(SPATIAL_CAMERA))
+    else:
+        scene.set_view(scale * np.asarray(CAMERA_POSITION))
     scene.draw_world(world)
-    scene.draw_goal(goal)
+    scene.draw_goal(goal, GOAL_RADIUS * scale)
     scene.draw_tool_path(arrays.tool_path)
     if animate:
         scene.animate(arrays.path, duration=duration, repetitions=repetitions)

@@ -153,3 +153,81 @@ def test_view_serves_the_plan_and_prints_its_url() -> None:
     assert view.result.potential[0] > view.result.potential[-1]
     assert "http://127.0.0.1:" in out.getvalue()
     assert view.problem.potential == POINT_GRADIENT[0]
+
+
+SOLIDS_WORLD = {
+    "spheres": [],
+    "obstacles": [
+        {
+            "type": "box",
+            "size": [0.3, 0.2, 0.1],
+            "position": [0.5, -0.4, 0.05],
+            "rpy": [0.0, 0.0, 0.4],
+            "influence": 0.05,
+        },
+        {
+            "type": "cylinder",
+            "radius": 0.05,
+            "length": 0.4,
+            "position": [-0.4, 0.4, 0.2],
+            "rpy": [0.3, -0.2, 0.0],
+            "influence": 0.05,
+        },
+        {
+            "type": "capsule",
+            "radius": 0.05,
+            "length": 0.3,
+            "position": [-0.3, -0.5, 0.5],
+            "rpy": [1.2, 0.0, 0.0],
+            "influence": 0.05,
+        },
+    ],
+}
+
+
+def _matrix(command: dict[str, Any]) -> np.ndarray:
+    return np.asarray(command["matrix"], dtype=float).reshape(4, 4).T  # column-major
+
+
+def test_exported_page_draws_posed_solids_and_scales_the_view(tmp_path: Path) -> None:
+    from planners import World
+
+    panda = robots.load("panda")
+    world = World.from_dict(SOLIDS_WORLD)
+    q = np.array([0.0, 0.2, 0.0, -1.8, 0.0, 2.0, 0.8])
+    goal = panda.tool_position(q)
+    page = export_html(tmp_path / "panda.html", panda, world, goal, q[None, :])
+    commands = scene_commands(page.read_text())
+    objects = {
+        c["path"]: c["object"]["geometries"][0]
+        for c in commands
+        if c["type"] == "set_object" and c["object"].get("geometries")
+    }
+    transforms = {c["path"]: _matrix(c) for c in commands if c["type"] == "set_transform"}
+    base = "/meshcat/armplan/world"
+    for i, solid in enumerate(world.solids):
+        pose = transforms[f"{base}/solid_{i}"]
+        np.testing.assert_allclose(pose[:3, :3], solid.rotation, atol=1e-6)
+        np.testing.assert_allclose(pose[:3, 3], solid.position, atol=1e-6)
+        if solid.kind == "box":
+            box = objects[f"{base}/solid_{i}/shape"]
+            assert (box["type"], box["width"], box["height"], box["depth"]) == (
+                "BoxGeometry",
+                *solid.size,
+            )
+            continue
+        radius, length = solid.size
+        shaft = objects[f"{base}/solid_{i}/shaft"]
+        assert (shaft["type"], shaft["radiusTop"], shaft["height"]) == (
+            "CylinderGeometry",
+            radius,
+            length,
+        )
+        axis = (pose @ transforms[f"{base}/solid_{i}/shaft"])[:3, 1]  # a cylinder's axis is y
+        np.testing.assert_allclose(axis, solid.rotation[:, 2], atol=1e-6)
+        caps = [p for p in objects if p.startswith(f"{base}/solid_{i}/cap_")]
+        assert len(caps) == (2 if solid.kind == "capsule" else 0)
+    goal_radius = objects["/meshcat/armplan/goal"]["radius"]
+    assert 0.005 < goal_radius < 0.1  # scaled to a metre-sized scene, not the 10 m world's 0.3
+    (camera,) = [c for c in commands if c["path"] == "/Cameras/default/rotated/<object>"]
+    assert 0.5 < float(np.linalg.norm(camera["value"])) < 5.0
