@@ -10,7 +10,7 @@ from pydantic_core import ErrorDetails
 
 import planners
 import robots
-from service.protocol import UNION_TAGS, ErrorCode, ErrorDetail, ErrorReply
+from service.protocol import MAX_JSON_DEPTH, UNION_TAGS, ErrorCode, ErrorDetail, ErrorReply
 
 LOG = logging.getLogger(__name__)
 
@@ -50,6 +50,17 @@ class PayloadTooLargeError(RequestError):
     code = ErrorCode.TOO_LARGE
 
 
+class NestingTooDeepError(RequestError):
+    """Arrays and objects nest deeper than :data:`service.protocol.MAX_JSON_DEPTH`."""
+
+    code = ErrorCode.TOO_LARGE
+
+    def __init__(self) -> None:
+        super().__init__(
+            f"the request's arrays and objects nest deeper than the cap of {MAX_JSON_DEPTH} levels"
+        )
+
+
 class StartInCollisionError(RequestError):
     """The tool is inside an obstacle at the start configuration."""
 
@@ -82,6 +93,18 @@ class WorkerStoppingError(RequestError):
 
     def __init__(self) -> None:
         super().__init__("this worker is stopping; send the request to another worker")
+
+
+class WorkerBusyError(RequestError):
+    """The worker already holds its cap of plan requests."""
+
+    code = ErrorCode.UNAVAILABLE
+
+    def __init__(self, cap: int) -> None:
+        super().__init__(
+            f"this worker already holds {cap} plan requests, its cap; send the request to "
+            "another worker"
+        )
 
 
 def field_path(loc: Sequence[int | str]) -> str | None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import logging
+import re
 import time
 from collections.abc import Mapping
 
@@ -11,8 +12,14 @@ import numpy as np
 
 import planners
 import robots
-from service.errors import MalformedJsonError, PayloadTooLargeError, StartInCollisionError
+from service.errors import (
+    MalformedJsonError,
+    NestingTooDeepError,
+    PayloadTooLargeError,
+    StartInCollisionError,
+)
 from service.protocol import (
+    MAX_JSON_DEPTH,
     MAX_REQUEST_BYTES,
     JointInfo,
     PlanRequest,
@@ -28,6 +35,54 @@ from service.worker_view import WorkerView
 LOG = logging.getLogger(__name__)
 
 
+_STRUCTURE = re.compile(rb'[\[\]{}"\\]')
+"""The bytes of JSON text that open or close arrays, objects and strings, and escapes."""
+
+
+def _nests_deeper_than(payload: bytes, cap: int) -> bool:
+    """Whether the arrays and objects of JSON text nest deeper than ``cap`` (strings skipped).
+
+    Linear in the payload, and stops at the first level above ``cap``.
+    """
+    depth, in_string, skip_to = 0, False, -1
+    for match in _STRUCTURE.finditer(payload):
+        at = match.start()
+        if at < skip_to:
+            continue
+        char = payload[at : at + 1]
+        if in_string:
+            if char == b"\\":
+                skip_to = at + 2
+            elif char == b'"':
+                in_string = False
+        elif char == b'"':
+            in_string = True
+        elif char in (b"[", b"{"):
+            depth += 1
+            if depth > cap:
+                return True
+        elif char in (b"]", b"}"):
+            depth -= 1
+    return False
+
+
+def _has_lone_surrogate(data: object) -> bool:
+    """Whether a string of parsed JSON (key or value) holds a lone UTF-16 surrogate."""
+    stack = [data]
+    while stack:
+        item = stack.pop()
+        if isinstance(item, str):
+            try:
+                item.encode("utf-8")
+            except UnicodeEncodeError:
+                return True
+        elif isinstance(item, dict):
+            stack.extend([*item.keys(), *item.values()])
+        elif isinstance(item, list):
+            stack.extend(item)
+    return False
+
+
 def parse_request(payload: bytes) -> PlanRequest:
     """A validated plan request from its JSON payload.
 
@@ -36,7 +91,9 @@ def parse_request(payload: bytes) -> PlanRequest:
 
     Raises:
         PayloadTooLargeError: The payload is above :data:`MAX_REQUEST_BYTES`.
-        MalformedJsonError: The payload is empty, not UTF-8 or not JSON.
+        NestingTooDeepError: Arrays and objects nest deeper than :data:`MAX_JSON_DEPTH`.
+        MalformedJsonError: The payload is empty, not UTF-8, not JSON, or holds a lone UTF-16
+            surrogate escape, which is not text.
         pydantic.ValidationError: The JSON does not follow the request schema.
     """
     if len(payload) > MAX_REQUEST_BYTES:
@@ -45,12 +102,19 @@ def parse_request(payload: bytes) -> PlanRequest:
         )
     if not payload.strip():
         raise MalformedJsonError("the request is empty; send a JSON object")
+    if _nests_deeper_than(payload, MAX_JSON_DEPTH):
+        raise NestingTooDeepError()
     try:
         data = json.loads(payload.decode("utf-8"))
     except UnicodeDecodeError as exc:
         raise MalformedJsonError(f"the request is not UTF-8 text: {exc}") from exc
     except (json.JSONDecodeError, ValueError) as exc:
         raise MalformedJsonError(f"the request is not valid JSON: {exc}") from exc
+    if _has_lone_surrogate(data):
+        raise MalformedJsonError(
+            "the request holds a lone UTF-16 surrogate escape (\\ud800 to \\udfff), which "
+            "is not text"
+        )
     return PlanRequest.model_validate(data)
 
 

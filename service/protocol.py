@@ -7,6 +7,14 @@ service publishes on its ``schema`` key.
 
 Numbers in replies are ``null`` where they are not finite (NaN or infinity), so that every
 reply is strict JSON.
+
+Limits of a plan request (:func:`caps`): its payload (:data:`MAX_REQUEST_BYTES`), its JSON
+nesting (:data:`MAX_JSON_DEPTH`), ``nb_steps`` (:data:`MAX_NB_STEPS`), the obstacles of an
+inline world (:data:`MAX_OBSTACLES`) and the compute deadline ``time_limit``
+(:data:`MAX_TIME_LIMIT_S`, also its default) are checked, and a value above its cap is answered
+``too_large``. A request plans one robot: ``robot`` is one name or one URDF file. A worker
+holds at most :data:`MAX_PENDING_PLANS` plan requests; beyond that it answers ``unavailable``
+at once, and clients ask another worker.
 """
 
 from __future__ import annotations
@@ -40,10 +48,17 @@ JSON_ENCODING: Final = "application/json"
 
 MAX_REQUEST_BYTES: Final = 65_536
 """Largest plan request payload the service accepts [bytes]."""
+MAX_JSON_DEPTH: Final = 32
+"""Deepest nesting of arrays and objects in a plan request (a valid one needs 5 levels)."""
 MAX_NB_STEPS: Final = 20_000
 """Largest ``nb_steps`` the service accepts (a reply holds up to this many points)."""
 MAX_OBSTACLES: Final = 64
 """Most obstacles (spheres and other obstacles together) an inline world may have."""
+MAX_TIME_LIMIT_S: Final = 30.0
+"""Largest compute deadline ``time_limit`` of a plan, and its default [s]."""
+MAX_PENDING_PLANS: Final = 16
+"""Most plan requests one worker holds (the one planning and those queued); a request beyond
+this is answered ``unavailable``."""
 
 SHIPPED_WORLD_TAG: Final = "shipped_world"
 """Validation tag of a world given by name (dropped from error field paths)."""
@@ -102,9 +117,11 @@ class ErrorCode(StrEnum):
     START_IN_COLLISION = "start_in_collision"
     """The tool is inside an obstacle at ``start``."""
     TOO_LARGE = "too_large"
-    """The payload, ``nb_steps`` or the number of obstacles is above its cap."""
+    """The payload, its nesting, ``nb_steps``, ``time_limit`` or the number of obstacles is
+    above its cap."""
     UNAVAILABLE = "unavailable"
-    """The worker is stopping; ask another one (clients retry this on their own)."""
+    """The worker is stopping or holds its cap of plan requests; ask another one (clients
+    retry this on their own)."""
     INTERNAL = "internal"
     """An unexpected failure of the service; the request may be sent again."""
 
@@ -139,6 +156,16 @@ def _cap_nb_steps(value: int) -> int:
             ErrorCode.TOO_LARGE.value,
             "nb_steps = {value} is above the cap of {cap} steps",
             {"value": value, "cap": MAX_NB_STEPS},
+        )
+    return value
+
+
+def _cap_time_limit(value: float) -> float:
+    if value > MAX_TIME_LIMIT_S:
+        raise PydanticCustomError(
+            ErrorCode.TOO_LARGE.value,
+            "time_limit = {value} s is above the cap of {cap} s",
+            {"value": f"{value:g}", "cap": f"{MAX_TIME_LIMIT_S:g}"},
         )
     return value
 
@@ -422,6 +449,14 @@ class PlanRequest(Message):
         ),
         json_schema_extra={"maximum": MAX_NB_STEPS},
     )
+    time_limit: Annotated[Positive, AfterValidator(_cap_time_limit)] | None = Field(
+        default=None,
+        description=(
+            f"Compute deadline of the plan [s], at most {MAX_TIME_LIMIT_S:g} (the default): "
+            "past it the plan stops timed_out with its path so far."
+        ),
+        json_schema_extra={"maximum": MAX_TIME_LIMIT_S},
+    )
     tolerance: NonNegative = Field(default=1e-3, description="Stop when |control| < tolerance.")
     goal_tolerance: Positive = Field(
         default=0.01, description="A stop this close to the goal is converged [m]."
@@ -480,6 +515,7 @@ class PlanRequest(Message):
         return planners.DescentParams(
             epsilon=self.epsilon if self.epsilon is not None else defaults.epsilon,
             nb_steps=self.nb_steps if self.nb_steps is not None else defaults.nb_steps,
+            time_limit=self.time_limit if self.time_limit is not None else MAX_TIME_LIMIT_S,
             tolerance=self.tolerance,
             goal_tolerance=self.goal_tolerance,
         )
@@ -691,12 +727,15 @@ class HealthReply(BaseModel):
     rejected: int = Field(description="Plan requests answered with an error.")
 
 
-def caps() -> dict[str, int]:
-    """The documented caps of a plan request."""
+def caps() -> dict[str, float]:
+    """The documented caps of a plan request (one robot per request, by its schema)."""
     return {
         "max_request_bytes": MAX_REQUEST_BYTES,
+        "max_json_depth": MAX_JSON_DEPTH,
         "max_nb_steps": MAX_NB_STEPS,
         "max_obstacles": MAX_OBSTACLES,
+        "max_time_limit_s": MAX_TIME_LIMIT_S,
+        "max_pending_plans": MAX_PENDING_PLANS,
     }
 
 

@@ -3,9 +3,11 @@
 A worker answers ``<prefix>/{plan,robots,health,schema}`` (shared by every worker) and
 ``<prefix>/worker/<id>/{plan,robots,health,schema}`` (its own), and holds the liveliness token
 ``<prefix>/worker/<id>``. Plan queries are queued to one planning thread (planning is CPU-bound;
-parallelism comes from several worker processes); the other keys are answered at once, so a
-busy worker still reports its health. Every query gets exactly one reply: a plan, or an error
-reply whose payload is an :class:`service.protocol.ErrorReply`.
+parallelism comes from several worker processes); a worker holds at most
+:data:`service.protocol.MAX_PENDING_PLANS` of them and answers the next ones ``unavailable`` at
+once. The other keys are answered at once, so a busy worker still reports its health. Every
+query gets exactly one reply: a plan, or an error reply whose payload is an
+:class:`service.protocol.ErrorReply`.
 """
 
 from __future__ import annotations
@@ -29,10 +31,10 @@ from typing import Final
 
 import zenoh
 
-from service.errors import WorkerStoppingError, error_reply
+from service.errors import WorkerBusyError, WorkerStoppingError, error_reply
 from service.keys import Endpoint, Keys
 from service.planning import PlanExecutor
-from service.protocol import JSON_ENCODING, HealthReply, schemas
+from service.protocol import JSON_ENCODING, MAX_PENDING_PLANS, HealthReply, schemas
 from service.session import SessionSettings
 from service.urdf_robots import ALLOW_OPTION, UrdfAccess
 
@@ -66,12 +68,21 @@ class Worker:
         settings: How to open the zenoh session.
         keys: The service's keys.
         executor: Plans the requests; its ``worker_id`` names this worker.
+        max_pending: Most plan requests held at once (planning and queued); the next ones are
+            answered ``unavailable``.
     """
 
-    def __init__(self, settings: SessionSettings, keys: Keys, executor: PlanExecutor) -> None:
+    def __init__(
+        self,
+        settings: SessionSettings,
+        keys: Keys,
+        executor: PlanExecutor,
+        max_pending: int = MAX_PENDING_PLANS,
+    ) -> None:
         self.settings = settings
         self.keys = keys
         self.executor = executor
+        self.max_pending = max_pending
         self.worker_id = executor.worker_id
         self._queue: queue.Queue[_Pending | None] = queue.Queue()
         self._lock = threading.Lock()
@@ -159,11 +170,16 @@ class Worker:
         if endpoint is Endpoint.PLAN:
             with self._lock:
                 stopping = self._stopping
-                if not stopping:
+                busy = not stopping and self._pending >= self.max_pending
+                if busy:
+                    self._rejected += 1
+                elif not stopping:
                     self._pending += 1
                     self._queue.put(_Pending(key, query))
             if stopping:
                 self._reply(query, key, None, WorkerStoppingError())
+            elif busy:
+                self._reply(query, key, None, WorkerBusyError(self.max_pending))
             return
         try:
             body = self._static.get(endpoint) or self.health().model_dump_json().encode()

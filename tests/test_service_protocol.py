@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, cast
 
 import numpy as np
@@ -18,9 +18,12 @@ from service.errors import error_detail, field_path
 from service.keys import Endpoint, InvalidPrefixError, Keys
 from service.planning import PlanExecutor
 from service.protocol import (
+    MAX_JSON_DEPTH,
     MAX_NB_STEPS,
     MAX_OBSTACLES,
+    MAX_PENDING_PLANS,
     MAX_REQUEST_BYTES,
+    MAX_TIME_LIMIT_S,
     ErrorCode,
     PlanRequest,
     PlanResponse,
@@ -195,7 +198,10 @@ def test_defaults_are_the_planners_classic_ones(
     robot: str, planner: str, expected: planners.DescentParams
 ) -> None:
     request = PlanRequest.model_validate({**BASE, "robot": robot, "planner": planner})
-    assert request.descent_params(spatial=robot == "ur5") == expected
+    # The service's compute deadline applies unless a request sets a shorter one.
+    assert request.descent_params(spatial=robot == "ur5") == replace(
+        expected, time_limit=MAX_TIME_LIMIT_S
+    )
     assert request.potential.params() == planners.PotentialParams()
     assert request.clfcbf_params() == planners.ClfCbfParams()
     assert request.world == "sphereworld"
@@ -207,8 +213,11 @@ def test_schemas_describe_the_messages() -> None:
     assert found["response"] == PlanResponse.model_json_schema()
     assert found["caps"] == {
         "max_request_bytes": MAX_REQUEST_BYTES,
+        "max_json_depth": MAX_JSON_DEPTH,
         "max_nb_steps": MAX_NB_STEPS,
         "max_obstacles": MAX_OBSTACLES,
+        "max_time_limit_s": MAX_TIME_LIMIT_S,
+        "max_pending_plans": MAX_PENDING_PLANS,
     }
     assert found["request"]["properties"]["nb_steps"]["maximum"] == MAX_NB_STEPS
     assert set(found["request"]["required"]) == {"robot", "planner", "start", "goal"}

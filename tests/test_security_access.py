@@ -1,0 +1,179 @@
+"""The secured deployment: a router with user/password authentication and access control.
+
+A router process runs the ``deploy/router.json5`` template rendered for a free loopback port and
+a dictionary file of fresh passwords; the worker runs ``armplan serve --mode client`` with the
+rendered ``deploy/worker.json5``; clients use the rendered ``deploy/client.json5``. Besides
+the worker and client users, the dictionary knows a ``visitor`` and a ``rogue`` that no rule
+names: they log in, and the default deny stops their traffic.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import pytest
+import zenoh
+from reliability_support import ask, comparable, encode
+from secure_deployment import CLIENT_USER, WORKER_USER, Deployment
+from zenoh_fixtures import RunningProcess, plan_command, running, serve_command
+
+import planners
+from clients import PlanClient, ServiceUnavailableError
+from service.keys import Endpoint, Keys
+from service.planning import PlanExecutor
+from service.ports import free_port, tcp_endpoint
+from service.protocol import PlanResponse
+from service.session import SessionSettings
+from service.worker import Worker, new_worker_id
+
+VISITOR = "visitor"
+"""An authenticated user without any rule."""
+ROGUE = "rogue"
+"""An authenticated user without any rule that tries to serve the planning keys."""
+WAIT_S = 60.0
+
+WORLD = planners.load_world("sphereworld")
+REQUEST = {
+    "robot": "point",
+    "planner": "clfcbf",
+    "start": WORLD.starts[0, :2].tolist(),
+    "goal": WORLD.goals[0, :2].tolist(),
+}
+KEYS = Keys()
+
+
+@dataclass(frozen=True)
+class Secured:
+    """The running router and worker of the secured deployment."""
+
+    deployment: Deployment
+    router: RunningProcess
+    worker: RunningProcess
+    worker_id: str
+
+
+@pytest.fixture(scope="module")
+def secured(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Secured]:
+    directory = tmp_path_factory.mktemp("secured")
+    port = free_port()
+    deployment = Deployment.create(
+        directory, tcp_endpoint(port), [WORKER_USER, CLIENT_USER, VISITOR, ROGUE]
+    )
+    router_command = [
+        sys.executable,
+        "-m",
+        "service.router",
+        "--config",
+        str(deployment.router_config),
+        "--listen",
+        deployment.endpoint,
+    ]
+    worker_config = deployment.node_config(WORKER_USER, "worker")
+    serve = serve_command("--mode", "client", "--config", str(worker_config), "--workers", "1")
+    with (
+        running(router_command, directory / "router.log", port) as router,
+        running(serve, directory / "service.log") as worker,
+        PlanClient(config_file=deployment.node_config(CLIENT_USER)) as probe,
+    ):
+        found = probe.workers(1, timeout=WAIT_S)
+        if len(found) != 1:
+            raise RuntimeError(f"no worker appeared:\n{worker.log_text()}\n{router.log_text()}")
+        yield Secured(deployment, router, worker, found[0])
+
+
+def answered(secured: Secured) -> int:
+    """Plans the worker has answered so far, as its health reply says."""
+    with PlanClient(config_file=secured.deployment.node_config(CLIENT_USER)) as client:
+        client.workers(1, timeout=WAIT_S)
+        (health,) = client.health()
+    assert health.worker == secured.worker_id
+    return health.answered
+
+
+def test_the_allowed_client_gets_its_plan_from_the_allowed_worker(secured: Secured) -> None:
+    expected = comparable(PlanExecutor("in-process").plan(encode(REQUEST)))
+    with PlanClient(config_file=secured.deployment.node_config(CLIENT_USER)) as client:
+        assert client.workers(1, timeout=WAIT_S) == [secured.worker_id]
+        replies = [client.plan(REQUEST) for _ in range(3)]
+    assert all(r.worker == secured.worker_id for r in replies)
+    assert all(comparable(r) == expected for r in replies)
+
+
+def test_the_plan_command_works_with_the_client_config(secured: Secured) -> None:
+    config = secured.deployment.node_config(CLIENT_USER)
+    done = subprocess.run(
+        plan_command("--config", str(config), "--request", "-", "--json"),
+        input=encode(REQUEST).decode(),
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert done.returncode == 0, done.stderr
+    assert PlanResponse.model_validate_json(done.stdout).worker == secured.worker_id
+
+
+@pytest.mark.parametrize("login", ["none", "wrong-password", "unknown-user"])
+def test_a_client_that_does_not_authenticate_cannot_connect(secured: Secured, login: str) -> None:
+    deployment = secured.deployment
+    if login == "none":
+        config = SessionSettings.for_client(connect=(deployment.endpoint,)).config()
+    elif login == "wrong-password":
+        path = deployment.node_config(
+            CLIENT_USER, password="not-" + deployment.passwords[CLIENT_USER]
+        )
+        config = zenoh.Config.from_file(str(path))
+    else:
+        path = deployment.node_config("mallory", password=deployment.passwords[CLIENT_USER])
+        config = zenoh.Config.from_file(str(path))
+    with pytest.raises(zenoh.ZError):
+        zenoh.open(config)
+
+
+def test_the_client_library_reports_a_refused_login(secured: Secured) -> None:
+    deployment = secured.deployment
+    path = deployment.node_config(CLIENT_USER, password="not-" + deployment.passwords[CLIENT_USER])
+    with pytest.raises(ServiceUnavailableError), PlanClient(config_file=path):
+        pass
+
+
+def test_an_authenticated_client_without_a_rule_gets_no_plan(secured: Secured) -> None:
+    before = answered(secured)
+    config = secured.deployment.node_config(VISITOR)
+    with PlanClient(config_file=config, timeout=3.0, discovery_timeout=2.0) as visitor:
+        assert visitor.workers() == []
+        with pytest.raises(ServiceUnavailableError):
+            visitor.plan(REQUEST)
+    with zenoh.open(zenoh.Config.from_file(str(config))) as session:
+        assert session.info.routers_zid(), "the visitor is not connected to the router"
+        for key in (KEYS.shared(Endpoint.PLAN), KEYS.worker(secured.worker_id, Endpoint.PLAN)):
+            assert ask(session, key, encode(REQUEST), 3.0, zenoh.QueryTarget.ALL) == []
+        assert ask(session, KEYS.worker("*", Endpoint.HEALTH), b"", 3.0) == []
+    assert answered(secured) == before
+
+
+def test_a_rogue_worker_without_a_rule_is_never_asked(secured: Secured) -> None:
+    config = secured.deployment.node_config(ROGUE, "worker")
+    with zenoh.open(zenoh.Config.from_file(str(config))) as session:
+        assert session.info.routers_zid(), "the rogue is not connected to the router"
+    rogue = Worker(SessionSettings(config_file=str(config)), KEYS, PlanExecutor(new_worker_id()))
+    with rogue, PlanClient(config_file=secured.deployment.node_config(CLIENT_USER)) as client:
+        assert client.workers(1, timeout=WAIT_S) == [secured.worker_id]
+        replies = [client.plan(REQUEST) for _ in range(4)]
+        client_config = secured.deployment.node_config(CLIENT_USER)
+        with zenoh.open(zenoh.Config.from_file(str(client_config))) as raw:
+            plan = encode(REQUEST)
+            everyone = ask(raw, KEYS.shared(Endpoint.PLAN), plan, 10.0, zenoh.QueryTarget.ALL)
+            own_key = ask(raw, KEYS.worker(rogue.worker_id, Endpoint.PLAN), plan, 3.0)
+            health = ask(raw, KEYS.worker(rogue.worker_id, Endpoint.HEALTH), b"", 3.0)
+        seen = client.workers()
+        state = rogue.health()
+    assert seen == [secured.worker_id]
+    assert {r.worker for r in replies} == {secured.worker_id}
+    assert len(everyone) == 1 and not everyone[0].is_error
+    assert PlanResponse.model_validate_json(everyone[0].payload).worker == secured.worker_id
+    assert own_key == [] and health == []
+    assert (state.pending, state.answered, state.rejected) == (0, 0, 0)
