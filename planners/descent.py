@@ -111,6 +111,17 @@ def _limit_note(problem: Problem, blocked: list[int], q: FloatArray) -> str:
     return "; joint limit blocks " + ", ".join(parts) if parts else ""
 
 
+def _distance(a: FloatArray, b: FloatArray) -> float:
+    """``||a − b||``, as ``np.linalg.norm`` computes it (the square root of a dot product)."""
+    e = a - b
+    return math.sqrt(float(e @ e))
+
+
+def _finite(x: FloatArray) -> bool:
+    """Whether every value of a small vector is finite."""
+    return all(map(math.isfinite, x.tolist()))
+
+
 def _verdict(
     problem: Problem,
     params: DescentParams,
@@ -122,13 +133,17 @@ def _verdict(
     """Why the loop stops at point ``k`` after computing its control, or ``None`` to go on."""
     if control.failure is not None:
         return Status.INFEASIBLE, f"no control at step {k}: {control.failure}"
-    if not np.all(np.isfinite(control.velocity)):
+    v = control.velocity
+    squared = float(v @ v)
+    if not math.isfinite(squared) and not np.all(np.isfinite(v)):
         return (
             Status.DIVERGED,
             f"the control became non-finite at step {k} near {_nearest(problem, state.barrier)}",
         )
-    norm = float(np.linalg.norm(control.velocity))
-    dist = float(np.linalg.norm(state.tool.position - problem.goal))
+    norm = math.sqrt(squared)
+    if norm >= params.tolerance and k < params.nb_steps - 1:
+        return None
+    dist = _distance(state.tool.position, problem.goal)
     if norm < params.tolerance:
         if dist <= params.goal_tolerance:
             return Status.CONVERGED, (
@@ -182,7 +197,7 @@ def descend(problem: Problem, controller: Controller, params: DescentParams) -> 
             tool_path[k] = state.tool.position[:dim]
             values[k] = state.joint_total.value
             clearance[k] = state.barrier.minimum
-            if not (np.all(np.isfinite(q)) and np.all(np.isfinite(state.tool.position))):
+            if not (_finite(q) and _finite(state.tool.position)):
                 status, reason = Status.DIVERGED, f"the configuration became non-finite at step {k}"
                 break
             if clearance[k] < 0.0:
@@ -214,7 +229,7 @@ def descend(problem: Problem, controller: Controller, params: DescentParams) -> 
                 break
             q = q_next
             k += 1
-        final = float(np.linalg.norm(state.tool.position - problem.goal))
+        final = _distance(state.tool.position, problem.goal)
     if status in (Status.DIVERGED, Status.COLLISION, Status.INFEASIBLE, Status.TIMED_OUT):
         failed = k
     m = k + 1

@@ -85,7 +85,7 @@ class Attractive(Potential):
     def compute(self, x: FloatArray, clearance: Clearance | None = None) -> PotentialValue:
         """``p ||x - x_goal||^(p-2) (x - x_goal)``, and the zero vector at the goal."""
         e = x - self.goal
-        dist = float(np.sqrt(e @ e))
+        dist = float(np.sqrt(np.sum(e * e)))
         if self.shape is Shape.QUADRATIC:
             return PotentialValue(dist * dist, 2.0 * e)
         if dist == 0.0:
@@ -125,6 +125,8 @@ def barrier_potential(
 
     Returns:
         Value and gradient ``−Σ_i (1/d_i − 1/η_i) (1/d_i²) ∇d_i``; NaN where any ``d_i ≤ 0``.
+        The sum runs row by row in order (no fused multiply-add), as the batched sweep of
+        :mod:`planners.sweep` sums it.
     """
     k = gradient.shape[1]
     if distance.size and distance.min() <= 0.0:
@@ -135,7 +137,8 @@ def barrier_potential(
     dn = distance[near]
     gap = 1.0 / dn - 1.0 / influence[near]
     value = 0.5 * float(gap @ gap)
-    return PotentialValue(value, -((gap / (dn * dn)) @ gradient[near]))
+    weights = (gap / (dn * dn))[:, None]
+    return PotentialValue(value, -np.sum(weights * gradient[near], axis=0))
 
 
 class Total(Potential):

@@ -238,19 +238,26 @@ class Clearance:
 class DistanceField:
     """Signed distances from a point to spheres and solids, through coal.
 
-    The coal shapes, transforms and request/result objects are built once and reused.
+    The coal shapes, transforms, distance functors (``coal.ComputeDistance``, one per
+    obstacle) and request/result objects are built once and reused for every query.
     """
 
     def __init__(self, spheres: tuple[Sphere, ...], solids: tuple[Solid, ...] = ()) -> None:
-        self._spheres = spheres
         self._point = coal.Sphere(0.0)
         self._point_tf = coal.Transform3s()
-        self._shapes: list[coal.ShapeBase] = [coal.Sphere(abs(s.radius)) for s in spheres]
-        self._shapes += [s.shape() for s in solids]
-        self._tfs = [coal.Transform3s(np.eye(3), s.center) for s in spheres]
-        self._tfs += [coal.Transform3s(s.rotation, s.position) for s in solids]
+        shapes: list[coal.ShapeBase] = [coal.Sphere(abs(s.radius)) for s in spheres]
+        shapes += [s.shape() for s in solids]
+        tfs = [coal.Transform3s(np.eye(3), s.center) for s in spheres]
+        tfs += [coal.Transform3s(s.rotation, s.position) for s in solids]
+        self._shapes = shapes
+        self._pairs = [
+            (coal.ComputeDistance(self._point, shape), tf)
+            for shape, tf in zip(shapes, tfs, strict=True)
+        ]
+        self._centers = [tuple(s.center.tolist()) for s in spheres]
         signs = [-1.0 if s.hollow else 1.0 for s in spheres] + [1.0] * len(solids)
         self._sign = np.array(signs)
+        self._grad_sign = -self._sign[:, None]
         self._request = coal.DistanceRequest()
         self._request.enable_signed_distance = True
         self._request.gjk_tolerance = 1e-9
@@ -269,20 +276,20 @@ class DistanceField:
         Args:
             point: Position, shape (3,) [m].
         """
-        n = len(self._shapes)
+        n = len(self._pairs)
         dist = np.empty(n)
         grad = np.empty((n, 3))
-        self._point_tf.setTranslation(point)
-        res = self._result
-        for i, (shape, tf) in enumerate(zip(self._shapes, self._tfs, strict=True)):
-            res.clear()
-            dist[i] = coal.distance(self._point, self._point_tf, shape, tf, self._request, res)
-            if i < len(self._spheres) and np.array_equal(point, self._spheres[i].center):
+        point_tf, request, res = self._point_tf, self._request, self._result
+        point_tf.setTranslation(point)
+        for i, (compute, tf) in enumerate(self._pairs):
+            dist[i] = compute(point_tf, tf, request, res)
+            grad[i] = res.normal
+        at = tuple(point.tolist())
+        for i, center in enumerate(self._centers):
+            if at == center:
                 grad[i] = 0.0
-            else:
-                grad[i] = -res.normal
         dist *= self._sign
-        grad *= self._sign[:, None]
+        grad *= self._grad_sign
         return Clearance(dist, grad)
 
 

@@ -1,0 +1,337 @@
+"""armplan against a plain reference, in one run: per-step costs, sweeps and the service.
+
+Run ``python benchmarks/bench.py`` (a few minutes; ``--quick`` checks answers and times a
+little; ``--skip-service`` leaves the zenoh part out). Every timing is a median over repeats,
+with its spread (min–max), and every comparison is a ratio measured in the same run. Before
+any timing the project's answers are checked against the reference's: same final points to
+1e-9 (a path the reference itself cannot reproduce from a start moved by 1e-12 is reported as
+ill-conditioned instead).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import socket
+import statistics
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import zenoh
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+import reference as ref
+
+import robots
+from clients import PlanClient
+from planners import (
+    ClfCbfPlanner,
+    DescentParams,
+    GradientPlanner,
+    PotentialParams,
+    Problem,
+    Shape,
+    load_world,
+)
+from planners.classic import ARM_GRADIENT, POINT_CLFCBF, POINT_GRADIENT
+from planners.sweep import SweepGrid, plan_cell, sweep
+from service.ports import free_port, tcp_endpoint
+
+WORLD = load_world("sphereworld")
+SPHERES = [
+    {"center": s.center[:2], "radius": s.radius, "influence": s.influence} for s in WORLD.spheres
+]
+
+
+@dataclass(frozen=True)
+class Timing:
+    """Median and spread of repeated measurements [s]."""
+
+    median: float
+    low: float
+    high: float
+
+    @classmethod
+    def of(cls, samples: list[float]) -> Timing:
+        """The timing of ``samples`` [s]."""
+        return cls(statistics.median(samples), min(samples), max(samples))
+
+    def us(self, per: float = 1.0) -> str:
+        """``median [min–max] µs``, divided by ``per``."""
+        f = 1e6 / per
+        return f"{self.median * f:8.2f} µs [{self.low * f:.2f}–{self.high * f:.2f}]"
+
+
+def repeat(fn: Callable[[], object], n: int) -> Timing:
+    """Time ``fn`` ``n`` times."""
+    out = []
+    for _ in range(n):
+        t = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - t)
+    return Timing.of(out)
+
+
+def check(name: str, ours: np.ndarray, theirs: np.ndarray, redo: Callable[[float], Any]) -> str:
+    """``ok``, ``ill-conditioned`` or raise: same number of points and final point to 1e-9."""
+    if len(ours) == len(theirs) and np.abs(ours[-1] - theirs[-1]).max() <= 1e-9:
+        return "ok"
+    moved = redo(1e-12)
+    if len(moved) != len(theirs) or np.abs(moved[-1] - theirs[-1]).max() > 1e-9:
+        return "ill-conditioned (the reference moves too)"
+    raise SystemExit(f"{name}: armplan and the reference disagree")
+
+
+def gradient_part(repeats: int) -> list[str]:
+    """Gradient planner per step, point robot and two-link arm."""
+    lines = []
+    cases = [
+        ("point", robots.load("point"), WORLD.starts[:, :2], POINT_GRADIENT, False),
+        ("two_link", robots.load("two_link"), WORLD.theta_starts, ARM_GRADIENT, True),
+    ]
+    for name, robot, starts, (pot, desc), arm in cases:
+        notes = []
+        goals = range(len(WORLD.goals)) if not arm else [1]
+        for s, start in enumerate(starts):
+            for g in goals:
+                goal = WORLD.goals[g, :2]
+
+                def run_ref(
+                    shift: float,
+                    start: Any = start,
+                    goal: Any = goal,
+                    pot: PotentialParams = pot,
+                    desc: DescentParams = desc,
+                    arm: bool = arm,
+                ) -> np.ndarray:
+                    return ref.gradient_plan(
+                        start + shift, SPHERES, goal, pot.repulsive_weight,
+                        pot.shape.power, desc.epsilon, desc.nb_steps, desc.tolerance, arm,
+                    )  # fmt: skip
+
+                ours = GradientPlanner(desc).plan(Problem.create(robot, WORLD, start, goal, pot))
+                verdict = check(f"{name} {s} {g}", ours.path, run_ref(0.0), run_ref)
+                if verdict != "ok":
+                    notes.append(f"start {s} goal {g}: {verdict}")
+        start, goal = starts[1], WORLD.goals[1, :2]
+        problem = Problem.create(robot, WORLD, start, goal, pot)
+        steps = GradientPlanner(desc).plan(problem).steps
+        t_ours = repeat(
+            lambda problem=problem, desc=desc: GradientPlanner(desc).plan(problem), repeats
+        )
+        t_ref = repeat(
+            lambda start=start, goal=goal, pot=pot, desc=desc, arm=arm: ref.gradient_plan(
+                start, SPHERES, goal, pot.repulsive_weight, pot.shape.power, desc.epsilon,
+                desc.nb_steps, desc.tolerance, arm,
+            ),
+            repeats,
+        )  # fmt: skip
+        lines.append(
+            f"gradient {name:8s} per step: armplan {t_ours.us(steps)}  reference "
+            f"{t_ref.us(steps)}  reference/armplan {t_ref.median / t_ours.median:5.2f}×"
+            f"  answers: {'ok' if not notes else '; '.join(notes)}"
+        )
+    return lines
+
+
+def clfcbf_part(repeats: int) -> list[str]:
+    """CLF-CBF per step against a fresh OSQP problem per step."""
+    robot = robots.load("point")
+    pot, desc = POINT_CLFCBF
+    for start in WORLD.starts[:, :2]:
+        for goal in WORLD.goals[:, :2]:
+            ours = ClfCbfPlanner(desc).plan(Problem.create(robot, WORLD, start, goal, pot))
+
+            def run_ref(shift: float, start: Any = start, goal: Any = goal) -> np.ndarray:
+                return ref.clfcbf_plan(
+                    start + shift, SPHERES, goal, pot.repulsive_weight, desc.epsilon,
+                    desc.nb_steps, desc.tolerance,
+                )  # fmt: skip
+
+            check("clfcbf", ours.path, run_ref(0.0), run_ref)
+    problem = Problem.create(robot, WORLD, WORLD.starts[0, :2], WORLD.goals[1, :2], pot)
+    steps = ClfCbfPlanner(desc).plan(problem).steps
+    t_ours = repeat(lambda: ClfCbfPlanner(desc).plan(problem), repeats)
+    t_ref = repeat(
+        lambda: ref.clfcbf_plan(
+            WORLD.starts[0, :2], SPHERES, WORLD.goals[1, :2], 1.0, desc.epsilon,
+            desc.nb_steps, desc.tolerance,
+        ),
+        repeats,
+    )  # fmt: skip
+    return [
+        f"clfcbf   point    per step: armplan {t_ours.us(steps)}  reference "
+        f"{t_ref.us(steps)}  reference/armplan {t_ref.median / t_ours.median:5.2f}×  "
+        f"{steps}-step plan {t_ours.median * 1e3:.3f} ms  answers: ok"
+    ]
+
+
+def sweep_part(repeats: int) -> list[str]:
+    """The classic grid (5 starts × 2 goals × 20 cells) batched against one at a time."""
+    robot = robots.load("point")
+    grid = SweepGrid((0.1, 1.0, 10.0, 50.0, 100.0), (0.005, 0.01, 0.02, 0.05), (Shape.QUADRATIC,))
+    result = sweep(robot, WORLD, grid)
+    alone = [plan_cell(robot, WORLD, grid, c) for c in result.cells]
+    for a, b in zip(result.cells, alone, strict=True):
+        if (a.status, a.steps) != (b.status, b.steps) or max(
+            abs(x - y) for x, y in zip(a.final, b.final, strict=True)
+        ) > 1e-9:
+            raise SystemExit(f"sweep cell {a} differs from its plan {b}")
+    t_batch = repeat(lambda: sweep(robot, WORLD, grid), repeats)
+    t_one = repeat(lambda: [plan_cell(robot, WORLD, grid, c) for c in result.cells], 1)
+    return [
+        f"sweep    point    {len(result.cells)} cells ({grid.n_parameter_cells} parameter "
+        f"cells × 10), {grid.nb_steps} steps: batched {t_batch.median * 1e3:.1f} ms "
+        f"[{t_batch.low * 1e3:.1f}–{t_batch.high * 1e3:.1f}], one at a time "
+        f"{t_one.median * 1e3:.0f} ms, ratio {t_one.median / t_batch.median:5.1f}×  "
+        "answers: ok"
+    ]
+
+
+REQUEST = {"robot": "point", "planner": "potential", "start": [-7.5, 1.5], "goal": [8.25, 0.0]}
+SMALL = {**REQUEST, "nb_steps": 5}
+
+
+class Service:
+    """``armplan serve --workers N`` on a free loopback port, stopped by its PID."""
+
+    def __init__(self, workers: int) -> None:
+        self.port = free_port()
+        self.endpoint = tcp_endpoint(self.port)
+        self.process = subprocess.Popen(
+            [sys.executable, "-m", "service.cli", "serve", "--workers", str(workers),
+             "--listen", self.endpoint, "--log-level", "WARNING"],
+            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        )  # fmt: skip
+        self.workers = workers
+        deadline = time.monotonic() + 60.0
+        while time.monotonic() < deadline and self.process.poll() is None:
+            with socket.socket() as sock:
+                if sock.connect_ex(("127.0.0.1", self.port)) == 0:
+                    return
+            time.sleep(0.05)
+        self.stop()
+        raise SystemExit(f"armplan serve did not listen on {self.endpoint}")
+
+    def stop(self) -> None:
+        """SIGTERM, then SIGKILL after 10 s."""
+        self.process.terminate()
+        try:
+            self.process.wait(10)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            self.process.wait(10)
+
+
+def raw_session(endpoint: str) -> zenoh.Session:
+    """A plain zenoh client session to ``endpoint``."""
+    config = zenoh.Config()
+    config.insert_json5("mode", '"client"')
+    config.insert_json5("connect/endpoints", json.dumps([endpoint]))
+    config.insert_json5("scouting/multicast/enabled", "false")
+    return zenoh.open(config)
+
+
+def quantiles(samples: list[float]) -> str:
+    """Median and p99 [ms]."""
+    arr = np.array(samples) * 1e3
+    return f"median {np.median(arr):.3f} ms p99 {np.percentile(arr, 99):.3f} ms"
+
+
+def service_part(n: int) -> list[str]:
+    """Round trip against a raw zenoh get, throughput with 1 and 2 workers, first request."""
+    lines = []
+    payload = json.dumps(SMALL).encode()
+    throughput = {}
+    for workers in (1, 2):
+        began = time.perf_counter()
+        service = Service(workers)
+        try:
+            with PlanClient(service.endpoint, timeout=30.0) as client:
+                client.workers(workers, timeout=60.0)
+                ready = time.perf_counter() - began
+                t = time.perf_counter()
+                client.plan(REQUEST)
+                first = time.perf_counter() - t
+                warm = [
+                    repeat(lambda client=client: client.plan(REQUEST), 1).median for _ in range(n)
+                ]
+                if workers == 1:
+                    lines.append(
+                        f"service  first request {first * 1e3:.1f} ms after start-up "
+                        f"({ready:.1f} s to ready) against warm median "
+                        f"{statistics.median(warm) * 1e3:.1f} ms: "
+                        f"{first / statistics.median(warm):.2f}×"
+                    )
+                    raw = raw_session(service.endpoint)
+                    key = "armplan/health"
+                    for pace in (0.0, 0.02):
+                        plans, gets = [], []
+                        for _ in range(n):
+                            t = time.perf_counter()
+                            client.plan(SMALL)
+                            plans.append(time.perf_counter() - t)
+                            time.sleep(pace)
+                            t = time.perf_counter()
+                            list(raw.get(key, payload=payload, timeout=10.0))
+                            gets.append(time.perf_counter() - t)
+                            time.sleep(pace)
+                        ratio = statistics.median(plans) / statistics.median(gets)
+                        lines.append(
+                            f"service  {'paced 20 ms' if pace else 'back-to-back'}: plan "
+                            f"({len(payload)} B request) {quantiles(plans)}; raw zenoh get "
+                            f"(same payload) {quantiles(gets)}; ratio {ratio:.2f}×"
+                        )
+                    raw.close()  # type: ignore[no-untyped-call]
+                throughput[workers] = _throughput(client, clients=4, per_client=n // 2)
+        finally:
+            service.stop()
+    lines.append(
+        f"service  throughput (4 concurrent clients, 1,000-step plans): 1 worker "
+        f"{throughput[1]:.1f} plans/s, 2 workers {throughput[2]:.1f} plans/s: "
+        f"{throughput[2] / throughput[1]:.2f}×"
+    )
+    return lines
+
+
+def _throughput(client: PlanClient, clients: int, per_client: int) -> float:
+    """Plans per second with ``clients`` threads each sending ``per_client`` requests."""
+
+    def work() -> None:
+        for _ in range(per_client):
+            client.plan(REQUEST)
+
+    threads = [threading.Thread(target=work) for _ in range(clients)]
+    t = time.perf_counter()
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join(300)
+    return clients * per_client / (time.perf_counter() - t)
+
+
+def main() -> int:
+    """Print the table."""
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--quick", action="store_true", help="check answers, time a little")
+    parser.add_argument("--skip-service", action="store_true", help="leave the zenoh part out")
+    args = parser.parse_args()
+    repeats = 3 if args.quick else 15
+    lines = gradient_part(repeats) + clfcbf_part(repeats * 4) + sweep_part(max(repeats // 3, 1))
+    if not args.skip_service:
+        lines += service_part(20 if args.quick else 100)
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,321 @@
+"""Parameter sweeps: one plan per (planner, shape, α, ε, start, goal) cell of a grid.
+
+For the point robot in a sphere world the gradient planner's cells run all at once: the
+descent loop of :mod:`planners.descent` written over arrays of cells, with the closed-form
+sphere distances (``d = ||x − c|| − r``, negated for a hollow sphere, gradient ``±(x − c)/||x −
+c||``, the zero vector at the center), which coal gives for a point and a sphere. Every other
+cell is planned one at a time by its planner.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from planners.clfcbf import ClfCbfPlanner
+from planners.exceptions import UnknownChoiceError
+from planners.gradient import GradientPlanner
+from planners.params import DescentParams, PotentialParams
+from planners.potentials import Shape
+from planners.problem import Problem
+from planners.result import Status
+from planners.world import World
+from robots import Robot
+
+FloatArray = NDArray[np.float64]
+
+PLANNERS = (GradientPlanner.name, ClfCbfPlanner.name)
+"""Planner names a sweep accepts."""
+
+
+@dataclass(frozen=True)
+class SweepGrid:
+    """The parameters a sweep crosses, and the loop settings every cell shares.
+
+    Attributes:
+        repulsive_weights: Values of ``α``.
+        epsilons: Values of the step size ``ε``.
+        shapes: Attractive shapes.
+        planners: ``potential`` and/or ``clfcbf``.
+        nb_steps: Largest number of points of every path.
+        tolerance: Stop when ``||control|| < tolerance``.
+        goal_tolerance: A stop this close to the goal is ``converged`` [m].
+    """
+
+    repulsive_weights: tuple[float, ...]
+    epsilons: tuple[float, ...]
+    shapes: tuple[Shape, ...] = (Shape.QUADRATIC,)
+    planners: tuple[str, ...] = (GradientPlanner.name,)
+    nb_steps: int = 1000
+    tolerance: float = 1e-3
+    goal_tolerance: float = 0.01
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "shapes", tuple(Shape.parse(s) for s in self.shapes))
+        for name in self.planners:
+            if name not in PLANNERS:
+                raise UnknownChoiceError("planner", name, list(PLANNERS))
+        for alpha in self.repulsive_weights:
+            PotentialParams(Shape.QUADRATIC, alpha)
+        for eps in self.epsilons:
+            self.descent(eps)
+
+    def descent(self, epsilon: float) -> DescentParams:
+        """The loop parameters of a cell with step size ``epsilon``."""
+        return DescentParams(
+            epsilon=epsilon,
+            nb_steps=self.nb_steps,
+            tolerance=self.tolerance,
+            goal_tolerance=self.goal_tolerance,
+        )
+
+    @property
+    def n_parameter_cells(self) -> int:
+        """Number of (planner, shape, α, ε) combinations."""
+        return (
+            len(self.planners) * len(self.shapes) * len(self.repulsive_weights) * len(self.epsilons)
+        )
+
+
+@dataclass(frozen=True)
+class SweepCase:
+    """The parameters of one cell.
+
+    Attributes:
+        planner: ``potential`` or ``clfcbf``.
+        shape: Attractive shape.
+        repulsive_weight: ``α``.
+        epsilon: Step size ``ε``.
+        start: Index of the start in the world's starts (point) or theta starts (arm).
+        goal: Index of the goal in the world's goals.
+    """
+
+    planner: str
+    shape: Shape
+    repulsive_weight: float
+    epsilon: float
+    start: int
+    goal: int
+
+
+@dataclass(frozen=True)
+class SweepCell(SweepCase):
+    """The outcome of one cell: its parameters, then these.
+
+    Attributes:
+        status: Why the plan stopped.
+        steps: Number of steps taken.
+        min_clearance: Smallest clearance along the path [m].
+        final_distance: Distance from the last tool position to the goal [m].
+        final: Last configuration of the path.
+    """
+
+    status: Status
+    steps: int
+    min_clearance: float
+    final_distance: float
+    final: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class SweepResult:
+    """Every cell of a sweep, in grid order (planner, shape, α, ε, start, goal).
+
+    Attributes:
+        robot: Robot name.
+        world: World name.
+        grid: The grid.
+        cells: One entry per cell.
+        batched: How many cells ran together as arrays (the rest one at a time).
+    """
+
+    robot: str
+    world: str
+    grid: SweepGrid
+    cells: tuple[SweepCell, ...]
+    batched: int
+
+
+_CODES = (
+    Status.DIVERGED,
+    Status.COLLISION,
+    Status.DIVERGED,
+    Status.CONVERGED,
+    Status.STALLED,
+    Status.MAX_STEPS,
+)
+"""The descent loop's stopping rules, in the order it checks them."""
+
+
+def _starts(robot: Robot, world: World) -> FloatArray:
+    """The world's starts for ``robot``: joint angles for the two-link arm, else points."""
+    return world.theta_starts if robot.name == "two_link" else world.starts[:, :2]
+
+
+def _cases(robot: Robot, world: World, grid: SweepGrid) -> list[SweepCase]:
+    n_starts, n_goals = len(_starts(robot, world)), len(world.goals)
+    return [
+        SweepCase(*params, s, g)
+        for params in itertools.product(
+            grid.planners, grid.shapes, grid.repulsive_weights, grid.epsilons
+        )
+        for s in range(n_starts)
+        for g in range(n_goals)
+    ]
+
+
+def _batchable(robot: Robot, world: World) -> bool:
+    """Whether the point robot's gradient cells can run as arrays in this world."""
+    return robot.name == "point" and not world.solids
+
+
+def plan_cell(
+    robot: Robot, world: World, grid: SweepGrid, case: SweepCase | SweepCell
+) -> SweepCell:
+    """One cell planned on its own by its planner (``case`` may be a cell of a sweep)."""
+    starts = _starts(robot, world)
+    problem = Problem.create(
+        robot,
+        world,
+        starts[case.start],
+        world.goals[case.goal, : robot.task_dim],
+        PotentialParams(case.shape, case.repulsive_weight),
+    )
+    descent = grid.descent(case.epsilon)
+    planner: GradientPlanner | ClfCbfPlanner = (
+        ClfCbfPlanner(descent) if case.planner == ClfCbfPlanner.name else GradientPlanner(descent)
+    )
+    r = planner.plan(problem)
+    return SweepCell(
+        case.planner,
+        case.shape,
+        case.repulsive_weight,
+        case.epsilon,
+        case.start,
+        case.goal,
+        r.status,
+        r.steps,
+        r.min_clearance,
+        r.final_distance,
+        tuple(float(v) for v in r.path[-1]),
+    )
+
+
+def _batch(world: World, grid: SweepGrid, cases: list[SweepCase]) -> list[SweepCell]:
+    """The point robot's gradient cells, all at once (see the module documentation)."""
+    m = len(cases)
+    centers = np.array([s.center[:2] for s in world.spheres]).reshape(-1, 2)
+    radius = np.array([abs(s.radius) for s in world.spheres])
+    sign = np.array([-1.0 if s.hollow else 1.0 for s in world.spheres])
+    eta = world.influence
+    x = np.array([world.starts[c.start, :2] for c in cases], dtype=float).reshape(m, 2)
+    goal = np.array([world.goals[c.goal, :2] for c in cases], dtype=float).reshape(m, 2)
+    alpha = np.array([c.repulsive_weight for c in cases])
+    eps = np.array([c.epsilon for c in cases])
+    conic = np.array([c.shape is Shape.CONIC for c in cases])
+    status: list[Status | None] = [None] * m
+    steps = np.zeros(m, dtype=int)
+    min_clear = np.full(m, math.inf)
+    final_x = np.zeros((m, 2))
+    live = np.arange(m)
+    last = grid.nb_steps - 1
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        for k in range(grid.nb_steps):
+            xa, ga = x[live], goal[live]
+            off = xa[:, None, :] - centers[None, :, :]
+            norm = np.sqrt(np.einsum("mnk,mnk->mn", off, off))
+            d = sign * (norm - radius)
+            clr = d.min(axis=1) if d.shape[1] else np.full(live.size, math.inf)
+            min_clear[live] = np.fmin(min_clear[live], clr) if k else clr
+            finite = np.isfinite(xa).all(axis=1)
+            grad_d = np.where(norm[:, :, None] > 0.0, off / norm[:, :, None], 0.0)
+            grad_d *= sign[None, :, None]
+            near = d < eta
+            gap = 1.0 / d - 1.0 / eta
+            coef = np.where(near, gap / (d * d), 0.0)
+            rep = -np.sum(coef[:, :, None] * grad_d, axis=1)
+            rep[(d <= 0.0).any(axis=1)] = np.nan
+            e = xa - ga
+            dist = np.sqrt(np.sum(e * e, axis=1))
+            att = np.where(
+                conic[live, None],
+                np.where(dist[:, None] > 0.0, e / dist[:, None], 0.0),
+                2.0 * e,
+            )
+            v = -(att + alpha[live, None] * rep)
+            vnorm = np.sqrt(np.einsum("mk,mk->m", v, v))
+            small = vnorm < grid.tolerance
+            code = np.select(
+                [
+                    ~finite,
+                    clr < 0.0,
+                    ~np.isfinite(v).all(axis=1),
+                    small & (dist <= grid.goal_tolerance),
+                    small,
+                    np.full(live.size, k == last),
+                ],
+                list(range(1, len(_CODES) + 1)),
+                0,
+            )
+            done = code > 0
+            for j in np.flatnonzero(done):
+                i = int(live[j])
+                status[i], steps[i], final_x[i] = _CODES[int(code[j]) - 1], k, xa[j]
+            go = ~done
+            x[live[go]] = xa[go] + eps[live[go], None] * v[go]
+            live = live[go]
+            if not live.size:
+                break
+    out = []
+    for i, c in enumerate(cases):
+        e = final_x[i] - goal[i]
+        found = status[i]
+        out.append(
+            SweepCell(
+                c.planner,
+                c.shape,
+                c.repulsive_weight,
+                c.epsilon,
+                c.start,
+                c.goal,
+                found if found is not None else Status.MAX_STEPS,
+                int(steps[i]),
+                float(min_clear[i]),
+                math.sqrt(float(e @ e)),
+                tuple(float(v) for v in final_x[i]),
+            )
+        )
+    return out
+
+
+def sweep(robot: Robot, world: World, grid: SweepGrid) -> SweepResult:
+    """Plan every cell of ``grid`` for every start × goal of ``world``.
+
+    Args:
+        robot: The robot; the point robot's gradient cells run together as arrays.
+        world: The obstacles, with its starts (point robot) or theta starts (two-link arm)
+            and goals.
+        grid: The parameters to cross.
+
+    Returns:
+        Every cell's status, steps, clearance and final point, in grid order.
+    """
+    cases = _cases(robot, world, grid)
+    batch = [
+        i
+        for i, c in enumerate(cases)
+        if c.planner == GradientPlanner.name and _batchable(robot, world)
+    ]
+    cells: list[SweepCell | None] = [None] * len(cases)
+    for i, cell in zip(batch, _batch(world, grid, [cases[i] for i in batch]), strict=True):
+        cells[i] = cell
+    for i, c in enumerate(cases):
+        if cells[i] is None:
+            cells[i] = plan_cell(robot, world, grid, c)
+    return SweepResult(
+        robot.name, world.name, grid, tuple(c for c in cells if c is not None), len(batch)
+    )

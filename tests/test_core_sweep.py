@@ -1,0 +1,44 @@
+"""Sweeps: the point robot's batched cells equal one-at-a-time plans."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import robots
+from planners import Shape, load_world
+from planners.exceptions import UnknownChoiceError
+from planners.sweep import SweepGrid, plan_cell, sweep
+
+
+def test_batched_point_cells_equal_one_at_a_time_plans() -> None:
+    world = load_world("sphereworld")
+    robot = robots.load("point")
+    grid = SweepGrid((0.1, 50.0), (0.01, 0.02), (Shape.QUADRATIC, Shape.CONIC), nb_steps=1000)
+    result = sweep(robot, world, grid)
+    assert result.batched == len(result.cells) == 8 * 5 * 2
+    statuses = set()
+    for cell in result.cells:
+        alone = plan_cell(robot, world, grid, cell)
+        statuses.add(cell.status)
+        assert (cell.status, cell.steps) == (alone.status, alone.steps)
+        np.testing.assert_allclose(cell.final, alone.final, rtol=0, atol=1e-9)
+        assert cell.min_clearance == pytest.approx(alone.min_clearance, abs=1e-9)
+        assert cell.final_distance == pytest.approx(alone.final_distance, abs=1e-9)
+    assert len(statuses) >= 3
+
+
+def test_clfcbf_and_arm_cells_run_one_at_a_time() -> None:
+    world = load_world("sphereworld")
+    grid = SweepGrid((1.0,), (0.5,), planners=("clfcbf",), nb_steps=20)
+    result = sweep(robots.load("point"), world, grid)
+    assert result.batched == 0
+    assert len(result.cells) == 10
+    assert all(c.min_clearance >= 0.0 for c in result.cells)
+    arm = sweep(robots.load("two_link"), world, SweepGrid((0.005,), (0.0005,), nb_steps=50))
+    assert arm.batched == 0 and len(arm.cells) == 10
+
+
+def test_unknown_planner_is_rejected() -> None:
+    with pytest.raises(UnknownChoiceError):
+        SweepGrid((1.0,), (0.1,), planners=("rrt",))
