@@ -43,23 +43,72 @@ OSQP_SETTINGS: dict[str, object] = {
 
 
 @dataclass(frozen=True)
-class QpData:
-    """One step's QP ``min ½ zᵀPz + qᵀz  s.t.  l ≤ Az ≤ u`` in OSQP's form.
+class QpPattern:
+    """What stays fixed in a plan's QPs: sizes, the cost and the dense sparsity pattern of A.
+
+    Built once per plan, so that a step only fills numbers into arrays.
 
     Attributes:
         P: Cost matrix, ``diag(2, …, 2, 2m)``, (nv+1, nv+1) CSC.
         q: Linear cost (zero), (nv+1,).
-        A: Constraint matrix, every entry stored (dense pattern), (1+n, nv+1) CSC; row 0 is
-            the CLF, rows 1… the CBFs.
-        lower: Lower bounds ``l``, (1+n,).
-        upper: Upper bounds ``u``, (1+n,).
+        indices: CSC row indices of A, every entry stored.
+        indptr: CSC column pointers of A.
+        shape: Shape of A, (rows, nv+1).
     """
 
     P: sp.csc_matrix
     q: FloatArray
-    A: sp.csc_matrix
+    indices: NDArray[np.int32]
+    indptr: NDArray[np.int32]
+    shape: tuple[int, int]
+
+    @classmethod
+    def create(cls, rows: int, nv: int, slack_weight: float) -> QpPattern:
+        """The pattern of a QP with ``rows`` constraints over ``nv`` velocities and a slack."""
+        cols = nv + 1
+        cost = np.full(cols, 2.0)
+        cost[nv] = 2.0 * slack_weight
+        return cls(
+            sp.csc_matrix(sp.diags(cost)),
+            np.zeros(cols),
+            np.tile(np.arange(rows, dtype=np.int32), cols),
+            np.arange(0, rows * cols + 1, rows, dtype=np.int32),
+            (rows, cols),
+        )
+
+
+@dataclass(frozen=True)
+class QpData:
+    """One step's QP ``min ½ zᵀPz + qᵀz  s.t.  l ≤ Az ≤ u`` in OSQP's form.
+
+    Attributes:
+        pattern: The plan's fixed sizes, cost and sparsity pattern.
+        A_data: Entries of A, column by column (every entry stored); row 0 is the CLF,
+            rows 1… the CBFs, then the limit and velocity rows.
+        lower: Lower bounds ``l``, (rows,).
+        upper: Upper bounds ``u``, (rows,).
+    """
+
+    pattern: QpPattern
+    A_data: FloatArray
     lower: FloatArray
     upper: FloatArray
+
+    @property
+    def P(self) -> sp.csc_matrix:  # noqa: N802 (OSQP's notation)
+        """Cost matrix, (nv+1, nv+1) CSC."""
+        return self.pattern.P
+
+    @property
+    def q(self) -> FloatArray:
+        """Linear cost (zero), (nv+1,)."""
+        return self.pattern.q
+
+    @property
+    def A(self) -> sp.csc_matrix:  # noqa: N802 (OSQP's notation)
+        """Constraint matrix as CSC, every entry stored (dense pattern)."""
+        p = self.pattern
+        return sp.csc_matrix((self.A_data, p.indices, p.indptr), shape=p.shape)
 
 
 def build_qp(
@@ -73,6 +122,7 @@ def build_qp(
     active: NDArray[np.bool_] | None = None,
     limits: tuple[FloatArray, FloatArray, FloatArray] | None = None,
     velocity_bound: float | None = None,
+    pattern: QpPattern | None = None,
 ) -> QpData:
     """The CLF-CBF QP of one step, without solving it.
 
@@ -88,28 +138,21 @@ def build_qp(
         limits: ``(q, lower, upper)``: adds one row per joint after the barriers,
             ``−c_h (q − lower) ≤ u ≤ c_h (upper − q)`` (a CBF on each position limit).
         velocity_bound: Adds one row per joint last, ``|u_i| ≤ velocity_bound`` [rad/s].
+        pattern: The plan's pattern from an earlier step (same sizes and slack weight);
+            built if omitted.
     """
     nv = clf_gradient.size
     n = barrier_values.size
     eye = np.eye(nv)
     blocks = [eye] * ((limits is not None) + (velocity_bound is not None))
-    dense = np.zeros((1 + n + nv * len(blocks), nv + 1))
+    dense = np.zeros((1 + n + nv * len(blocks), nv + 1), order="F")
     dense[0, :nv] = clf_gradient
     dense[0, nv] = -1.0
     dense[1 : 1 + n, :nv] = barrier_gradients
     for b, block in enumerate(blocks):
         dense[1 + n + b * nv : 1 + n + (b + 1) * nv, :nv] = block
-    rows, cols = dense.shape
-    A = sp.csc_matrix(
-        (
-            dense.ravel(order="F"),
-            np.tile(np.arange(rows), cols),
-            np.arange(0, rows * cols + 1, rows),
-        ),
-        shape=dense.shape,
-    )
-    cost = np.full(nv + 1, 2.0)
-    cost[nv] = 2.0 * slack_weight
+    if pattern is None:
+        pattern = QpPattern.create(dense.shape[0], nv, slack_weight)
     cbf_lower = -params.c_h * barrier_values
     if active is not None:
         cbf_lower = np.where(active, cbf_lower, -np.inf)
@@ -125,7 +168,7 @@ def build_qp(
         uppers.append(np.full(nv, velocity_bound))
     lower = np.concatenate(lowers)
     upper = np.concatenate(uppers)
-    return QpData(sp.csc_matrix(sp.diags(cost)), np.zeros(nv + 1), A, lower, upper)
+    return QpData(pattern, dense.ravel(order="F"), lower, upper)
 
 
 @dataclass(frozen=True)
@@ -183,7 +226,7 @@ class QpSolver:
                 self._solver = osqp.OSQP()
                 self._solver.setup(d.P, d.q, d.A, d.lower, d.upper, **OSQP_SETTINGS)
             else:
-                self._solver.update(Ax=d.A.data, l=d.lower, u=d.upper)
+                self._solver.update(Ax=d.A_data, l=d.lower, u=d.upper)
             res = self._solver.solve(raise_error=False)
         except (osqp.OSQPException, ValueError) as exc:
             self._solver = None
@@ -202,7 +245,7 @@ class QpSolver:
 
 def invalid_data(data: QpData) -> str | None:
     """Why OSQP would reject ``data``, or ``None`` if it is well formed."""
-    if not np.all(np.isfinite(data.A.data)):
+    if not np.all(np.isfinite(data.A_data)):
         return "non-finite constraint matrix"
     lower, upper = data.lower, data.upper
     if np.any(np.isnan(lower)) or np.any(np.isnan(upper)):
@@ -233,6 +276,7 @@ class ClfCbfController(Controller):
         self.slack_weight = slack_weight
         self.limits = limits
         self._solver: QpSolver | None = None
+        self._pattern: QpPattern | None = None
 
     def build(self, state: StepState) -> QpData:
         """The QP at ``state``.
@@ -242,7 +286,7 @@ class ClfCbfController(Controller):
         """
         jt = state.tool.jacobian.T
         barrier = state.barrier
-        return build_qp(
+        data = build_qp(
             jt @ state.attractive.gradient,
             state.attractive.value,
             barrier.gradient,
@@ -252,7 +296,10 @@ class ClfCbfController(Controller):
             active=barrier.active,
             limits=None if self.limits is None else (state.q, *self.limits),
             velocity_bound=self.params.velocity_bound,
+            pattern=self._pattern,
         )
+        self._pattern = data.pattern
+        return data
 
     def compute_control(self, state: StepState) -> Control:
         """Solve this step's QP; a failed solve yields a control with ``failure`` set."""
