@@ -74,12 +74,6 @@ def pair(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RunningProcess]:
         yield proc
 
 
-def endpoint_of(proc: RunningProcess) -> str:
-    if proc.endpoint is None:
-        raise RuntimeError("this process does not listen")
-    return proc.endpoint
-
-
 def two_workers(client: PlanClient, service: RunningProcess) -> list[str]:
     found = client.workers(2, timeout=WAIT_S)
     if len(found) != 2:
@@ -145,9 +139,9 @@ def assert_every_request_answered_as_in_process(load: Load, expected: list[dict[
 def test_eight_clients_get_every_plan_from_two_workers(
     pair: RunningProcess, expected: list[dict[str, Any]]
 ) -> None:
-    with PlanClient(endpoint_of(pair)) as probe:
+    with PlanClient(pair.listening) as probe:
         workers = two_workers(probe, pair)
-    load = Load(endpoint_of(pair), threading.Event())
+    load = Load(pair.listening, threading.Event())
     with ThreadPoolExecutor(CLIENTS) as pool:
         for future in [pool.submit(load.run_client, c) for c in range(CLIENTS)]:
             future.result(timeout=300)
@@ -176,8 +170,8 @@ def test_a_worker_killed_under_load_loses_no_request_and_its_replacement_serves(
         if len(client.workers(2, timeout=WAIT_S)) != 2:
             raise RuntimeError("the client did not see the new worker")
 
-    load = Load(endpoint_of(pair), killed, gate)
-    with PlanClient(endpoint_of(pair)) as probe:
+    load = Load(pair.listening, killed, gate)
+    with PlanClient(pair.listening) as probe:
         before = two_workers(probe, pair)
         victim, survivor = before
         with ThreadPoolExecutor(CLIENTS) as pool:

@@ -120,15 +120,9 @@ def service(
         yield proc
 
 
-def endpoint_of(proc: RunningProcess) -> str:
-    if proc.endpoint is None:
-        raise RuntimeError("this process does not listen")
-    return proc.endpoint
-
-
 @pytest.fixture(scope="module")
 def session(service: RunningProcess) -> Iterator[zenoh.Session]:
-    with client_session(endpoint_of(service)) as opened:
+    with client_session(service.listening) as opened:
         yield opened
 
 
@@ -229,7 +223,7 @@ def test_a_time_limit_at_the_cap_is_accepted_and_the_caps_are_published(
 ) -> None:
     payload = encode({**VALID, "time_limit": MAX_TIME_LIMIT_S})
     assert_same_answer(one_reply(session, payload), plan_locally(executor, payload))
-    with PlanClient(endpoint_of(service)) as client:
+    with PlanClient(service.listening) as client:
         caps = client.schema()["caps"]
     assert caps["max_time_limit_s"] == MAX_TIME_LIMIT_S
     assert caps["max_pending_plans"] == MAX_PENDING_PLANS
@@ -259,7 +253,7 @@ def test_a_full_worker_answers_unavailable_at_once_and_clients_ask_another(
     service: RunningProcess, executor: PlanExecutor
 ) -> None:
     cap = 2
-    settings = SessionSettings.for_client(connect=(endpoint_of(service),))
+    settings = SessionSettings.for_client(connect=(service.listening,))
     keys = Keys("armplan_queue_test")
     release = threading.Event()
     held = Worker(settings, keys, HeldExecutor(new_worker_id(), release), max_pending=cap)
@@ -269,8 +263,8 @@ def test_a_full_worker_answers_unavailable_at_once_and_clients_ask_another(
         held.start()
         spare.start()
         with (
-            client_session(endpoint_of(service)) as raw,
-            PlanClient(endpoint_of(service), prefix=keys.prefix, timeout=30.0) as client,
+            client_session(service.listening) as raw,
+            PlanClient(service.listening, prefix=keys.prefix, timeout=30.0) as client,
         ):
             assert len(client.workers(2, timeout=30.0)) == 2
             key = keys.worker(held.worker_id, Endpoint.PLAN)
@@ -315,7 +309,7 @@ def test_a_full_worker_answers_unavailable_at_once_and_clients_ask_another(
 
 
 def test_the_client_library_reports_a_too_large_time_limit(service: RunningProcess) -> None:
-    with PlanClient(endpoint_of(service)) as client, pytest.raises(PlanError) as caught:
+    with PlanClient(service.listening) as client, pytest.raises(PlanError) as caught:
         client.plan({**VALID, "time_limit": MAX_TIME_LIMIT_S * 2})
     assert (caught.value.code, caught.value.field) == (ErrorCode.TOO_LARGE, "time_limit")
 

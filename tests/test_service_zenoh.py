@@ -134,23 +134,17 @@ def router(logs: Path) -> Iterator[RunningProcess]:
         yield proc
 
 
-def endpoint_of(proc: RunningProcess) -> str:
-    if proc.endpoint is None:
-        raise RuntimeError("this process does not listen")
-    return proc.endpoint
-
-
 @pytest.fixture(scope="module")
 def service(router: RunningProcess, logs: Path) -> Iterator[RunningProcess]:
     """One worker connected to the router as a zenoh client."""
-    args = ("--mode", "client", "--connect", endpoint_of(router), "--workers", "1")
+    args = ("--mode", "client", "--connect", router.listening, "--workers", "1")
     with running(serve_command(*args), logs / "service.log") as proc:
         yield proc
 
 
 @pytest.fixture(scope="module")
 def client(router: RunningProcess, service: RunningProcess) -> Iterator[PlanClient]:
-    with PlanClient(endpoint_of(router), timeout=60.0) as plan_client:
+    with PlanClient(router.listening, timeout=60.0) as plan_client:
         if not plan_client.workers(1, timeout=60.0):
             raise RuntimeError(f"no worker appeared:\n{service.log_text()}")
         yield plan_client
@@ -181,7 +175,7 @@ def test_plan_command_prints_the_reply_json(
     file = tmp_path / "request.json"
     file.write_text(json.dumps(PLAN_CASES["two_link-clfcbf"]))
     done = subprocess.run(
-        plan_command("--connect", endpoint_of(router), "--request", str(file), "--json"),
+        plan_command("--connect", router.listening, "--request", str(file), "--json"),
         capture_output=True,
         text=True,
         timeout=120,
@@ -193,7 +187,7 @@ def test_plan_command_prints_the_reply_json(
 
 def test_plan_command_exits_non_zero_on_an_error_reply(router: RunningProcess) -> None:
     done = subprocess.run(
-        plan_command("--connect", endpoint_of(router), "--request", "-"),
+        plan_command("--connect", router.listening, "--request", "-"),
         input=json.dumps({**VALID, "robot": "r2d2"}),
         capture_output=True,
         text=True,
@@ -206,7 +200,7 @@ def test_plan_command_exits_non_zero_on_an_error_reply(router: RunningProcess) -
 
 def test_plan_command_summary(router: RunningProcess) -> None:
     done = subprocess.run(
-        plan_command("--connect", endpoint_of(router), "--request", "-"),
+        plan_command("--connect", router.listening, "--request", "-"),
         input=json.dumps(PLAN_CASES["point-potential"]),
         capture_output=True,
         text=True,
@@ -288,11 +282,11 @@ def test_internal_error_is_a_reply_and_the_worker_keeps_serving(
         return plan(self, problem)
 
     monkeypatch.setattr(planners.ClfCbfPlanner, "plan", fail_once)
-    settings = SessionSettings.for_client(connect=(endpoint_of(router),))
+    settings = SessionSettings.for_client(connect=(router.listening,))
     keys = Keys("armplan_internal_test")
     with (
         Worker(settings, keys, PlanExecutor(new_worker_id())) as worker,
-        PlanClient(endpoint_of(router), prefix=keys.prefix) as plan_client,
+        PlanClient(router.listening, prefix=keys.prefix) as plan_client,
     ):
         assert plan_client.workers(1, timeout=30.0) == [worker.worker_id]
         with pytest.raises(PlanError) as caught:
@@ -339,11 +333,11 @@ def two_workers(plan_client: PlanClient, service: RunningProcess) -> list[str]:
 def test_concurrent_clients_are_answered_by_both_workers(
     pair: RunningProcess, expected: dict[str, planners.PlanResult]
 ) -> None:
-    with PlanClient(endpoint_of(pair)) as probe:
+    with PlanClient(pair.listening) as probe:
         workers = two_workers(probe, pair)
 
     def run_client(_: int) -> list[PlanResponse]:
-        with PlanClient(endpoint_of(pair)) as plan_client:
+        with PlanClient(pair.listening) as plan_client:
             two_workers(plan_client, pair)
             return [plan_client.plan(PLAN_CASES["point-potential"]) for _ in range(4)]
 
@@ -371,7 +365,7 @@ def test_a_worker_dying_mid_run_loses_no_request(pair: RunningProcess, signum: i
     lock = threading.Lock()
 
     def run_client() -> None:
-        with PlanClient(endpoint_of(pair)) as plan_client:
+        with PlanClient(pair.listening) as plan_client:
             two_workers(plan_client, pair)
             for _ in range(4):
                 after = killed.is_set()
@@ -381,7 +375,7 @@ def test_a_worker_dying_mid_run_loses_no_request(pair: RunningProcess, signum: i
             with lock:
                 retries.append(plan_client.retries)
 
-    with PlanClient(endpoint_of(pair)) as probe:
+    with PlanClient(pair.listening) as probe:
         victim = two_workers(probe, pair)[0]
         with ThreadPoolExecutor(4) as pool:
             futures = [pool.submit(run_client) for _ in range(4)]
@@ -422,7 +416,7 @@ class BlockingExecutor(PlanExecutor):
 def test_a_request_to_a_stuck_worker_times_out_and_goes_to_another(
     router: RunningProcess, expected: dict[str, planners.PlanResult]
 ) -> None:
-    settings = SessionSettings.for_client(connect=(endpoint_of(router),))
+    settings = SessionSettings.for_client(connect=(router.listening,))
     keys = Keys("armplan_timeout_test")
     release = threading.Event()
     stuck = Worker(settings, keys, BlockingExecutor(new_worker_id(), release))
@@ -430,7 +424,7 @@ def test_a_request_to_a_stuck_worker_times_out_and_goes_to_another(
     try:
         stuck.start()
         healthy.start()
-        with PlanClient(endpoint_of(router), prefix=keys.prefix, timeout=2.0) as plan_client:
+        with PlanClient(router.listening, prefix=keys.prefix, timeout=2.0) as plan_client:
             assert len(plan_client.workers(2, timeout=30.0)) == 2
             replies = [plan_client.plan(VALID) for _ in range(2)]
             retries = plan_client.retries

@@ -74,6 +74,17 @@ class RunningProcess:
     endpoint: str | None = None
 
     @property
+    def listening(self) -> str:
+        """Where it listens.
+
+        Raises:
+            RuntimeError: The process does not listen.
+        """
+        if self.endpoint is None:
+            raise RuntimeError("this process does not listen")
+        return self.endpoint
+
+    @property
     def pid(self) -> int:
         """The process id."""
         return self.process.pid
