@@ -1,16 +1,22 @@
-"""``armplan plan``: send one plan request to the service and print the reply."""
+"""``armplan plan`` and ``armplan sweep``: send one request to the service, print the reply."""
 
 from __future__ import annotations
 
 import argparse
 import sys
+from collections import Counter
+from collections.abc import Callable
 from pathlib import Path
-from typing import Final, TextIO
+from typing import Final, TextIO, TypeVar
+
+from rich import box
+from rich.console import Console
+from rich.table import Table
 
 from clients.errors import ClientError, PlanError, ServiceUnavailableError
 from clients.plan_client import DEFAULT_ATTEMPTS, DEFAULT_TIMEOUT_S, PlanClient
 from service.keys import DEFAULT_PREFIX
-from service.protocol import ErrorReply, PlanResponse
+from service.protocol import ErrorReply, PlanResponse, SweepResponse
 from service.session import DEFAULT_ENDPOINT
 
 EXIT_OK: Final = 0
@@ -25,8 +31,8 @@ EXIT_VIEW_FAILED: Final = 4
 """The plan was received (and printed) but could not be shown or written as a page."""
 
 
-def add_plan_arguments(parser: argparse.ArgumentParser) -> None:
-    """The options of ``armplan plan``."""
+def add_client_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``armplan sweep``, which ``armplan plan`` shares."""
     parser.add_argument(
         "--connect",
         action="append",
@@ -42,18 +48,6 @@ def add_plan_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="print the reply JSON (messages of --view and --html then go to standard error)",
     )
-    parser.add_argument(
-        "--view",
-        action="store_true",
-        help="draw and animate the plan in a meshcat server on 127.0.0.1, print its URL and "
-        "serve it until Ctrl-C",
-    )
-    parser.add_argument(
-        "--html",
-        type=Path,
-        metavar="FILE",
-        help="write the plan as a standalone animated HTML page (plays from file://)",
-    )
     parser.add_argument("--prefix", default=DEFAULT_PREFIX, help="key prefix of the service")
     parser.add_argument(
         "--timeout",
@@ -67,8 +61,27 @@ def add_plan_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def add_plan_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``armplan plan``."""
+    add_client_arguments(parser)
+    parser.add_argument(
+        "--view",
+        action="store_true",
+        help="draw and animate the plan in a meshcat server on 127.0.0.1, print its URL and "
+        "serve it until Ctrl-C",
+    )
+    parser.add_argument(
+        "--html",
+        type=Path,
+        metavar="FILE",
+        help="write the plan as a standalone animated HTML page (plays from file://)",
+    )
+
+
 def _fmt(value: float | None, unit: str) -> str:
-    return "n/a" if value is None else f"{value:.4g} {unit}"
+    if value is None:
+        return "n/a"
+    return f"{value:.4g} {unit}" if unit else f"{value:.4g}"
 
 
 def format_summary(reply: PlanResponse) -> str:
@@ -117,6 +130,112 @@ def _show(payload: bytes, reply: PlanResponse, args: argparse.Namespace, out: Te
     return EXIT_OK
 
 
+def format_sweep(reply: SweepResponse, out: TextIO) -> None:
+    """Write a sweep as a table, one row per cell, with a line of status counts.
+
+    Args:
+        reply: The sweep.
+        out: Where to write.
+    """
+    table = Table(
+        title=f"sweep: {reply.robot} in {reply.world}, {len(reply.cells)} plans, worker "
+        f"{reply.worker}, planned in {reply.planning_time_s:.3f} s",
+        box=box.SIMPLE,
+        pad_edge=False,
+    )
+    for name in ("planner", "shape", "α", "ε", "start", "goal", "status", "steps"):
+        table.add_column(name, justify="right" if name in ("α", "ε", "steps") else "left")
+    for name in ("final dist [m]", "min clear [m]", "reached"):
+        table.add_column(name, justify="right")
+    for c in reply.cells:
+        table.add_row(
+            c.planner,
+            c.shape,
+            f"{c.repulsive_weight:g}",
+            f"{c.epsilon:g}",
+            str(c.start),
+            str(c.goal),
+            c.status.value,
+            str(c.steps),
+            _fmt(c.final_distance, ""),
+            _fmt(c.min_clearance, ""),
+            "yes" if c.goal_reached else "no",
+        )
+    counts = Counter(c.status.value for c in reply.cells)
+    reached = sum(c.goal_reached for c in reply.cells)
+    console = Console(file=out, width=120, no_color=True, soft_wrap=True)
+    console.print(table)
+    console.print(
+        ", ".join(f"{n} {status}" for status, n in sorted(counts.items()))
+        + f"; goal reached in {reached} of {len(reply.cells)}"
+    )
+
+
+R = TypeVar("R", PlanResponse, SweepResponse)
+"""A reply of ``armplan plan`` or ``armplan sweep``."""
+
+
+def _request_reply(
+    args: argparse.Namespace,
+    stdin: TextIO,
+    stdout: TextIO,
+    send: Callable[[PlanClient, bytes], R],
+) -> tuple[bytes, R] | int:
+    """Read the request, send it with ``send`` and report a failure.
+
+    Returns:
+        The request payload and the reply, or the exit code of a failure (already reported).
+    """
+    command = f"armplan {args.command}"
+    try:
+        payload = _read_request(args.request, stdin)
+    except OSError as exc:
+        print(f"{command}: cannot read the request: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    client = PlanClient(
+        tuple(args.connect or ()),
+        config_file=args.config,
+        prefix=args.prefix,
+        timeout=args.timeout,
+        attempts=args.attempts,
+    )
+    try:
+        with client:
+            return payload, send(client, payload)
+    except PlanError as exc:
+        if args.json:
+            print(ErrorReply(error=exc.detail, worker=exc.worker).model_dump_json(), file=stdout)
+        else:
+            print(format_error(exc), file=stdout)
+        return EXIT_ERROR_REPLY
+    except ServiceUnavailableError as exc:
+        print(f"{command}: {exc}", file=sys.stderr)
+        return EXIT_UNAVAILABLE
+    except ClientError as exc:
+        print(f"{command}: {exc}", file=sys.stderr)
+        return EXIT_ERROR_REPLY
+
+
+def run_sweep(
+    args: argparse.Namespace, stdin: TextIO = sys.stdin, stdout: TextIO = sys.stdout
+) -> int:
+    """Run ``armplan sweep``: print a table (or the reply JSON) and return the exit code.
+
+    Returns:
+        :data:`EXIT_OK`, :data:`EXIT_ERROR_REPLY`, :data:`EXIT_USAGE` or
+        :data:`EXIT_UNAVAILABLE`, as ``armplan plan``.
+    """
+    outcome = _request_reply(args, stdin, stdout, PlanClient.sweep)
+    if isinstance(outcome, int):
+        return outcome
+    _, reply = outcome
+    if args.json:
+        print(reply.model_dump_json(), file=stdout, flush=True)
+    else:
+        format_sweep(reply, stdout)
+    return EXIT_OK
+
+
 def run_plan(
     args: argparse.Namespace, stdin: TextIO = sys.stdin, stdout: TextIO = sys.stdout
 ) -> int:
@@ -133,33 +252,10 @@ def run_plan(
     if html is not None and not html.parent.is_dir():
         print(f"armplan plan: --html {html}: no folder {html.parent}", file=sys.stderr)
         return EXIT_USAGE
-    try:
-        payload = _read_request(args.request, stdin)
-    except OSError as exc:
-        print(f"armplan plan: cannot read the request: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    client = PlanClient(
-        tuple(args.connect or ()),
-        config_file=args.config,
-        prefix=args.prefix,
-        timeout=args.timeout,
-        attempts=args.attempts,
-    )
-    try:
-        with client:
-            reply = client.plan(payload)
-    except PlanError as exc:
-        if args.json:
-            print(ErrorReply(error=exc.detail, worker=exc.worker).model_dump_json(), file=stdout)
-        else:
-            print(format_error(exc), file=stdout)
-        return EXIT_ERROR_REPLY
-    except ServiceUnavailableError as exc:
-        print(f"armplan plan: {exc}", file=sys.stderr)
-        return EXIT_UNAVAILABLE
-    except ClientError as exc:
-        print(f"armplan plan: {exc}", file=sys.stderr)
-        return EXIT_ERROR_REPLY
+    outcome = _request_reply(args, stdin, stdout, PlanClient.plan)
+    if isinstance(outcome, int):
+        return outcome
+    payload, reply = outcome
     print(reply.model_dump_json() if args.json else format_summary(reply), file=stdout, flush=True)
     if html is None and not args.view:
         return EXIT_OK

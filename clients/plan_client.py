@@ -18,10 +18,10 @@ import threading
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Final
+from typing import Any, Final, TypeVar
 
 import zenoh
-from pydantic import ValidationError
+from pydantic import BaseModel, ValidationError
 
 from clients.discovery import WorkerRegistry
 from clients.errors import PlanError, ReplyFormatError, RequestFormatError, ServiceUnavailableError
@@ -34,6 +34,8 @@ from service.protocol import (
     PlanRequest,
     PlanResponse,
     RobotsReply,
+    SweepRequest,
+    SweepResponse,
 )
 from service.session import SessionSettings
 
@@ -48,8 +50,11 @@ DISCOVERY_TIMEOUT_S: Final = 5.0
 HEALTH_TIMEOUT_S: Final = 5.0
 """How long :meth:`PlanClient.health` waits for the workers' replies [s]."""
 
-Request = PlanRequest | Mapping[str, Any] | str | bytes
-"""A plan request: a model, a JSON-like mapping, or JSON text sent as it is."""
+Request = PlanRequest | SweepRequest | Mapping[str, Any] | str | bytes
+"""A plan or sweep request: a model, a JSON-like mapping, or JSON text sent as it is."""
+
+M = TypeVar("M", bound=BaseModel)
+"""A reply model."""
 
 
 def _json_default(value: object) -> Any:
@@ -72,7 +77,7 @@ def encode_request(request: Request) -> bytes:
         return request
     if isinstance(request, str):
         return request.encode()
-    if isinstance(request, PlanRequest):
+    if isinstance(request, PlanRequest | SweepRequest):
         return request.model_dump_json(exclude_none=True).encode()
     try:
         return json.dumps(dict(request), default=_json_default).encode()
@@ -185,19 +190,45 @@ class PlanClient:
             ReplyFormatError: The reply does not follow protocol v1.
             RequestFormatError: The request cannot be written as JSON.
         """
-        body, _ = self._call(Endpoint.PLAN, encode_request(request), timeout)
-        try:
-            return PlanResponse.model_validate_json(body)
-        except ValidationError as exc:
-            raise ReplyFormatError(f"the plan reply does not follow protocol v1: {exc}") from exc
+        return self._reply(Endpoint.PLAN, PlanResponse, encode_request(request), timeout)
+
+    def sweep(self, request: Request, *, timeout: float | None = None) -> SweepResponse:
+        """Plan every cell of a sweep on one of the workers.
+
+        Args:
+            request: The request (see :class:`service.protocol.SweepRequest`).
+            timeout: How long one attempt waits [s]; the client's ``timeout`` if omitted.
+
+        Returns:
+            One row per cell, whatever its status.
+
+        Raises:
+            PlanError: The service rejected the request (``.code``, ``.field``).
+            ServiceUnavailableError: No worker answered.
+            ReplyFormatError: The reply does not follow protocol v1.
+            RequestFormatError: The request cannot be written as JSON.
+        """
+        return self._reply(Endpoint.SWEEP, SweepResponse, encode_request(request), timeout)
 
     def robots(self) -> RobotsReply:
         """The robots the service can load, with their joints, limits and tool frames."""
-        body, _ = self._call(Endpoint.ROBOTS, b"", None)
+        return self._reply(Endpoint.ROBOTS, RobotsReply, b"", None)
+
+    def _reply(
+        self, endpoint: Endpoint, model: type[M], payload: bytes, timeout: float | None
+    ) -> M:
+        """Ask ``endpoint`` (with failover) and read its reply as ``model``.
+
+        Raises:
+            ReplyFormatError: The reply does not follow protocol v1.
+        """
+        body, _ = self._call(endpoint, payload, timeout)
         try:
-            return RobotsReply.model_validate_json(body)
+            return model.model_validate_json(body)
         except ValidationError as exc:
-            raise ReplyFormatError(f"the robots reply does not follow protocol v1: {exc}") from exc
+            raise ReplyFormatError(
+                f"the {endpoint} reply does not follow protocol v1: {exc}"
+            ) from exc
 
     def schema(self) -> dict[str, Any]:
         """The JSON Schemas of the messages, the caps and the shipped worlds."""

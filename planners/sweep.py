@@ -11,13 +11,14 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
 from planners.clfcbf import ClfCbfPlanner
-from planners.exceptions import UnknownChoiceError
+from planners.exceptions import InvalidParameterError, UnknownChoiceError
 from planners.gradient import GradientPlanner
 from planners.params import DescentParams, PotentialParams
 from planners.potentials import Shape
@@ -120,6 +121,15 @@ class SweepCell(SweepCase):
     final_distance: float
     final: tuple[float, ...]
 
+    def goal_reached(self, goal_tolerance: float) -> bool:
+        """Whether the plan ended within ``goal_tolerance`` [m] of the goal without failing.
+
+        A ``collision`` or ``diverged`` plan never reaches the goal.
+        """
+        if self.status in (Status.COLLISION, Status.DIVERGED):
+            return False
+        return self.final_distance <= goal_tolerance
+
 
 @dataclass(frozen=True)
 class SweepResult:
@@ -156,15 +166,49 @@ def _starts(robot: Robot, world: World) -> FloatArray:
     return world.theta_starts if robot.name == "two_link" else world.starts[:, :2]
 
 
-def _cases(robot: Robot, world: World, grid: SweepGrid) -> list[SweepCase]:
-    n_starts, n_goals = len(_starts(robot, world)), len(world.goals)
+def _indices(chosen: Sequence[int] | None, count: int, field: str) -> tuple[int, ...]:
+    """``chosen`` (every index below ``count`` if ``None``), each checked to be in range."""
+    if chosen is None:
+        return tuple(range(count))
+    for i, index in enumerate(chosen):
+        if not 0 <= index < count:
+            raise InvalidParameterError(
+                f"{field}[{i}]", index, f"an index of the world's {count} {field}, 0 to {count - 1}"
+            )
+    return tuple(chosen)
+
+
+def sweep_pairs(
+    robot: Robot,
+    world: World,
+    starts: Sequence[int] | None = None,
+    goals: Sequence[int] | None = None,
+) -> tuple[tuple[int, ...], tuple[int, ...]]:
+    """The start and goal indices a sweep plans between.
+
+    Args:
+        robot: The robot (the two-link arm starts from the world's theta starts).
+        world: The world, with its starts and goals.
+        starts: Indices of the starts; every start if omitted.
+        goals: Indices of the goals; every goal if omitted.
+
+    Raises:
+        InvalidParameterError: An index is not one of the world's starts or goals.
+    """
+    return (
+        _indices(starts, len(_starts(robot, world)), "starts"),
+        _indices(goals, len(world.goals), "goals"),
+    )
+
+
+def _cases(grid: SweepGrid, starts: tuple[int, ...], goals: tuple[int, ...]) -> list[SweepCase]:
     return [
         SweepCase(*params, s, g)
         for params in itertools.product(
             grid.planners, grid.shapes, grid.repulsive_weights, grid.epsilons
         )
-        for s in range(n_starts)
-        for g in range(n_goals)
+        for s in starts
+        for g in goals
     ]
 
 
@@ -292,7 +336,13 @@ def _batch(world: World, grid: SweepGrid, cases: list[SweepCase]) -> list[SweepC
     return out
 
 
-def sweep(robot: Robot, world: World, grid: SweepGrid) -> SweepResult:
+def sweep(
+    robot: Robot,
+    world: World,
+    grid: SweepGrid,
+    starts: Sequence[int] | None = None,
+    goals: Sequence[int] | None = None,
+) -> SweepResult:
     """Plan every cell of ``grid`` for every start × goal of ``world``.
 
     Args:
@@ -300,11 +350,16 @@ def sweep(robot: Robot, world: World, grid: SweepGrid) -> SweepResult:
         world: The obstacles, with its starts (point robot) or theta starts (two-link arm)
             and goals.
         grid: The parameters to cross.
+        starts: Indices of the starts to plan from; every start if omitted.
+        goals: Indices of the goals to plan to; every goal if omitted.
 
     Returns:
         Every cell's status, steps, clearance and final point, in grid order.
+
+    Raises:
+        InvalidParameterError: A start or goal index is not one of the world's.
     """
-    cases = _cases(robot, world, grid)
+    cases = _cases(grid, *sweep_pairs(robot, world, starts, goals))
     batch = [
         i
         for i, c in enumerate(cases)

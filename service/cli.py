@@ -7,7 +7,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from clients.cli import add_plan_arguments, run_plan
+from clients.cli import add_client_arguments, add_plan_arguments, run_plan, run_sweep
 from service.serve_command import add_serve_arguments, run_serve
 
 
@@ -22,9 +22,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     sub.add_parser("demo", help="run the classic scenarios through the zenoh service, as a table")
     add_serve_arguments(sub.add_parser("serve", help="run the zenoh planning service"))
     add_plan_arguments(sub.add_parser("plan", help="send a plan request to the service"))
-    figures = sub.add_parser("figures", help="regenerate the classic report's figures 1-17")
+    add_client_arguments(
+        sub.add_parser("sweep", help="send a parameter sweep request to the service")
+    )
+    figures = sub.add_parser("figures", help="regenerate the report's figures 1-18")
     figures.add_argument("--out", type=Path, default=Path("docs/figures"), help="output folder")
-    figures.add_argument("--only", type=int, nargs="+", choices=range(1, 18), metavar="N")
+    figures.add_argument("--only", type=int, nargs="+", choices=range(1, 19), metavar="N")
     figures.add_argument("--grid", type=int, default=201, help="points per axis of the fields")
     figures.add_argument("--control-grid", type=int, default=21, help="same, CLF-CBF field")
     view = sub.add_parser("view", help="plan in-process and show the plan in meshcat")
@@ -49,6 +52,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return run_serve(args)
     if args.command == "plan":
         return run_plan(args)
+    if args.command == "sweep":
+        return run_sweep(args)
     if args.command == "figures":
         from service.figures import Resolution, write_figures
 

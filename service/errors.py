@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import re
 from collections.abc import Sequence
 
 from pydantic import ValidationError
@@ -10,7 +11,14 @@ from pydantic_core import ErrorDetails
 
 import planners
 import robots
-from service.protocol import MAX_JSON_DEPTH, UNION_TAGS, ErrorCode, ErrorDetail, ErrorReply
+from service.protocol import (
+    MAX_JSON_DEPTH,
+    MAX_SWEEP_CELLS,
+    UNION_TAGS,
+    ErrorCode,
+    ErrorDetail,
+    ErrorReply,
+)
 
 LOG = logging.getLogger(__name__)
 
@@ -58,6 +66,21 @@ class NestingTooDeepError(RequestError):
     def __init__(self) -> None:
         super().__init__(
             f"the request's arrays and objects nest deeper than the cap of {MAX_JSON_DEPTH} levels"
+        )
+
+
+class SweepTooLargeError(RequestError):
+    """A sweep request with more plans than :data:`service.protocol.MAX_SWEEP_CELLS`."""
+
+    code = ErrorCode.TOO_LARGE
+
+    def __init__(self, cells: int, sizes: dict[str, int]) -> None:
+        field = max(sizes, key=lambda name: sizes[name])
+        product = " × ".join(f"{n} {name}" for name, n in sizes.items())
+        super().__init__(
+            f"the sweep has {product} = {cells} plans, above the cap of {MAX_SWEEP_CELLS} "
+            f"plans; shorten {field} (the longest list)",
+            field,
         )
 
 
@@ -132,6 +155,10 @@ The protocol's validators may also put ``field`` (a sub-field to append to the l
 """
 
 
+_LITERAL = re.compile(r"'([^']*)'")
+"""A quoted value in pydantic's ``expected`` context of a literal error."""
+
+
 def _validation_detail(exc: ValidationError) -> ErrorDetail:
     """The first error of a failed request validation."""
     errors = exc.errors(include_url=False)
@@ -140,7 +167,12 @@ def _validation_detail(exc: ValidationError) -> ErrorDetail:
     loc = tuple(first["loc"])
     if "field" in ctx:
         loc = (*loc, str(ctx["field"]))
-    allowed = str(ctx["allowed"]).split(", ") if "allowed" in ctx else None
+    if "allowed" in ctx:
+        allowed: list[str] | None = str(ctx["allowed"]).split(", ")
+    elif first["type"] == "literal_error":
+        allowed = _LITERAL.findall(str(ctx.get("expected", ""))) or None
+    else:
+        allowed = None
     path = field_path(loc)
     code = _CUSTOM_CODES.get(first["type"], ErrorCode.INVALID_REQUEST)
     message = f"{path}: {first['msg']}" if path else f"request: {first['msg']}"

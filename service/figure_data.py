@@ -22,6 +22,7 @@ from planners.params import ClfCbfParams, DescentParams, PotentialParams
 from planners.potentials import Potential, Shape
 from planners.problem import Problem
 from planners.result import PlanResult
+from planners.sweep import SweepGrid, SweepResult, sweep
 from planners.world import Sphere, World
 from robots.outlines import link1_outline, link2_outline
 from service.sampling import arclength_indices
@@ -51,6 +52,14 @@ QUADRATIC_STRONG_COARSE: ParameterSet = (
     DescentParams(epsilon=0.02, nb_steps=5000),
 )
 """Point robot, gradient planner: quadratic, α = 50, ε = 0.02 (some starts jump into obstacles)."""
+
+SUCCESS_MAP_GRID = SweepGrid(
+    repulsive_weights=(0.05, 0.1, 0.5, 1.0, 5.0, 10.0, 50.0),
+    epsilons=(0.005, 0.01, 0.02, 0.05, 0.1),
+    shapes=(Shape.CONIC, Shape.QUADRATIC),
+    nb_steps=5000,
+)
+"""Point robot, gradient planner: the α × ε × shape grid of the sweep success map (figure 18)."""
 
 SIGN_SAMPLES = 100
 """Random points per sphere of figure 1."""
@@ -198,6 +207,44 @@ class ArmPanel:
     link1: FloatArray
     link2: FloatArray
     tool: FloatArray
+
+
+@dataclass(frozen=True)
+class SuccessMap:
+    """The fraction of a sweep's start × goal plans that reach the goal, per cell (figure 18).
+
+    Attributes:
+        sweep: The sweep (gradient planner only).
+        fraction: Plans that reach the goal (:meth:`planners.sweep.SweepCell.goal_reached`)
+            over all start × goal plans, shape (shapes, α, ε), in the grid's order.
+    """
+
+    sweep: SweepResult
+    fraction: FloatArray
+
+
+def success_map(
+    world: World, robot: robots.Robot, grid: SweepGrid = SUCCESS_MAP_GRID
+) -> SuccessMap:
+    """Sweep ``grid`` over every start × goal of ``world`` and count the plans that arrive.
+
+    Args:
+        world: The obstacles, starts and goals.
+        robot: The robot (the point robot's cells run as arrays).
+        grid: The parameters to cross, with the gradient planner only.
+
+    Raises:
+        ValueError: ``grid`` has another planner than ``potential`` or several planners.
+    """
+    if grid.planners != ("potential",):
+        raise ValueError(
+            f"a success map is drawn for the gradient planner only, got {grid.planners}"
+        )
+    result = sweep(robot, world, grid)
+    shape = (len(grid.shapes), len(grid.repulsive_weights), len(grid.epsilons))
+    reached = np.array([c.goal_reached(grid.goal_tolerance) for c in result.cells], dtype=float)
+    fraction = reached.reshape(*shape, -1).mean(axis=-1)
+    return SuccessMap(result, fraction)
 
 
 def describe(params: ParameterSet, planner: str = "potential") -> str:
@@ -356,6 +403,7 @@ __all__ = [
     "POINT_GRADIENT",
     "QUADRATIC_STRONG",
     "QUADRATIC_STRONG_COARSE",
+    "SUCCESS_MAP_GRID",
     "ArmPanel",
     "ControlField",
     "FieldData",
@@ -364,10 +412,12 @@ __all__ = [
     "PathRun",
     "PathSet",
     "SignSample",
+    "SuccessMap",
     "arm_panels",
     "control_field",
     "describe",
     "path_set",
     "potential_field",
     "sign_samples",
+    "success_map",
 ]

@@ -1,8 +1,8 @@
-"""The classic report's figures 1–17, drawn with matplotlib (Agg) from :mod:`service.figure_data`.
+"""The report's figures 1–18, drawn with matplotlib (Agg) from :mod:`service.figure_data`.
 
 Each figure is a :class:`FigureSpec`: a number, a file name, a title with its parameters, the
 function that computes its data and the drawing helper of its kind (one helper per kind:
-signed-distance samples, world, potential fields, paths, control field, arm).
+signed-distance samples, world, potential fields, paths, control field, arm, sweep success map).
 :func:`write_figures` computes and writes them with a progress bar; ``armplan figures`` calls it.
 """
 
@@ -113,7 +113,7 @@ class FigureSpec(Generic[T]):
     """One figure of the report.
 
     Attributes:
-        number: Figure number, 1–17.
+        number: Figure number, 1–18.
         name: File name stem.
         title: Title, with the parameters.
         compute: Computes the figure's data.
@@ -358,6 +358,27 @@ def draw_arm(fig: Figure, inputs: Inputs, data: tuple[fd.ArmPanel, ...]) -> None
         ax.set_visible(False)
 
 
+def draw_success_map(fig: Figure, inputs: Inputs, data: fd.SuccessMap) -> None:
+    """Figure 18: per shape, the α × ε cells colored by the fraction of plans that arrive."""
+    grid = data.sweep.grid
+    axes = fig.subplots(1, len(grid.shapes), squeeze=False)[0]
+    image = None
+    for ax, shape, fraction in zip(axes, grid.shapes, data.fraction, strict=True):
+        image = ax.imshow(fraction, cmap="viridis", vmin=0.0, vmax=1.0, origin="lower")
+        for (row, col), value in np.ndenumerate(fraction):
+            color = "black" if value > 0.6 else "white"
+            ax.text(col, row, f"{value:.0%}", ha="center", va="center", fontsize=8, color=color)
+        ax.set_xticks(range(len(grid.epsilons)), [f"{e:g}" for e in grid.epsilons])
+        ax.set_yticks(
+            range(len(grid.repulsive_weights)), [f"{a:g}" for a in grid.repulsive_weights]
+        )
+        ax.set_xlabel("step size ε")
+        ax.set_ylabel("repulsive weight α")
+        ax.set_title(shape.value)
+    if image is not None:
+        fig.colorbar(image, ax=list(axes), label="fraction of start × goal plans reaching the goal")
+
+
 # --- the figures -------------------------------------------------------------------------------
 
 
@@ -401,6 +422,10 @@ def _control_fields(inputs: Inputs) -> tuple[fd.ControlField, ...]:
 
 def _arm(inputs: Inputs) -> tuple[fd.ArmPanel, ...]:
     return fd.arm_panels(inputs.world, inputs.arm, fd.ARM_GRADIENT)
+
+
+def _success_map(inputs: Inputs) -> fd.SuccessMap:
+    return fd.success_map(inputs.world, inputs.point)
 
 
 def _sign(inputs: Inputs) -> tuple[fd.SignSample, ...]:
@@ -548,8 +573,18 @@ FIGURES: tuple[FigureSpec[Any], ...] = (
         draw_arm,
         (13.0, 9.0),
     ),
+    FigureSpec(
+        18,
+        "sweep_success_map",
+        "Gradient planner, point robot, 5 starts × 2 goals per cell: share of plans that end "
+        f"within {fd.SUCCESS_MAP_GRID.goal_tolerance:g} m of the goal "
+        f"({fd.SUCCESS_MAP_GRID.nb_steps} steps)",
+        _success_map,
+        draw_success_map,
+        (12.0, 5.5),
+    ),
 )
-"""Figures 1–17 of the report, in order."""
+"""Figures 1–18 of the report, in order."""
 
 
 def figure(number: int) -> FigureSpec[Any]:

@@ -7,25 +7,31 @@ import logging
 import re
 import time
 from collections.abc import Mapping
+from typing import TypeVar
 
 import numpy as np
 
 import planners
 import robots
+from planners.sweep import sweep, sweep_pairs
 from service.errors import (
     MalformedJsonError,
     NestingTooDeepError,
     PayloadTooLargeError,
     StartInCollisionError,
+    SweepTooLargeError,
 )
 from service.protocol import (
     MAX_JSON_DEPTH,
     MAX_REQUEST_BYTES,
+    MAX_SWEEP_CELLS,
     JointInfo,
     PlanRequest,
     PlanResponse,
     RobotInfo,
     RobotsReply,
+    SweepRequest,
+    SweepResponse,
     UrdfRobotSpec,
     WorldSpec,
 )
@@ -34,6 +40,9 @@ from service.worker_view import WorkerView
 
 LOG = logging.getLogger(__name__)
 
+
+M = TypeVar("M", PlanRequest, SweepRequest)
+"""A request model."""
 
 _STRUCTURE = re.compile(rb'[\[\]{}"\\]')
 """The bytes of JSON text that open or close arrays, objects and strings, and escapes."""
@@ -84,7 +93,16 @@ def _has_lone_surrogate(data: object) -> bool:
 
 
 def parse_request(payload: bytes) -> PlanRequest:
-    """A validated plan request from its JSON payload.
+    """A validated plan request from its JSON payload (see :func:`parse_message`)."""
+    return parse_message(payload, PlanRequest)
+
+
+def parse_message(payload: bytes, model: type[M]) -> M:
+    """A validated request from its JSON payload.
+
+    Args:
+        payload: The request's JSON.
+        model: The request's model: :class:`PlanRequest` or :class:`SweepRequest`.
 
     ``NaN``, ``Infinity`` and numbers too large for a float (``1e400``) are read as
     non-finite numbers, so that they are reported as such by the validation.
@@ -115,7 +133,7 @@ def parse_request(payload: bytes) -> PlanRequest:
             "the request holds a lone UTF-16 surrogate escape (\\ud800 to \\udfff), which "
             "is not text"
         )
-    return PlanRequest.model_validate(data)
+    return model.model_validate(data)
 
 
 def build_world(
@@ -281,6 +299,40 @@ class PlanExecutor:
             viewer_url=shown.url,
             viewer_error=shown.error,
         )
+
+    def sweep(self, payload: bytes) -> SweepResponse:
+        """Validate and plan one sweep request, every cell of its grid.
+
+        Args:
+            payload: The request's JSON.
+
+        Returns:
+            One row per cell, whatever its status.
+
+        Raises:
+            SweepTooLargeError: The sweep has more plans than :data:`MAX_SWEEP_CELLS`.
+            Exception: Any other failure; :func:`service.errors.error_detail` gives its code.
+        """
+        request = parse_message(payload, SweepRequest)
+        robot = self.robot(request.robot)
+        world = self.world(request.world)
+        grid = request.grid()
+        starts, goals = sweep_pairs(robot, world, request.starts, request.goals)
+        sizes = {
+            "planner": len(grid.planners),
+            "shape": len(grid.shapes),
+            "repulsive_weight": len(grid.repulsive_weights),
+            "epsilon": len(grid.epsilons),
+            "starts": len(starts),
+            "goals": len(goals),
+        }
+        cells = grid.n_parameter_cells * len(starts) * len(goals)
+        if cells > MAX_SWEEP_CELLS:
+            raise SweepTooLargeError(cells, sizes)
+        began = time.perf_counter()
+        result = sweep(robot, world, grid, starts, goals)
+        elapsed = time.perf_counter() - began
+        return SweepResponse.from_result(result, request, self.worker_id, elapsed)
 
     def close(self) -> None:
         """Stop the meshcat server of :attr:`view`, if it was started."""

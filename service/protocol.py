@@ -15,6 +15,11 @@ inline world (:data:`MAX_OBSTACLES`) and the compute deadline ``time_limit``
 ``too_large``. A request plans one robot: ``robot`` is one name or one URDF file. A worker
 holds at most :data:`MAX_PENDING_PLANS` plan requests; beyond that it answers ``unavailable``
 at once, and clients ask another worker.
+
+A :class:`SweepRequest` asks for one plan per cell of a parameter grid (planners × shapes ×
+``repulsive_weight`` × ``epsilon``, for every start × goal of a world); it holds at most
+:data:`MAX_SWEEP_CELLS` plans (``too_large`` above) and is answered with a
+:class:`SweepResponse`, one row per cell.
 """
 
 from __future__ import annotations
@@ -40,6 +45,7 @@ from pydantic_core import PydanticCustomError
 
 import planners
 from planners import PlanResult, Status
+from planners.sweep import SweepGrid, SweepResult
 
 PROTOCOL_VERSION: Final = 1
 """Version of the messages described here."""
@@ -57,8 +63,10 @@ MAX_OBSTACLES: Final = 64
 MAX_TIME_LIMIT_S: Final = 30.0
 """Largest compute deadline ``time_limit`` of a plan, and its default [s]."""
 MAX_PENDING_PLANS: Final = 16
-"""Most plan requests one worker holds (the one planning and those queued); a request beyond
-this is answered ``unavailable``."""
+"""Most plan and sweep requests one worker holds (the one planning and those queued); a
+request beyond this is answered ``unavailable``."""
+MAX_SWEEP_CELLS: Final = 2_000
+"""Most plans of one sweep request: planners × shapes × α × ε × starts × goals."""
 
 SHIPPED_WORLD_TAG: Final = "shipped_world"
 """Validation tag of a world given by name (dropped from error field paths)."""
@@ -117,8 +125,8 @@ class ErrorCode(StrEnum):
     START_IN_COLLISION = "start_in_collision"
     """The tool is inside an obstacle at ``start``."""
     TOO_LARGE = "too_large"
-    """The payload, its nesting, ``nb_steps``, ``time_limit`` or the number of obstacles is
-    above its cap."""
+    """The payload, its nesting, ``nb_steps``, ``time_limit``, the number of obstacles or the
+    plans of a sweep is above its cap."""
     UNAVAILABLE = "unavailable"
     """The worker is stopping or holds its cap of plan requests; ask another one (clients
     retry this on their own)."""
@@ -531,6 +539,82 @@ class PlanRequest(Message):
         )
 
 
+Index = Annotated[int, Field(ge=0)]
+"""An index into a world's starts or goals."""
+
+
+def _default_planners() -> list[PlannerName]:
+    return ["potential"]
+
+
+def _default_shapes() -> list[ShapeName]:
+    return ["quadratic"]
+
+
+class SweepRequest(Message):
+    """A parameter sweep: one plan per (planner, shape, α, ε, start, goal) cell.
+
+    The starts are the world's starts (point robot) or theta starts (two-link arm); the goals
+    are the world's goals. The point robot's gradient cells in a world of spheres run together
+    as arrays; every other cell is planned one at a time.
+    """
+
+    version: Literal[1] = Field(default=PROTOCOL_VERSION, description="Protocol version.")
+    id: str | None = Field(
+        default=None, max_length=128, description="Caller's tag, echoed back in the reply."
+    )
+    robot: Literal["point", "two_link"] = Field(description="Robot: point or two_link.")
+    world: WorldField = Field(
+        default="sphereworld",
+        description=(
+            "A shipped world by name, or an inline world (its starts and goals are planned)."
+        ),
+    )
+    planner: list[PlannerName] = Field(
+        default_factory=_default_planners, min_length=1, description="Planners to cross."
+    )
+    shape: list[ShapeName] = Field(
+        default_factory=_default_shapes,
+        min_length=1,
+        description="Attractive shapes to cross.",
+    )
+    repulsive_weight: list[NonNegative] = Field(
+        min_length=1, description="Repulsive weights α to cross."
+    )
+    epsilon: list[Positive] = Field(min_length=1, description="Step sizes ε to cross.")
+    nb_steps: Annotated[int, Field(ge=1), AfterValidator(_cap_nb_steps)] = Field(
+        default=1000,
+        description=f"Most points of every path, start included, at most {MAX_NB_STEPS}.",
+        json_schema_extra={"maximum": MAX_NB_STEPS},
+    )
+    tolerance: NonNegative = Field(default=1e-3, description="Stop when |control| < tolerance.")
+    goal_tolerance: Positive = Field(
+        default=0.01, description="A stop this close to the goal is converged [m]."
+    )
+    starts: list[Index] | None = Field(
+        default=None, min_length=1, description="Indices of the starts; every start if omitted."
+    )
+    goals: list[Index] | None = Field(
+        default=None, min_length=1, description="Indices of the goals; every goal if omitted."
+    )
+
+    def grid(self) -> SweepGrid:
+        """The planners' sweep grid.
+
+        Raises:
+            planners.PlannerError: A value the planners reject.
+        """
+        return SweepGrid(
+            tuple(self.repulsive_weight),
+            tuple(self.epsilon),
+            tuple(planners.Shape(s) for s in self.shape),
+            tuple(self.planner),
+            self.nb_steps,
+            self.tolerance,
+            self.goal_tolerance,
+        )
+
+
 def _nullable(values: NDArray[np.float64]) -> Any:
     """``values`` as nested lists, ``None`` where not finite."""
     out = values.astype(object)
@@ -651,6 +735,85 @@ class PlanResponse(BaseModel):
         return np.array(getattr(self, name), dtype=float)
 
 
+class SweepRow(BaseModel):
+    """One cell of a sweep: its parameters and how its plan ended."""
+
+    model_config = ConfigDict(frozen=True)
+
+    planner: PlannerName = Field(description="Planner.")
+    shape: ShapeName = Field(description="Attractive shape.")
+    repulsive_weight: float = Field(description="Repulsive weight α.")
+    epsilon: float = Field(description="Step size ε.")
+    start: int = Field(description="Index of the start.")
+    goal: int = Field(description="Index of the goal.")
+    status: Status = Field(description="Why the plan stopped.")
+    steps: int = Field(description="Steps taken.")
+    min_clearance: float | None = Field(
+        description="Smallest clearance along the path [m] (null without obstacles)."
+    )
+    final_distance: float | None = Field(description="Last tool position to goal [m].")
+    goal_reached: bool = Field(
+        description="Whether the plan ended within goal_tolerance of the goal without failing."
+    )
+
+
+class SweepResponse(BaseModel):
+    """A sweep: one row per cell in grid order (planner, shape, α, ε, start, goal)."""
+
+    model_config = ConfigDict(frozen=True)
+
+    version: Literal[1] = Field(default=PROTOCOL_VERSION, description="Protocol version.")
+    id: str | None = Field(default=None, description="The request's id, if it had one.")
+    robot: str = Field(description="Robot name.")
+    world: str = Field(description="World name (inline for an inline world).")
+    cells: list[SweepRow] = Field(description="One row per cell.")
+    batched: int = Field(description="How many cells ran together as arrays.")
+    planning_time_s: float = Field(description="Time spent planning every cell [s].")
+    worker: str = Field(description="Id of the worker that planned.")
+
+    @classmethod
+    def from_result(
+        cls,
+        result: SweepResult,
+        request: SweepRequest,
+        worker: str,
+        planning_time_s: float,
+    ) -> SweepResponse:
+        """The reply of ``request`` planned as ``result``.
+
+        Args:
+            result: The sweep.
+            request: What was asked.
+            worker: Id of the worker that planned.
+            planning_time_s: Time spent planning [s].
+        """
+        tolerance = result.grid.goal_tolerance
+        return cls(
+            id=request.id,
+            robot=result.robot,
+            world=request.world if isinstance(request.world, str) else "inline",
+            cells=[
+                SweepRow(
+                    planner="clfcbf" if c.planner == "clfcbf" else "potential",
+                    shape="conic" if c.shape is planners.Shape.CONIC else "quadratic",
+                    repulsive_weight=c.repulsive_weight,
+                    epsilon=c.epsilon,
+                    start=c.start,
+                    goal=c.goal,
+                    status=c.status,
+                    steps=c.steps,
+                    min_clearance=_finite_or_none(c.min_clearance),
+                    final_distance=_finite_or_none(c.final_distance),
+                    goal_reached=c.goal_reached(tolerance),
+                )
+                for c in result.cells
+            ],
+            batched=result.batched,
+            planning_time_s=planning_time_s,
+            worker=worker,
+        )
+
+
 class ErrorDetail(BaseModel):
     """What went wrong with a request."""
 
@@ -728,7 +891,7 @@ class HealthReply(BaseModel):
 
 
 def caps() -> dict[str, float]:
-    """The documented caps of a plan request (one robot per request, by its schema)."""
+    """The documented caps of a plan or sweep request (one robot per request, by its schema)."""
     return {
         "max_request_bytes": MAX_REQUEST_BYTES,
         "max_json_depth": MAX_JSON_DEPTH,
@@ -736,6 +899,7 @@ def caps() -> dict[str, float]:
         "max_obstacles": MAX_OBSTACLES,
         "max_time_limit_s": MAX_TIME_LIMIT_S,
         "max_pending_plans": MAX_PENDING_PLANS,
+        "max_sweep_cells": MAX_SWEEP_CELLS,
     }
 
 
@@ -747,6 +911,8 @@ def schemas() -> dict[str, Any]:
         "caps": caps(),
         "request": PlanRequest.model_json_schema(),
         "response": PlanResponse.model_json_schema(),
+        "sweep_request": SweepRequest.model_json_schema(),
+        "sweep_response": SweepResponse.model_json_schema(),
         "error": ErrorReply.model_json_schema(),
         "robots": RobotsReply.model_json_schema(),
         "health": HealthReply.model_json_schema(),

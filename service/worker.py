@@ -1,9 +1,9 @@
 """One planner worker: a zenoh session, its queryables, its liveliness token and a plan thread.
 
-A worker answers ``<prefix>/{plan,robots,health,schema}`` (shared by every worker) and
-``<prefix>/worker/<id>/{plan,robots,health,schema}`` (its own), and holds the liveliness token
-``<prefix>/worker/<id>``. Plan queries are queued to one planning thread (planning is CPU-bound;
-parallelism comes from several worker processes); a worker holds at most
+A worker answers ``<prefix>/{plan,sweep,robots,health,schema}`` (shared by every worker) and
+``<prefix>/worker/<id>/{plan,sweep,robots,health,schema}`` (its own), and holds the liveliness
+token ``<prefix>/worker/<id>``. Plan and sweep queries are queued to one planning thread
+(planning is CPU-bound; parallelism comes from several worker processes); a worker holds at most
 :data:`service.protocol.MAX_PENDING_PLANS` of them and answers the next ones ``unavailable`` at
 once. The other keys are answered at once, so a busy worker still reports its health. Every
 query gets exactly one reply: a plan, or an error reply whose payload is an
@@ -30,6 +30,7 @@ from types import FrameType
 from typing import Final
 
 import zenoh
+from pydantic import BaseModel
 
 from service.errors import WorkerBusyError, WorkerStoppingError, error_reply
 from service.keys import Endpoint, Keys
@@ -55,8 +56,9 @@ def new_worker_id() -> str:
 
 @dataclass(frozen=True)
 class _Pending:
-    """A plan query waiting for the plan thread."""
+    """A plan or sweep query waiting for the plan thread."""
 
+    endpoint: Endpoint
     key: str
     query: zenoh.Query
 
@@ -91,6 +93,10 @@ class Worker:
         self._answered = 0
         self._rejected = 0
         self._started = time.monotonic()
+        self._planned: dict[Endpoint, Callable[[bytes], BaseModel]] = {
+            Endpoint.PLAN: executor.plan,
+            Endpoint.SWEEP: executor.sweep,
+        }
         self._static = {
             Endpoint.ROBOTS: executor.robots_reply.model_dump_json().encode(),
             Endpoint.SCHEMA: json.dumps(schemas()).encode(),
@@ -166,8 +172,8 @@ class Worker:
             )
 
     def _on_query(self, endpoint: Endpoint, key: str, query: zenoh.Query) -> None:
-        """Queue a plan query, or answer any other query at once; never raises."""
-        if endpoint is Endpoint.PLAN:
+        """Queue a plan or sweep query, or answer any other query at once; never raises."""
+        if endpoint in self._planned:
             with self._lock:
                 stopping = self._stopping
                 busy = not stopping and self._pending >= self.max_pending
@@ -175,7 +181,7 @@ class Worker:
                     self._rejected += 1
                 elif not stopping:
                     self._pending += 1
-                    self._queue.put(_Pending(key, query))
+                    self._queue.put(_Pending(endpoint, key, query))
             if stopping:
                 self._reply(query, key, None, WorkerStoppingError())
             elif busy:
@@ -204,7 +210,8 @@ class Worker:
             if self._stopping:
                 raise WorkerStoppingError()
             payload = item.query.payload
-            response = self.executor.plan(payload.to_bytes() if payload is not None else b"")
+            answer = self._planned[item.endpoint]
+            response = answer(payload.to_bytes() if payload is not None else b"")
             body = response.model_dump_json().encode()
         except Exception as exc:  # every failure becomes an error reply
             self._finish(item, None, exc)

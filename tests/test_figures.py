@@ -1,4 +1,4 @@
-"""``armplan figures``: all 17 files, and the data behind each equals the planners' output.
+"""``armplan figures``: all 18 files, and the data behind each equals the planners' output.
 
 The expected parameters of each figure are written out here from the classic report, apart
 from :mod:`service.figures`, so that a figure drawn with the wrong parameters fails.
@@ -29,6 +29,7 @@ from planners import (
     Total,
     load_world,
 )
+from planners.sweep import SweepGrid, sweep
 from service import figure_data as fd
 from service.cli import main
 from service.figures import FIGURES, Inputs, Resolution
@@ -78,24 +79,24 @@ def data() -> dict[int, Any]:
     return {spec.number: spec.compute(inputs) for spec in FIGURES}
 
 
-def test_command_writes_all_17_figures(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_command_writes_all_18_figures(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "figures"
     code = main(["figures", "--out", str(out), "--grid", "21", "--control-grid", "5"])
     files = sorted(out.iterdir())
 
     assert code == 0
-    assert [f.name[:5] for f in files] == [f"fig{n:02d}" for n in range(1, 18)]
+    assert [f.name[:5] for f in files] == [f"fig{n:02d}" for n in range(1, 19)]
     assert [f.name for f in files] == sorted(spec.filename for spec in FIGURES)
     for f in files:
         with Image.open(f) as img:
             assert img.format == "PNG" and img.width >= 600 and img.height >= 400
             assert np.asarray(img.convert("L")).std() > 10.0  # not a blank page
-    assert f"wrote 17 figures to {out}" in capsys.readouterr().err
+    assert f"wrote 18 figures to {out}" in capsys.readouterr().err
 
 
 def test_every_figure_has_data_and_a_titled_spec(data: dict[int, Any]) -> None:
-    assert sorted(data) == list(range(1, 18))
-    assert set(PATH_FIGURES) | set(FIELD_FIGURES) | {1, 2, 16, 17} == set(data)
+    assert sorted(data) == list(range(1, 19))
+    assert set(PATH_FIGURES) | set(FIELD_FIGURES) | {1, 2, 16, 17, 18} == set(data)
     for spec in FIGURES:
         assert spec.title and spec.filename.endswith(".png")
     assert "α = 50" in FIGURES[12].title and "ε = 0.02" in FIGURES[9].title
@@ -215,3 +216,31 @@ def test_figure_17_outlines_follow_the_arm_plans(data: dict[int, Any]) -> None:
         link2 = elbow + np.column_stack([0.47 * np.sin(t12), -0.47 * np.cos(t12)])
         np.testing.assert_allclose(panel.link1[:, 0], link1, atol=1e-9)
         np.testing.assert_allclose(panel.link2[:, 0], link2, atol=1e-9)
+
+
+def test_figure_18_fractions_equal_the_sweep(data: dict[int, Any]) -> None:
+    alphas, epsilons = (0.05, 0.1, 0.5, 1.0, 5.0, 10.0, 50.0), (0.005, 0.01, 0.02, 0.05, 0.1)
+    grid = SweepGrid(alphas, epsilons, (C, Q), nb_steps=5000)
+    expected = sweep(POINT, WORLD, grid)
+    success = data[18]
+    assert success.sweep.grid == grid
+    assert success.fraction.shape == (2, len(alphas), len(epsilons))
+    pairs = len(WORLD.starts) * len(WORLD.goals)
+    for k, cell in enumerate(success.sweep.cells):
+        other = expected.cells[k]
+        assert (cell.status, cell.steps, cell.final) == (other.status, other.steps, other.final)
+    for i, shape in enumerate((C, Q)):
+        for j, alpha in enumerate(alphas):
+            for k, eps in enumerate(epsilons):
+                cells = [
+                    c
+                    for c in expected.cells
+                    if (c.shape, c.repulsive_weight, c.epsilon) == (shape, alpha, eps)
+                ]
+                arrived = [
+                    c.status not in (Status.COLLISION, Status.DIVERGED) and c.final_distance <= 0.01
+                    for c in cells
+                ]
+                assert len(cells) == pairs
+                assert success.fraction[i, j, k] == sum(arrived) / pairs
+    assert success.fraction.min() < 0.5 < success.fraction.max()

@@ -23,10 +23,13 @@ from service.protocol import (
     MAX_OBSTACLES,
     MAX_PENDING_PLANS,
     MAX_REQUEST_BYTES,
+    MAX_SWEEP_CELLS,
     MAX_TIME_LIMIT_S,
     ErrorCode,
     PlanRequest,
     PlanResponse,
+    SweepRequest,
+    SweepResponse,
     schemas,
 )
 from service.session import DEFAULT_ENDPOINT, SessionSettings
@@ -218,7 +221,10 @@ def test_schemas_describe_the_messages() -> None:
         "max_obstacles": MAX_OBSTACLES,
         "max_time_limit_s": MAX_TIME_LIMIT_S,
         "max_pending_plans": MAX_PENDING_PLANS,
+        "max_sweep_cells": MAX_SWEEP_CELLS,
     }
+    assert found["sweep_request"] == SweepRequest.model_json_schema()
+    assert found["sweep_response"] == SweepResponse.model_json_schema()
     assert found["request"]["properties"]["nb_steps"]["maximum"] == MAX_NB_STEPS
     assert set(found["request"]["required"]) == {"robot", "planner", "start", "goal"}
     json.dumps(found, allow_nan=False)

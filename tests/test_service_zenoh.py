@@ -24,7 +24,6 @@ import pytest
 from zenoh_fixtures import (
     RunningProcess,
     plan_command,
-    router_command,
     running,
     serve_command,
 )
@@ -120,34 +119,6 @@ def assert_same_plan(reply: PlanResponse, result: planners.PlanResult) -> None:
 @pytest.fixture(scope="module")
 def expected() -> dict[str, planners.PlanResult]:
     return {name: plan_in_process(req) for name, req in PLAN_CASES.items()}
-
-
-@pytest.fixture(scope="module")
-def logs(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return tmp_path_factory.mktemp("zenoh-logs")
-
-
-@pytest.fixture(scope="module")
-def router(logs: Path) -> Iterator[RunningProcess]:
-    port = free_port()
-    with running(router_command(port), logs / "router.log", port) as proc:
-        yield proc
-
-
-@pytest.fixture(scope="module")
-def service(router: RunningProcess, logs: Path) -> Iterator[RunningProcess]:
-    """One worker connected to the router as a zenoh client."""
-    args = ("--mode", "client", "--connect", router.listening, "--workers", "1")
-    with running(serve_command(*args), logs / "service.log") as proc:
-        yield proc
-
-
-@pytest.fixture(scope="module")
-def client(router: RunningProcess, service: RunningProcess) -> Iterator[PlanClient]:
-    with PlanClient(router.listening, timeout=60.0) as plan_client:
-        if not plan_client.workers(1, timeout=60.0):
-            raise RuntimeError(f"no worker appeared:\n{service.log_text()}")
-        yield plan_client
 
 
 @pytest.mark.parametrize("case", sorted(PLAN_CASES))

@@ -158,6 +158,11 @@ def serve_command(*args: str) -> list[str]:
     return [sys.executable, "-m", "service.cli", "serve", *args]
 
 
+def cli_command(command: str, *args: str) -> list[str]:
+    """``armplan <command>`` with ``args``."""
+    return [sys.executable, "-m", "service.cli", command, *args]
+
+
 def plan_command(*args: str) -> list[str]:
     """``armplan plan`` with ``args``."""
-    return [sys.executable, "-m", "service.cli", "plan", *args]
+    return cli_command("plan", *args)
