@@ -9,8 +9,10 @@ cell is planned one at a time by its planner.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -45,6 +47,9 @@ class SweepGrid:
         nb_steps: Largest number of points of every path.
         tolerance: Stop when ``||control|| < tolerance``.
         goal_tolerance: A stop this close to the goal is ``converged`` [m].
+        time_limit: Compute deadline of the whole sweep [s]; the cells still running when it
+            passes end ``timed_out``, and the cells not started yet end ``timed_out`` at their
+            start. ``None`` for none.
     """
 
     repulsive_weights: tuple[float, ...]
@@ -54,6 +59,7 @@ class SweepGrid:
     nb_steps: int = 1000
     tolerance: float = 1e-3
     goal_tolerance: float = 0.01
+    time_limit: float | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "shapes", tuple(Shape.parse(s) for s in self.shapes))
@@ -64,6 +70,8 @@ class SweepGrid:
             PotentialParams(Shape.QUADRATIC, alpha)
         for eps in self.epsilons:
             self.descent(eps)
+        if self.time_limit is not None:
+            DescentParams(time_limit=self.time_limit)
 
     def descent(self, epsilon: float) -> DescentParams:
         """The loop parameters of a cell with step size ``epsilon``."""
@@ -218,9 +226,21 @@ def _batchable(robot: Robot, world: World) -> bool:
 
 
 def plan_cell(
-    robot: Robot, world: World, grid: SweepGrid, case: SweepCase | SweepCell
+    robot: Robot,
+    world: World,
+    grid: SweepGrid,
+    case: SweepCase | SweepCell,
+    deadline: float = math.inf,
 ) -> SweepCell:
-    """One cell planned on its own by its planner (``case`` may be a cell of a sweep)."""
+    """One cell planned on its own by its planner (``case`` may be a cell of a sweep).
+
+    Args:
+        robot: The robot.
+        world: The obstacles, starts and goals.
+        grid: The sweep's parameters.
+        case: The cell's parameters, start and goal.
+        deadline: ``time.perf_counter()`` value past which the plan stops ``timed_out``.
+    """
     starts = _starts(robot, world)
     problem = Problem.create(
         robot,
@@ -230,6 +250,9 @@ def plan_cell(
         PotentialParams(case.shape, case.repulsive_weight),
     )
     descent = grid.descent(case.epsilon)
+    if math.isfinite(deadline):
+        left = max(deadline - time.perf_counter(), 1e-9)
+        descent = dataclasses.replace(descent, time_limit=left)
     planner: GradientPlanner | ClfCbfPlanner = (
         ClfCbfPlanner(descent) if case.planner == ClfCbfPlanner.name else GradientPlanner(descent)
     )
@@ -249,8 +272,14 @@ def plan_cell(
     )
 
 
-def _batch(world: World, grid: SweepGrid, cases: list[SweepCase]) -> list[SweepCell]:
-    """The point robot's gradient cells, all at once (see the module documentation)."""
+def _batch(
+    world: World, grid: SweepGrid, cases: list[SweepCase], deadline: float = math.inf
+) -> list[SweepCell]:
+    """The point robot's gradient cells, all at once (see the module documentation).
+
+    The cells still running at ``deadline`` (a ``time.perf_counter()`` value) end
+    ``timed_out``.
+    """
     m = len(cases)
     centers = np.array([s.center[:2] for s in world.spheres]).reshape(-1, 2)
     radius = np.array([abs(s.radius) for s in world.spheres])
@@ -275,6 +304,10 @@ def _batch(world: World, grid: SweepGrid, cases: list[SweepCase]) -> list[SweepC
             d = sign * (norm - radius)
             clr = d.min(axis=1) if d.shape[1] else np.full(live.size, math.inf)
             min_clear[live] = np.fmin(min_clear[live], clr) if k else clr
+            if time.perf_counter() > deadline:
+                for row, cell in enumerate(live.tolist()):
+                    status[cell], steps[cell], final_x[cell] = Status.TIMED_OUT, k, xa[row]
+                break
             finite = np.isfinite(xa).all(axis=1)
             grad_d = np.where(norm[:, :, None] > 0.0, off / norm[:, :, None], 0.0)
             grad_d *= sign[None, :, None]
@@ -360,17 +393,20 @@ def sweep(
         InvalidParameterError: A start or goal index is not one of the world's.
     """
     cases = _cases(grid, *sweep_pairs(robot, world, starts, goals))
+    deadline = math.inf if grid.time_limit is None else time.perf_counter() + grid.time_limit
     batch = [
         i
         for i, c in enumerate(cases)
         if c.planner == GradientPlanner.name and _batchable(robot, world)
     ]
     cells: list[SweepCell | None] = [None] * len(cases)
-    for i, cell in zip(batch, _batch(world, grid, [cases[i] for i in batch]), strict=True):
+    for i, cell in zip(
+        batch, _batch(world, grid, [cases[i] for i in batch], deadline), strict=True
+    ):
         cells[i] = cell
     for i, c in enumerate(cases):
         if cells[i] is None:
-            cells[i] = plan_cell(robot, world, grid, c)
+            cells[i] = plan_cell(robot, world, grid, c, deadline)
     return SweepResult(
         robot.name, world.name, grid, tuple(c for c in cells if c is not None), len(batch)
     )

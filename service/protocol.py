@@ -587,6 +587,14 @@ class SweepRequest(Message):
         description=f"Most points of every path, start included, at most {MAX_NB_STEPS}.",
         json_schema_extra={"maximum": MAX_NB_STEPS},
     )
+    time_limit: Annotated[Positive, AfterValidator(_cap_time_limit)] | None = Field(
+        default=None,
+        description=(
+            f"Compute deadline of the whole sweep [s], at most {MAX_TIME_LIMIT_S:g} (the "
+            "default): past it the cells still running end timed_out."
+        ),
+        json_schema_extra={"maximum": MAX_TIME_LIMIT_S},
+    )
     tolerance: NonNegative = Field(default=1e-3, description="Stop when |control| < tolerance.")
     goal_tolerance: Positive = Field(
         default=0.01, description="A stop this close to the goal is converged [m]."
@@ -612,6 +620,7 @@ class SweepRequest(Message):
             self.nb_steps,
             self.tolerance,
             self.goal_tolerance,
+            self.time_limit if self.time_limit is not None else MAX_TIME_LIMIT_S,
         )
 
 

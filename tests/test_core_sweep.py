@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import robots
-from planners import Shape, load_world
+from planners import InvalidParameterError, Shape, Status, load_world
 from planners.exceptions import UnknownChoiceError
 from planners.sweep import SweepGrid, plan_cell, sweep
 
@@ -42,3 +42,22 @@ def test_clfcbf_and_arm_cells_run_one_at_a_time() -> None:
 def test_unknown_planner_is_rejected() -> None:
     with pytest.raises(UnknownChoiceError):
         SweepGrid((1.0,), (0.1,), planners=("rrt",))
+
+
+def test_a_sweep_past_its_deadline_ends_its_unfinished_cells_timed_out() -> None:
+    # conic cells chatter and never stop on the tolerance rule: only the deadline ends them
+    world = load_world("sphereworld")
+    grid = SweepGrid(
+        repulsive_weights=(0.1,),
+        epsilons=(0.001,),
+        shapes=(Shape.CONIC,),
+        planners=("potential", "clfcbf"),
+        nb_steps=20000,
+        time_limit=0.05,
+    )
+    result = sweep(robots.load("point"), world, grid)
+    assert result.cells and all(c.status is Status.TIMED_OUT for c in result.cells)
+    batched = [c for c in result.cells if c.planner == "potential"]
+    assert all(0 < c.steps < 19999 for c in batched)
+    with pytest.raises(InvalidParameterError, match=r"time_limit = 0\.0 is not allowed"):
+        SweepGrid(repulsive_weights=(0.1,), epsilons=(0.01,), time_limit=0.0)

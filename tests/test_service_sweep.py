@@ -156,3 +156,14 @@ def test_sweep_command_exits_1_on_an_error_reply(
     done = run_sweep(router, {**SWEEP, "shape": ["cubic"]})
     assert done.returncode == 1, done.stderr
     assert done.stdout.startswith("error invalid_request (field shape[0]): ")
+
+
+def test_sweep_deadline_over_the_cap_is_too_large_and_a_tiny_one_times_out(
+    client: PlanClient,
+) -> None:
+    with pytest.raises(PlanError) as caught:
+        client.sweep({**SWEEP, "time_limit": 31.0})
+    assert (caught.value.code, caught.value.field) == (ErrorCode.TOO_LARGE, "time_limit")
+    long = {**SWEEP, "shape": ["conic"], "epsilon": [0.001], "nb_steps": 20000}
+    reply = client.sweep({**long, "time_limit": 0.05})
+    assert reply.cells and all(c.status == planners.Status.TIMED_OUT for c in reply.cells)
