@@ -363,13 +363,14 @@ def test_a_worker_dying_mid_run_loses_no_request(pair: RunningProcess, signum: i
                 future.result(timeout=180)
         replacement = two_workers(probe, pair)
 
-    assert len(outcomes) == 16
+    seen = [(o.worker, o.sent_after_kill) for o in outcomes]
+    assert len(outcomes) == 16, seen
     for outcome in outcomes:
         assert_same_plan(outcome.reply, reference)
-    assert sum(retries) >= 1
-    assert all(o.worker != victim for o in outcomes if o.sent_after_kill)
-    assert any(o.sent_after_kill for o in outcomes)
-    assert victim not in replacement
+    assert sum(retries) >= 1, (retries, seen)
+    assert all(o.worker != victim for o in outcomes if o.sent_after_kill), (victim, seen)
+    assert any(o.sent_after_kill for o in outcomes), seen
+    assert victim not in replacement, (victim, replacement)
 
 
 class BlockingExecutor(PlanExecutor):
