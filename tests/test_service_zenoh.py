@@ -320,6 +320,10 @@ def test_concurrent_clients_are_answered_by_both_workers(
     assert {r.worker for r in replies} == set(workers)
 
 
+MAX_REQUESTS_PER_CLIENT = 40
+"""Bound on the requests one client of the failover test sends."""
+
+
 @dataclass
 class _Outcome:
     worker: str
@@ -336,13 +340,18 @@ def test_a_worker_dying_mid_run_loses_no_request(pair: RunningProcess, signum: i
     lock = threading.Lock()
 
     def run_client() -> None:
+        # Requests until two have been sent after the kill (bounded by MAX_REQUESTS_PER_CLIENT).
         with PlanClient(pair.listening) as plan_client:
             two_workers(plan_client, pair)
-            for _ in range(4):
+            after_kill = 0
+            for _ in range(MAX_REQUESTS_PER_CLIENT):
                 after = killed.is_set()
                 reply = plan_client.plan(SLOW)
                 with lock:
                     outcomes.append(_Outcome(reply.worker, after, reply))
+                after_kill += after
+                if after_kill == 2:
+                    break
             with lock:
                 retries.append(plan_client.retries)
 
@@ -364,12 +373,11 @@ def test_a_worker_dying_mid_run_loses_no_request(pair: RunningProcess, signum: i
         replacement = two_workers(probe, pair)
 
     seen = [(o.worker, o.sent_after_kill) for o in outcomes]
-    assert len(outcomes) == 16, seen
+    assert sum(o.sent_after_kill for o in outcomes) == 4 * 2, seen  # every client, twice
     for outcome in outcomes:
         assert_same_plan(outcome.reply, reference)
     assert sum(retries) >= 1, (retries, seen)
     assert all(o.worker != victim for o in outcomes if o.sent_after_kill), (victim, seen)
-    assert any(o.sent_after_kill for o in outcomes), seen
     assert victim not in replacement, (victim, replacement)
 
 
