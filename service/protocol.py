@@ -184,6 +184,10 @@ Positive = Annotated[float, Field(gt=0.0), BeforeValidator(_reject_non_finite)]
 """A finite number > 0."""
 NonNegative = Annotated[float, Field(ge=0.0), BeforeValidator(_reject_non_finite)]
 """A finite number >= 0."""
+NbSteps = Annotated[int, Field(ge=1), AfterValidator(_cap_nb_steps)]
+"""A number of path points, 1 to :data:`MAX_NB_STEPS`."""
+TimeLimit = Annotated[Positive, AfterValidator(_cap_time_limit)]
+"""A compute deadline [s], > 0 and at most :data:`MAX_TIME_LIMIT_S`."""
 
 
 class Message(BaseModel):
@@ -449,7 +453,7 @@ class PlanRequest(Message):
     epsilon: Positive | None = Field(
         default=None, description="Step size ε; the planner's classic default if omitted."
     )
-    nb_steps: Annotated[int, Field(ge=1), AfterValidator(_cap_nb_steps)] | None = Field(
+    nb_steps: NbSteps | None = Field(
         default=None,
         description=(
             f"Most points of the path, start included, at most {MAX_NB_STEPS}; the planner's "
@@ -457,7 +461,7 @@ class PlanRequest(Message):
         ),
         json_schema_extra={"maximum": MAX_NB_STEPS},
     )
-    time_limit: Annotated[Positive, AfterValidator(_cap_time_limit)] | None = Field(
+    time_limit: TimeLimit | None = Field(
         default=None,
         description=(
             f"Compute deadline of the plan [s], at most {MAX_TIME_LIMIT_S:g} (the default): "
@@ -582,12 +586,12 @@ class SweepRequest(Message):
         min_length=1, description="Repulsive weights α to cross."
     )
     epsilon: list[Positive] = Field(min_length=1, description="Step sizes ε to cross.")
-    nb_steps: Annotated[int, Field(ge=1), AfterValidator(_cap_nb_steps)] = Field(
+    nb_steps: NbSteps = Field(
         default=1000,
         description=f"Most points of every path, start included, at most {MAX_NB_STEPS}.",
         json_schema_extra={"maximum": MAX_NB_STEPS},
     )
-    time_limit: Annotated[Positive, AfterValidator(_cap_time_limit)] | None = Field(
+    time_limit: TimeLimit | None = Field(
         default=None,
         description=(
             f"Compute deadline of the whole sweep [s], at most {MAX_TIME_LIMIT_S:g} (the "

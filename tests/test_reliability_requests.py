@@ -30,7 +30,7 @@ from reliability_support import (
     plan_locally,
 )
 from request_strategies import ALLOWED, OUTSIDE, payloads
-from zenoh_fixtures import RunningProcess, running, serve_command
+from zenoh_fixtures import BlockingExecutor, RunningProcess, running, serve_command
 
 import planners
 import robots
@@ -229,18 +229,6 @@ def test_a_time_limit_at_the_cap_is_accepted_and_the_caps_are_published(
     assert caps["max_pending_plans"] == MAX_PENDING_PLANS
 
 
-class HeldExecutor(PlanExecutor):
-    """Plans once released: keeps its worker's queue full meanwhile."""
-
-    def __init__(self, worker_id: str, release: threading.Event) -> None:
-        super().__init__(worker_id)
-        self.release = release
-
-    def plan(self, payload: bytes) -> PlanResponse:
-        self.release.wait(120.0)
-        return super().plan(payload)
-
-
 def wait_for(condition: Any, what: str, timeout: float = 30.0) -> None:
     deadline = time.monotonic() + timeout
     while not condition():
@@ -256,7 +244,7 @@ def test_a_full_worker_answers_unavailable_at_once_and_clients_ask_another(
     settings = SessionSettings.for_client(connect=(service.listening,))
     keys = Keys("armplan_queue_test")
     release = threading.Event()
-    held = Worker(settings, keys, HeldExecutor(new_worker_id(), release), max_pending=cap)
+    held = Worker(settings, keys, BlockingExecutor(new_worker_id(), release), max_pending=cap)
     spare = Worker(settings, keys, PlanExecutor(new_worker_id()))
     expected = plan_locally(executor, encode(VALID))
     try:

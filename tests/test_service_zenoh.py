@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 import pytest
 from zenoh_fixtures import (
+    BlockingExecutor,
     RunningProcess,
     plan_command,
     running,
@@ -379,18 +380,6 @@ def test_a_worker_dying_mid_run_loses_no_request(pair: RunningProcess, signum: i
     assert sum(retries) >= 1, (retries, seen)
     assert all(o.worker != victim for o in outcomes if o.sent_after_kill), (victim, seen)
     assert victim not in replacement, (victim, replacement)
-
-
-class BlockingExecutor(PlanExecutor):
-    """Plans only once released: a worker that stops answering."""
-
-    def __init__(self, worker_id: str, release: threading.Event) -> None:
-        super().__init__(worker_id)
-        self.release = release
-
-    def plan(self, payload: bytes) -> PlanResponse:
-        self.release.wait(120.0)
-        return super().plan(payload)
 
 
 def test_a_request_to_a_stuck_worker_times_out_and_goes_to_another(

@@ -10,6 +10,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
@@ -17,7 +18,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Final
 
+from service.planning import PlanExecutor
 from service.ports import port_is_free, tcp_endpoint
+from service.protocol import PlanResponse
 
 STOP_TIMEOUT_S: Final = 20.0
 """How long a stopped process may take to exit before it is killed [s]."""
@@ -166,3 +169,16 @@ def cli_command(command: str, *args: str) -> list[str]:
 def plan_command(*args: str) -> list[str]:
     """``armplan plan`` with ``args``."""
     return cli_command("plan", *args)
+
+
+class BlockingExecutor(PlanExecutor):
+    """Plans only once released: a worker that stops answering, or keeps its queue full."""
+
+    def __init__(self, worker_id: str, release: threading.Event) -> None:
+        super().__init__(worker_id)
+        self.release = release
+
+    def plan(self, payload: bytes) -> PlanResponse:
+        """Wait for ``release`` (at most 120 s), then plan."""
+        self.release.wait(120.0)
+        return super().plan(payload)
