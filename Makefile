@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 
-.PHONY: demo test lint setup system
+.PHONY: demo test lint setup system toolchain
 
 # Debian packages the tests need: headless Chromium for the page checks, iproute2 for the
 # network-namespace test host.
@@ -15,11 +15,19 @@ $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 
-$(VENV)/.runtime: pyproject.toml | $(BIN)/python
+# A C++ compiler and the Python headers build the compiled step loops (planners/_native.cpp).
+toolchain:
+	@command -v g++ >/dev/null && $(PYTHON) -c 'import sysconfig, os, sys; \
+	  sys.exit(not os.path.exists(os.path.join(sysconfig.get_paths()["include"], "Python.h")))' || \
+	  { apt-get update -qq && apt-get install -y -qq g++ python3-dev >/dev/null; }
+
+NATIVE := setup.py planners/_native.cpp
+
+$(VENV)/.runtime: pyproject.toml $(NATIVE) | toolchain $(BIN)/python
 	$(BIN)/python -m pip install -q -e .
 	touch $@
 
-$(VENV)/.test: pyproject.toml | $(BIN)/python
+$(VENV)/.test: pyproject.toml $(NATIVE) | toolchain $(BIN)/python
 	$(BIN)/python -m pip install -q -e '.[test]'
 	touch $@
 

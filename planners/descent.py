@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from planners.compiled import ToolLoop, seconds_left
 from planners.params import DescentParams
 from planners.potentials import PotentialValue, Total, barrier_potential, pull_back
 from planners.problem import Problem
@@ -72,6 +73,14 @@ class Controller(ABC):
     @abstractmethod
     def compute_control(self, state: StepState) -> Control:
         """The control at ``state``."""
+
+    def compiled_loop(self, problem: Problem, params: DescentParams) -> ToolLoop | None:
+        """A compiled loop that takes this controller's steps on ``problem``, if it has one.
+
+        The loop runs the steps at which no stopping rule applies; :func:`descend` evaluates
+        the point where it stops as it evaluates every other point.
+        """
+        return None
 
 
 def evaluate(problem: Problem, potential: Total, q: FloatArray) -> StepState:
@@ -189,9 +198,14 @@ def descend(problem: Problem, controller: Controller, params: DescentParams) -> 
     q = problem.start.copy()
     failed: int | None = None
     deadline = math.inf if params.time_limit is None else time.perf_counter() + params.time_limit
+    loop = controller.compiled_loop(problem, params)
     k = 0
     with np.errstate(over="ignore", invalid="ignore"):
         while True:
+            if loop is not None:
+                left = seconds_left(deadline, time.perf_counter())
+                k = loop.advance(q, k, n, left, path, tool_path, values, clearance)
+                loop = None
             state = evaluate(problem, potential, q)
             path[k] = q
             tool_path[k] = state.tool.position[:dim]

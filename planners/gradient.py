@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+from planners.compiled import ToolLoop
 from planners.descent import Control, Controller, StepState, descend
 from planners.params import GRADIENT_DEFAULTS, DescentParams
 from planners.problem import Problem
+from planners.protection import Protect
 from planners.result import PlanResult
 
 
@@ -24,6 +26,13 @@ class GradientController(Controller):
     def compute_control(self, state: StepState) -> Control:
         """Minus the total potential's joint-space gradient."""
         return Control(-state.joint_total.gradient)
+
+    def compiled_loop(self, problem: Problem, params: DescentParams) -> ToolLoop | None:
+        """The compiled steps when only the tool is protected and no step is clipped."""
+        robot = problem.robot
+        if self.clamps_to_limits or problem.protect is not Protect.TOOL or robot.nq != robot.nv:
+            return None
+        return ToolLoop(problem, params.epsilon, params.tolerance)
 
 
 class GradientPlanner:

@@ -1,7 +1,8 @@
 """Parameter sweeps: one plan per (planner, shape, α, ε, start, goal) cell of a grid.
 
 For the point robot in a sphere world the gradient planner's cells run all at once: the
-descent loop of :mod:`planners.descent` written over arrays of cells, with the closed-form
+descent loop of :mod:`planners.descent` stepping every cell together in compiled code
+(:func:`planners.compiled.sweep_point_spheres`), with the closed-form
 sphere distances (``d = ||x − c|| − r``, negated for a hollow sphere, gradient ``±(x − c)/||x −
 c||``, the zero vector at the center), which coal gives for a point and a sphere. Every other
 cell is planned one at a time by its planner.
@@ -20,6 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planners.clfcbf import ClfCbfPlanner
+from planners.compiled import seconds_left, sweep_point_spheres
 from planners.exceptions import InvalidParameterError, UnknownChoiceError
 from planners.gradient import GradientPlanner
 from planners.params import DescentParams, PotentialParams
@@ -165,8 +167,10 @@ _CODES = (
     Status.CONVERGED,
     Status.STALLED,
     Status.MAX_STEPS,
+    Status.TIMED_OUT,
 )
-"""The descent loop's stopping rules, in the order it checks them."""
+"""The descent loop's stopping rules, in the order it checks them, then the deadline: the
+codes 1 to 7 of :func:`planners.compiled.sweep_point_spheres`."""
 
 
 def _starts(robot: Robot, world: World) -> FloatArray:
@@ -281,76 +285,29 @@ def _batch(
     ``timed_out``.
     """
     m = len(cases)
-    centers = np.array([s.center[:2] for s in world.spheres]).reshape(-1, 2)
-    radius = np.array([abs(s.radius) for s in world.spheres])
-    sign = np.array([-1.0 if s.hollow else 1.0 for s in world.spheres])
-    eta = world.influence
-    x = np.array([world.starts[c.start, :2] for c in cases], dtype=float).reshape(m, 2)
-    goal = np.array([world.goals[c.goal, :2] for c in cases], dtype=float).reshape(m, 2)
-    alpha = np.array([c.repulsive_weight for c in cases])
-    eps = np.array([c.epsilon for c in cases])
-    conic = np.array([c.shape is Shape.CONIC for c in cases])
-    status: list[Status | None] = [None] * m
-    steps = np.zeros(m, dtype=int)
-    min_clear = np.full(m, math.inf)
-    final_x = np.zeros((m, 2))
-    live = np.arange(m)
-    last = grid.nb_steps - 1
-    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-        for k in range(grid.nb_steps):
-            xa, ga = x[live], goal[live]
-            off = xa[:, None, :] - centers[None, :, :]
-            norm = np.sqrt(np.einsum("mnk,mnk->mn", off, off))
-            d = sign * (norm - radius)
-            clr = d.min(axis=1) if d.shape[1] else np.full(live.size, math.inf)
-            min_clear[live] = np.fmin(min_clear[live], clr) if k else clr
-            if time.perf_counter() > deadline:
-                for row, cell in enumerate(live.tolist()):
-                    status[cell], steps[cell], final_x[cell] = Status.TIMED_OUT, k, xa[row]
-                break
-            finite = np.isfinite(xa).all(axis=1)
-            grad_d = np.where(norm[:, :, None] > 0.0, off / norm[:, :, None], 0.0)
-            grad_d *= sign[None, :, None]
-            near = d < eta
-            gap = 1.0 / d - 1.0 / eta
-            coef = np.where(near, gap / (d * d), 0.0)
-            rep = -np.sum(coef[:, :, None] * grad_d, axis=1)
-            rep[(d <= 0.0).any(axis=1)] = np.nan
-            e = xa - ga
-            dist = np.sqrt(np.sum(e * e, axis=1))
-            att = np.where(
-                conic[live, None],
-                np.where(dist[:, None] > 0.0, e / dist[:, None], 0.0),
-                2.0 * e,
-            )
-            v = -(att + alpha[live, None] * rep)
-            vnorm = np.sqrt(np.einsum("mk,mk->m", v, v))
-            small = vnorm < grid.tolerance
-            code = np.select(
-                [
-                    ~finite,
-                    clr < 0.0,
-                    ~np.isfinite(v).all(axis=1),
-                    small & (dist <= grid.goal_tolerance),
-                    small,
-                    np.full(live.size, k == last),
-                ],
-                list(range(1, len(_CODES) + 1)),
-                0,
-            )
-            done = code > 0
-            for j in np.flatnonzero(done):
-                i = int(live[j])
-                status[i], steps[i], final_x[i] = _CODES[int(code[j]) - 1], k, xa[j]
-            go = ~done
-            x[live[go]] = xa[go] + eps[live[go], None] * v[go]
-            live = live[go]
-            if not live.size:
-                break
+    spheres = world.spheres
+    x = np.array([world.starts[c.start, :2] for c in cases], dtype=np.float64).reshape(m, 2)
+    goal = np.array([world.goals[c.goal, :2] for c in cases], dtype=np.float64).reshape(m, 2)
+    codes, steps, min_clear = sweep_point_spheres(
+        np.array([s.center[:2] for s in spheres], dtype=np.float64).reshape(-1, 2),
+        np.array([abs(s.radius) for s in spheres], dtype=np.float64),
+        np.array([-1.0 if s.hollow else 1.0 for s in spheres]),
+        world.influence,
+        x,
+        goal,
+        np.array([c.repulsive_weight for c in cases], dtype=np.float64),
+        np.array([c.epsilon for c in cases], dtype=np.float64),
+        np.array([1.0 if c.shape is Shape.CONIC else 0.0 for c in cases]),
+        grid.nb_steps,
+        grid.tolerance,
+        grid.goal_tolerance,
+        seconds_left(deadline, time.perf_counter()),
+    )
+    status = [_CODES[int(code) - 1] for code in codes]
+    final_x = x
     out = []
     for i, c in enumerate(cases):
         e = final_x[i] - goal[i]
-        found = status[i]
         out.append(
             SweepCell(
                 c.planner,
@@ -359,7 +316,7 @@ def _batch(
                 c.epsilon,
                 c.start,
                 c.goal,
-                found if found is not None else Status.MAX_STEPS,
+                status[i],
                 int(steps[i]),
                 float(min_clear[i]),
                 math.sqrt(float(e @ e)),

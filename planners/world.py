@@ -235,6 +235,29 @@ class Clearance:
         return float(self.distance.min()) if self.distance.size else math.inf
 
 
+@dataclass(frozen=True)
+class CoalQuery:
+    """The coal objects of a :class:`DistanceField`, for a compiled loop to use as they are.
+
+    Attributes:
+        point: The zero-radius sphere standing for the query point.
+        shapes: One coal shape per obstacle, spheres then solids.
+        transforms: The pose of each shape.
+        sign: ``-1`` for a hollow sphere, else ``1``, (n,).
+        centers: Centers of the spheres (the first obstacles), (m, 3) [m].
+        request: The distance request (signed distances, GJK/EPA tolerances).
+        result: The distance result every query writes into.
+    """
+
+    point: coal.Sphere
+    shapes: tuple[coal.ShapeBase, ...]
+    transforms: tuple[coal.Transform3s, ...]
+    sign: FloatArray
+    centers: FloatArray
+    request: coal.DistanceRequest
+    result: coal.DistanceResult
+
+
 class DistanceField:
     """Signed distances from a point to spheres and solids, through coal.
 
@@ -263,6 +286,15 @@ class DistanceField:
         self._request.gjk_tolerance = 1e-9
         self._request.epa_tolerance = 1e-9
         self._result = coal.DistanceResult()
+        self.query = CoalQuery(
+            self._point,
+            tuple(shapes),
+            tuple(tfs),
+            self._sign,
+            np.array([s.center for s in spheres], dtype=np.float64).reshape(-1, 3),
+            self._request,
+            self._result,
+        )
 
     def clearance(self, point: FloatArray) -> Clearance:
         """Signed distance and gradient of ``point`` to every sphere, then every solid.
@@ -328,10 +360,15 @@ class World:
             return f"sphere {index}"
         return f"{self.solids[index - len(self.spheres)].kind} {index - len(self.spheres)}"
 
+    @property
+    def distance_field(self) -> DistanceField:
+        """The coal distance queries of this world, built once."""
+        field_: DistanceField = self.__dict__["_field"]
+        return field_
+
     def clearance(self, point: FloatArray) -> Clearance:
         """Signed distances of ``point`` [m] to every sphere, with their gradients."""
-        field_: DistanceField = self.__dict__["_field"]
-        return field_.clearance(point)
+        return self.distance_field.clearance(point)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], name: str = "custom") -> World:

@@ -263,13 +263,14 @@ def test_compute_deadline_stops_with_the_partial_path() -> None:
     problem = Problem.create(
         POINT, WORLD, WORLD.starts[0, :2], WORLD.goals[G2, :2], PotentialParams(Shape.CONIC, 0.1)
     )
-    params = DescentParams(epsilon=0.01, nb_steps=20000, time_limit=0.02)
+    # 20,000 steps take well over 1 ms even in the compiled loop (a step is ~1 µs or more).
+    params = DescentParams(epsilon=0.01, nb_steps=20000, time_limit=0.001)
     r = GradientPlanner(params).plan(problem)
     assert r.status is Status.TIMED_OUT, r.reason
     assert 0 < r.steps < 19999
     assert r.failed_step == r.steps and len(r.path) == r.steps + 1
     assert r.reason == (
-        f"stopped at step {r.steps}: the compute deadline of 0.02 s passed; "
+        f"stopped at step {r.steps}: the compute deadline of 0.001 s passed; "
         "the path so far is returned"
     )
     full = GradientPlanner(DescentParams(epsilon=0.01, nb_steps=r.steps + 1)).plan(problem)

@@ -45,15 +45,16 @@ def test_unknown_planner_is_rejected() -> None:
 
 
 def test_a_sweep_past_its_deadline_ends_its_unfinished_cells_timed_out() -> None:
-    # conic cells chatter and never stop on the tolerance rule: only the deadline ends them
+    # conic cells chatter and never stop on the tolerance rule: only the deadline ends them;
+    # 100 batched cells × 20,000 steps are far more than 5 ms of work even in compiled code
     world = load_world("sphereworld")
     grid = SweepGrid(
-        repulsive_weights=(0.1,),
+        repulsive_weights=tuple(0.1 + 0.01 * i for i in range(10)),
         epsilons=(0.001,),
         shapes=(Shape.CONIC,),
         planners=("potential", "clfcbf"),
         nb_steps=20000,
-        time_limit=0.05,
+        time_limit=0.005,
     )
     result = sweep(robots.load("point"), world, grid)
     assert result.cells and all(c.status is Status.TIMED_OUT for c in result.cells)

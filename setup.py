@@ -1,0 +1,54 @@
+"""Build of the compiled step loops (``planners._native``) against Pinocchio, coal and Boost.Python.
+
+The headers and libraries come from the ``pin`` wheel's ``cmeel.prefix`` (a build requirement
+in ``pyproject.toml``); at run time the same libraries are already loaded by ``import
+pinocchio``, which :mod:`planners.compiled` does first.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from setuptools import Extension, setup
+
+
+def _cmeel_prefix() -> Path:
+    """The ``cmeel.prefix`` folder of the installed ``pin`` wheel."""
+    for entry in sys.path:
+        prefix = Path(entry) / "cmeel.prefix"
+        if (prefix / "include" / "pinocchio").is_dir():
+            return prefix
+    raise SystemExit("building armplan needs the pin wheel (Pinocchio headers in cmeel.prefix)")
+
+
+PREFIX = _cmeel_prefix()
+PY = f"{sys.version_info.major}{sys.version_info.minor}"
+
+native = Extension(
+    "planners._native",
+    sources=["planners/_native.cpp"],
+    include_dirs=[str(PREFIX / "include"), str(PREFIX / "include" / "eigen3")],
+    library_dirs=[str(PREFIX / "lib")],
+    libraries=["pinocchio_default", "coal", f"boost_python{PY}"],
+    define_macros=[
+        ("PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION", None),
+        ("BOOST_PYTHON_MAX_ARITY", "20"),
+        ("BOOST_MPL_LIMIT_LIST_SIZE", "30"),
+        ("BOOST_MPL_LIMIT_VECTOR_SIZE", "30"),
+        ("BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS", None),
+        ("BOOST_FUSION_INVOKE_MAX_ARITY", "12"),
+        ("COAL_BACKWARD_COMPATIBILITY_WITH_HPP_FCL", None),
+        ("COAL_HAS_OCTOMAP", None),
+        ("COAL_HAVE_OCTOMAP", None),
+        ("OCTOMAP_MAJOR_VERSION", "1"),
+        ("OCTOMAP_MINOR_VERSION", "10"),
+        ("OCTOMAP_PATCH_VERSION", "0"),
+    ],
+    # No -march: the wheels' Eigen objects are laid out for the baseline x86-64 alignment.
+    extra_compile_args=["-std=c++17", "-O3", "-fvisibility=hidden", "-Wno-deprecated-declarations"],
+    runtime_library_dirs=["$ORIGIN/../cmeel.prefix/lib"],
+    language="c++",
+)
+
+setup(ext_modules=[native])
