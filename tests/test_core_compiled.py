@@ -1,0 +1,124 @@
+"""The compiled gradient steps against the Python loop they replace, and their input checks."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import robots
+from planners import (
+    DescentParams,
+    GradientPlanner,
+    PotentialParams,
+    Problem,
+    Shape,
+    World,
+    load_world,
+)
+from planners.compiled import ToolLoop, seconds_left
+from planners.descent import descend
+from planners.gradient import GradientController
+from planners.params import DescentParams as Params
+from planners.result import PlanResult, Status
+
+WORLD = load_world("sphereworld")
+POINT = robots.load("point")
+ARM = robots.load("two_link")
+
+
+class PythonGradient(GradientController):
+    """The gradient controller with every step taken by the Python loop."""
+
+    def compiled_loop(self, problem: Problem, params: Params) -> ToolLoop | None:
+        return None
+
+
+def both(problem: Problem, params: DescentParams) -> tuple[PlanResult, PlanResult]:
+    compiled = GradientPlanner(params, joint_limits=False).plan(problem)
+    python = descend(problem, PythonGradient(), params)
+    return compiled, python
+
+
+EMPTY = World(spheres=())
+G1, G2 = WORLD.goals[0, :2], WORLD.goals[1, :2]
+CASES = [
+    # (robot, world, start, goal, shape, alpha, epsilon, nb_steps): every status of the loop
+    (POINT, WORLD, WORLD.starts[1, :2], G2, Shape.QUADRATIC, 0.1, 0.01, 1000),
+    (POINT, WORLD, WORLD.starts[0, :2], G1, Shape.CONIC, 0.1, 0.1, 1000),
+    (POINT, WORLD, WORLD.starts[3, :2], G1, Shape.QUADRATIC, 50.0, 0.01, 1000),
+    (POINT, WORLD, WORLD.starts[1, :2], G2, Shape.QUADRATIC, 50.0, 0.02, 1000),
+    (POINT, WORLD, [3.75, 0.5], G2, Shape.QUADRATIC, 0.1, 0.01, 1000),
+    (POINT, EMPTY, [1.0, 1.0], [0.0, 0.0], Shape.QUADRATIC, 0.1, 1.5, 5000),
+    (ARM, WORLD, WORLD.theta_starts[2], G2, Shape.QUADRATIC, 0.005, 0.0005, 5000),
+    (ARM, WORLD, WORLD.theta_starts[4], G2, Shape.QUADRATIC, 0.01, 0.001, 2000),
+    (ARM, WORLD, WORLD.theta_starts[1], G2, Shape.CONIC, 0.005, 0.002, 300),
+]
+
+
+@pytest.mark.parametrize("case", range(len(CASES)))
+def test_compiled_steps_equal_the_python_loop(case: int) -> None:
+    robot, world, start, goal, shape, alpha, eps, n = CASES[case]
+    problem = Problem.create(robot, world, start, goal, PotentialParams(shape, alpha))
+    compiled, python = both(problem, DescentParams(epsilon=eps, nb_steps=n))
+    assert (compiled.status, compiled.steps, compiled.reason) == (
+        python.status,
+        python.steps,
+        python.reason,
+    )
+    np.testing.assert_allclose(compiled.path, python.path, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(compiled.tool_path, python.tool_path, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(compiled.potential, python.potential, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(compiled.clearance, python.clearance, rtol=0, atol=1e-9)
+
+
+def test_the_cases_cover_every_status_a_gradient_plan_ends_on() -> None:
+    seen = set()
+    for robot, world, start, goal, shape, alpha, eps, n in CASES:
+        problem = Problem.create(robot, world, start, goal, PotentialParams(shape, alpha))
+        seen.add(GradientPlanner(DescentParams(epsilon=eps, nb_steps=n)).plan(problem).status)
+    assert seen >= {
+        Status.CONVERGED,
+        Status.STALLED,
+        Status.MAX_STEPS,
+        Status.COLLISION,
+        Status.DIVERGED,
+    }
+
+
+def test_compiled_loop_is_used_only_where_it_applies() -> None:
+    point = Problem.create(POINT, WORLD, WORLD.starts[0, :2], WORLD.goals[0, :2])
+    body = Problem.create(ARM, WORLD, [-2.951, 1.3], WORLD.goals[1, :2], protect="body")
+    params = DescentParams()
+    assert isinstance(GradientController().compiled_loop(point, params), ToolLoop)
+    assert GradientController(clamps_to_limits=True).compiled_loop(point, params) is None
+    assert GradientController().compiled_loop(body, params) is None
+
+
+def test_compiled_loop_rejects_arrays_it_cannot_read() -> None:
+    problem = Problem.create(POINT, WORLD, WORLD.starts[0, :2], WORLD.goals[0, :2])
+    loop = ToolLoop(problem, 0.01, 1e-3)
+    n = 10
+    path, tool, values, clear = np.empty((n, 2)), np.empty((n, 2)), np.empty(n), np.empty(n)
+    with pytest.raises(TypeError, match="q must be a C-contiguous float64 array"):
+        loop.advance(np.zeros(2, dtype=np.float32), 0, n, 1.0, path, tool, values, clear)
+    with pytest.raises(ValueError, match="q must have 2 values, got 3"):
+        loop.advance(np.zeros(3), 0, n, 1.0, path, tool, values, clear)
+    with pytest.raises(ValueError, match="the path arrays must hold nb_steps points"):
+        loop.advance(np.zeros(2), 0, n + 1, 1.0, path, tool, values, clear)
+    frozen = np.zeros(2)
+    frozen.setflags(write=False)
+    with pytest.raises(ValueError, match="read-only"):
+        loop.advance(frozen, 0, n, 1.0, path, tool, values, clear)
+
+
+def test_compiled_loop_stops_at_its_deadline_and_leaves_the_point_to_python() -> None:
+    problem = Problem.create(
+        POINT, WORLD, WORLD.starts[0, :2], WORLD.goals[0, :2], PotentialParams(Shape.CONIC, 0.1)
+    )
+    loop = ToolLoop(problem, 0.01, 1e-3)
+    n = 1000
+    path, tool, values, clear = np.empty((n, 2)), np.empty((n, 2)), np.empty(n), np.empty(n)
+    q = problem.start.copy()
+    assert loop.advance(q, 0, n, -1.0, path, tool, values, clear) == 0
+    np.testing.assert_array_equal(q, problem.start)
+    assert loop.advance(q, 0, n, seconds_left(float("inf"), 0.0), path, tool, values, clear) > 0
