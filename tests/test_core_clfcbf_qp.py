@@ -1,11 +1,12 @@
-"""The CLF-CBF QP: rows built without solving, solutions against closed forms and an
-independent active-set solve, infeasibility."""
+"""The CLF-CBF QP: rows built without solving, solutions against closed forms, an
+independent active-set enumeration and fresh tight OSQP solves, infeasibility."""
 
 from __future__ import annotations
 
 import itertools
 
 import numpy as np
+import osqp
 import pytest
 
 import robots
@@ -21,9 +22,10 @@ from planners import (
     Sphere,
     World,
     build_qp,
+    clfcbf,
     load_world,
 )
-from planners.clfcbf import ClfCbfController
+from planners.clfcbf import ClfCbfController, QpBuilder, invalid_data
 from planners.descent import StepState, evaluate
 
 WORLD = load_world("sphereworld")
@@ -120,27 +122,153 @@ def test_solution_with_an_active_barrier_equals_an_independent_solve() -> None:
     assert A[2] @ z == pytest.approx(data.lower[2], abs=1e-6)  # sphere 1's row is active
 
 
-def test_updated_solver_equals_a_fresh_solve_along_a_plan() -> None:
+def fresh_tight_solve(data: QpData) -> np.ndarray:
+    """A new OSQP problem per QP with tolerances of 1e-9 and polishing (the reference's)."""
+    solver = osqp.OSQP()
+    solver.setup(
+        data.P, data.q, data.A, data.lower, data.upper,
+        verbose=False, eps_abs=1e-9, eps_rel=1e-9, polishing=True, max_iter=20000,
+    )  # fmt: skip
+    res = solver.solve(raise_error=False)
+    assert res.info.status == "solved"
+    return np.asarray(res.x, dtype=float)
+
+
+@pytest.mark.parametrize(("start", "goal"), [(s, g) for s in range(5) for g in range(2)])
+def test_updated_solver_equals_an_active_set_enumeration_along_a_plan(
+    start: int, goal: int
+) -> None:
     point = robots.load("point")
     problem = Problem.create(
-        point, WORLD, WORLD.starts[2, :2], WORLD.goals[0, :2], PotentialParams(Shape.QUADRATIC, 1.0)
-    )
+        point, WORLD, WORLD.starts[start, :2], WORLD.goals[goal, :2],
+        PotentialParams(Shape.QUADRATIC, 1.0),
+    )  # fmt: skip
     result = ClfCbfPlanner(DescentParams(epsilon=0.5, nb_steps=20)).plan(problem)
+    assert result.status == "max_steps" and result.min_clearance > 0.0
     controller = ClfCbfController(ClfCbfParams(), 1.0)
     potential = problem.total_potential()
     reused: QpSolver | None = None
-    for q in result.path[:-1]:
+    for k, q in enumerate(result.path):
         data = controller.build(evaluate(problem, potential, q))
         reused = reused or QpSolver(data)
-        a, b = reused.solve(data), QpSolver(data).solve(data)
-        assert a.found and b.found
-        np.testing.assert_allclose(a.velocity, b.velocity, atol=1e-6)
-        np.testing.assert_allclose(a.velocity, active_set_solve(data)[:2], atol=1e-6)
-    np.testing.assert_allclose(
-        np.diff(result.path, axis=0)[0] / 0.5,
-        QpSolver(controller.build(evaluate(problem, potential, result.path[0]))).solve().velocity,
-        atol=1e-6,
+        sol = reused.solve(data)
+        assert sol.found
+        exact = active_set_solve(data)
+        np.testing.assert_allclose(sol.velocity, exact[:2], rtol=0, atol=1e-9)
+        assert sol.slack == pytest.approx(exact[2], rel=0, abs=1e-9)
+        np.testing.assert_allclose(sol.velocity, fresh_tight_solve(data)[:2], rtol=0, atol=1e-9)
+        if k < len(result.path) - 1:  # the plan took exactly this step
+            np.testing.assert_allclose(
+                (result.path[k + 1] - q) / 0.5, sol.velocity, rtol=0, atol=1e-9
+            )
+
+
+def test_rejected_polished_points_fall_back_to_tight_and_fresh_solves(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # With no polished point accepted, every step goes through the warm-started retries and
+    # then a fresh tight problem; the answers stay the exact ones.
+    monkeypatch.setattr(clfcbf, "EXACT_RESIDUAL", -1.0)
+    point = robots.load("point")
+    problem = Problem.create(
+        point, WORLD, WORLD.starts[1, :2], WORLD.goals[0, :2], PotentialParams(Shape.QUADRATIC, 1.0)
     )
+    controller = ClfCbfController(ClfCbfParams(), 1.0)
+    potential = problem.total_potential()
+    solver: QpSolver | None = None
+    q = problem.start
+    for _ in range(8):
+        data = controller.build(evaluate(problem, potential, q))
+        solver = solver or QpSolver(data)
+        sol = solver.solve(data)
+        assert sol.found and not sol.exact
+        np.testing.assert_allclose(sol.velocity, active_set_solve(data)[:2], rtol=0, atol=1e-9)
+        q = q + 0.5 * sol.velocity
+
+
+def test_accepted_solves_are_polished_and_exact() -> None:
+    point = robots.load("point")
+    state = state_at(point, WORLD, [6.9, 0.0], [-1.0, 0.0])
+    data = ClfCbfController(ClfCbfParams(), 1.0).build(state)
+    sol = QpSolver(data).solve(data)
+    assert sol.found and sol.exact
+    np.testing.assert_allclose(sol.velocity, active_set_solve(data)[:2], rtol=0, atol=1e-9)
+
+
+def test_two_link_body_plan_equals_fresh_tight_solves_at_every_step() -> None:
+    # Many barrier rows, large values and active sets that change: the updated, loosely
+    # solved and polished QPs must still give the fresh tight solve at every step.
+    arm = robots.load("two_link")
+    problem = Problem.create(
+        arm, WORLD, [-2.951, 1.3], WORLD.goals[1, :2], PotentialParams(Shape.QUADRATIC, 1.0),
+        protect="body",
+    )  # fmt: skip
+    planner = ClfCbfPlanner(DescentParams(epsilon=0.1, nb_steps=200))
+    result = planner.plan(problem)
+    assert result.status == "stalled" and result.steps == 75 and result.min_clearance >= 0.0
+    controller = ClfCbfController(ClfCbfParams(), 1.0)
+    potential = problem.total_potential()
+    solver: QpSolver | None = None
+    for k, q in enumerate(result.path[:-1]):
+        data = controller.build(evaluate(problem, potential, q))
+        solver = solver or QpSolver(data)
+        sol = solver.solve(data)
+        np.testing.assert_allclose(sol.velocity, fresh_tight_solve(data)[:2], rtol=0, atol=1e-9)
+        np.testing.assert_allclose((result.path[k + 1] - q) / 0.1, sol.velocity, rtol=0, atol=1e-9)
+
+
+def test_built_data_is_a_copy_that_later_fills_leave_alone() -> None:
+    point = robots.load("point")
+    controller = ClfCbfController(ClfCbfParams(), 1.0)
+    first = controller.build(state_at(point, WORLD, [-7.5, 1.5], [8.25, 0.0]))
+    kept = (first.A_data.copy(), first.lower.copy(), first.upper.copy())
+    second = controller.build(state_at(point, WORLD, [1.5, 7.5], [7.25, 0.0]))
+    assert second.pattern is first.pattern
+    assert not np.array_equal(second.A_data, first.A_data)
+    for a, b in zip(kept, (first.A_data, first.lower, first.upper), strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize(
+    ("row", "lower", "upper", "entry", "reason"),
+    [
+        (2, np.nan, np.inf, 0.0, "NaN bound"),
+        (0, -np.inf, np.nan, 0.0, "NaN bound"),
+        (3, 1.0, 0.5, 0.0, "row 3 has no feasible value (l = 1, u = 0.5)"),
+        (1, np.inf, np.inf, 0.0, "row 1 has no feasible value (l = inf, u = inf)"),
+        (4, -np.inf, -np.inf, 0.0, "row 4 has no feasible value (l = -inf, u = -inf)"),
+        (1, -1.0, np.inf, np.nan, "non-finite constraint matrix"),
+        (1, -1.0, np.inf, np.inf, "non-finite constraint matrix"),
+    ],
+)
+def test_data_osqp_would_reject_is_reported_before_solving(
+    row: int, lower: float, upper: float, entry: float, reason: str
+) -> None:
+    point = robots.load("point")
+    controller = ClfCbfController(ClfCbfParams(), 1.0)
+    good = controller.build(state_at(point, WORLD, [-7.5, 1.5], [8.25, 0.0]))
+    solver = QpSolver(good)
+    assert solver.solve(good).found
+    bad = controller.build(state_at(point, WORLD, [-7.5, 1.5], [8.25, 0.0]))
+    bad.lower[row], bad.upper[row] = lower, upper
+    if not np.isfinite(entry):
+        bad.A_data[row] = entry
+    assert invalid_data(bad) == reason
+    sol = solver.solve(bad)
+    assert not sol.found and sol.status == reason and np.all(np.isnan(sol.velocity))
+    after = solver.solve(good)  # the solver is still usable
+    assert after.found
+    np.testing.assert_allclose(after.velocity, active_set_solve(good)[:2], rtol=0, atol=1e-9)
+
+
+def test_limit_rows_need_the_configuration_and_bound_each_joint() -> None:
+    params = ClfCbfParams()
+    builder = QpBuilder(2, 1, params, 1.0, limits=(np.array([-1.0, -1.0]), np.ones(2)))
+    with pytest.raises(ValueError, match="configuration q"):
+        builder.fill(np.ones(2), 1.0, np.ones((1, 2)), np.ones(1))
+    builder.fill(np.ones(2), 1.0, np.ones((1, 2)), np.ones(1), q=np.zeros(2))
+    np.testing.assert_array_equal(builder.lower[2:], -1.0)
+    np.testing.assert_array_equal(builder.upper[2:], 1.0)
 
 
 def test_infeasible_qp_reports_infeasible_without_a_solution() -> None:
