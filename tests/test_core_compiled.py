@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 
@@ -41,7 +43,7 @@ def both(problem: Problem, params: DescentParams) -> tuple[PlanResult, PlanResul
 
 EMPTY = World(spheres=())
 G1, G2 = WORLD.goals[0, :2], WORLD.goals[1, :2]
-CASES = [
+CASES: list[tuple[robots.Robot, World, Any, Any, Shape, float, float, int]] = [
     # (robot, world, start, goal, shape, alpha, epsilon, nb_steps): every status of the loop
     (POINT, WORLD, WORLD.starts[1, :2], G2, Shape.QUADRATIC, 0.1, 0.01, 1000),
     (POINT, WORLD, WORLD.starts[0, :2], G1, Shape.CONIC, 0.1, 0.1, 1000),

@@ -63,9 +63,14 @@ VALID: dict[str, Any] = {
     "start": WORLD.starts[0, :2].tolist(),
     "goal": WORLD.goals[0, :2].tolist(),
 }
+# The classic world plus far-away spheres up to the obstacle cap: they never repel the arm but
+# make every step query 64 distances, so 20,000 steps take far longer (~30 ms here) than a
+# 2 ms deadline.
+FAR = [{"center": [100.0 + i, 100.0], "radius": 0.5, "influence": 0.1} for i in range(64)]
 LONG: dict[str, Any] = {
     "robot": "two_link",
     "planner": "potential",
+    "world": {"spheres": [s.to_dict(2) for s in WORLD.spheres] + FAR[len(WORLD.spheres) :]},
     "start": WORLD.theta_starts[0].tolist(),
     "goal": WORLD.goals[1, :2].tolist(),
     "potential": {"repulsive_weight": 0.005},
@@ -186,10 +191,10 @@ def test_a_tiny_time_limit_ends_a_long_plan_timed_out_with_its_path_so_far(
 ) -> None:
     full = plan_locally(executor, encode(LONG))
     assert isinstance(full, PlanResponse) and full.status is planners.Status.MAX_STEPS
-    got = one_reply(session, encode({**LONG, "time_limit": 0.05}))
+    got = one_reply(session, encode({**LONG, "time_limit": 0.002}))
     assert isinstance(got, PlanResponse), got
     assert got.status is planners.Status.TIMED_OUT
-    assert "compute deadline of 0.05 s" in got.reason
+    assert "compute deadline of 0.002 s" in got.reason
     assert got.steps < full.steps
     assert got.failed_step == got.steps
     assert len(got.path) == got.steps + 1
