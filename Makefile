@@ -21,7 +21,7 @@ toolchain:
 	  sys.exit(not os.path.exists(os.path.join(sysconfig.get_paths()["include"], "Python.h")))' || \
 	  { apt-get update -qq && apt-get install -y -qq g++ python3-dev >/dev/null; }
 
-NATIVE := setup.py planners/_native.cpp
+NATIVE := setup.py planners/_native.cpp planners/include/osqp_configure.h
 
 $(VENV)/.runtime: pyproject.toml $(NATIVE) | toolchain $(BIN)/python
 	$(BIN)/python -m pip install -q -e .

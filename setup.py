@@ -2,7 +2,8 @@
 
 The headers and libraries come from the ``pin`` wheel's ``cmeel.prefix`` (a build requirement
 in ``pyproject.toml``); at run time the same libraries are already loaded by ``import
-pinocchio``, which :mod:`planners.compiled` does first.
+pinocchio``, which :mod:`planners.compiled` does first. OSQP's C API is read from the library
+the ``osqp`` package loads (its public headers come with that wheel too).
 """
 
 from __future__ import annotations
@@ -22,15 +23,29 @@ def _cmeel_prefix() -> Path:
     raise SystemExit("building armplan needs the pin wheel (Pinocchio headers in cmeel.prefix)")
 
 
+def _osqp_headers() -> Path:
+    """The public C headers that the osqp wheel ships (with its code generator)."""
+    for entry in sys.path:
+        headers = Path(entry) / "osqp" / "codegen" / "codegen_src" / "inc" / "public"
+        if (headers / "osqp_api_types.h").is_file():
+            return headers
+    raise SystemExit("building armplan needs the osqp wheel (OSQP's public headers)")
+
+
 PREFIX = _cmeel_prefix()
 PY = f"{sys.version_info.major}{sys.version_info.minor}"
 
 native = Extension(
     "planners._native",
     sources=["planners/_native.cpp"],
-    include_dirs=[str(PREFIX / "include"), str(PREFIX / "include" / "eigen3")],
+    include_dirs=[
+        str(PREFIX / "include"),
+        str(PREFIX / "include" / "eigen3"),
+        str(_osqp_headers()),
+        "planners/include",
+    ],
     library_dirs=[str(PREFIX / "lib")],
-    libraries=["pinocchio_default", "coal", f"boost_python{PY}"],
+    libraries=["pinocchio_default", "coal", f"boost_python{PY}", "dl"],
     define_macros=[
         ("PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION", None),
         ("BOOST_PYTHON_MAX_ARITY", "20"),

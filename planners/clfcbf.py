@@ -32,6 +32,7 @@ import osqp.ext_builtin as osqp_ext
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
+from planners.compiled import ClfCbfSolve, ToolLoop
 from planners.descent import Control, Controller, StepState, descend
 from planners.params import (
     CLFCBF_DEFAULTS,
@@ -40,6 +41,7 @@ from planners.params import (
     DescentParams,
 )
 from planners.problem import Problem
+from planners.protection import Protect
 from planners.result import PlanResult
 
 FloatArray = NDArray[np.float64]
@@ -563,6 +565,31 @@ class ClfCbfController(Controller):
         if not sol.found:
             return Control(sol.velocity, failure=f"QP not solved: {sol.status}")
         return Control(sol.velocity, slack=sol.slack)
+
+    def compiled_loop(self, problem: Problem, params: DescentParams) -> ToolLoop | None:
+        """The compiled steps (same QP and solve scheme): tool protection, no limit rows."""
+        robot = problem.robot
+        if (
+            problem.protect is not Protect.TOOL
+            or self.limits is not None
+            or self.params.velocity_bound is not None
+            or robot.nq != robot.nv
+        ):
+            return None
+        return ToolLoop.clfcbf(problem, params.epsilon, params.tolerance, self._solve_scheme())
+
+    def _solve_scheme(self) -> ClfCbfSolve:
+        return ClfCbfSolve(
+            c_v=self.params.c_v,
+            c_h=self.params.c_h,
+            slack_weight=self.slack_weight,
+            fast_eps=float(OSQP_FAST_SETTINGS["eps_abs"]),  # type: ignore[arg-type]
+            check_termination=int(OSQP_FAST_SETTINGS["check_termination"]),  # type: ignore[call-overload]
+            retry_eps=RETRY_TOLERANCES,
+            tight_eps=float(OSQP_SETTINGS["eps_abs"]),  # type: ignore[arg-type]
+            max_iter=int(OSQP_SETTINGS["max_iter"]),  # type: ignore[call-overload]
+            exact_residual=EXACT_RESIDUAL,
+        )
 
 
 class ClfCbfPlanner:

@@ -1,12 +1,14 @@
 """Compiled step loops (the ``planners._native`` extension, built from ``planners/_native.cpp``).
 
-:class:`ToolLoop` runs the gradient planner's steps for a plan that keeps the tool point clear:
-the kinematics of :meth:`robots.Robot.kinematics` on the robot's own Pinocchio model and data,
-the distance functors of the world's :class:`~planners.world.DistanceField` (the same coal
-objects, not copies) and the formulas of :mod:`planners.potentials`, in C++. It advances while
-no stopping rule of :func:`planners.descent.descend` can apply and hands the first point where
-one might back to the Python loop, which evaluates that point and words the verdict, so a plan's
-status and reason come from one place.
+:class:`ToolLoop` runs the gradient or CLF-CBF planner's steps for a plan that keeps the tool
+point clear: the kinematics of :meth:`robots.Robot.kinematics` on the robot's own Pinocchio
+model and data, the distance functors of the world's :class:`~planners.world.DistanceField`
+(the same coal objects, not copies), the formulas of :mod:`planners.potentials` and, for
+CLF-CBF, the QP of :mod:`planners.clfcbf` solved by OSQP's C API (the library the ``osqp``
+package loaded) with the same solve scheme, in C++. It advances while no stopping rule of
+:func:`planners.descent.descend` can apply and hands the first point where one might back to
+the Python loop, which evaluates that point and words the verdict, so a plan's status and
+reason come from one place.
 
 :func:`sweep_point_spheres` runs the point robot's sweep cells among spheres all at once.
 """
@@ -14,9 +16,12 @@ status and reason come from one place.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
+from typing import Any
 
 import coal  # noqa: F401  (loads libcoal before the extension that links it)
 import numpy as np
+import osqp.ext_builtin as osqp_ext
 import pinocchio  # noqa: F401  (loads libpinocchio and Boost.Python, likewise)
 from numpy.typing import NDArray
 
@@ -35,37 +40,85 @@ def seconds_left(deadline: float, now: float) -> float:
     return _NO_DEADLINE if math.isinf(deadline) else deadline - now
 
 
+def _tool_field(problem: Problem) -> Any:
+    """The compiled tool field of ``problem`` (its robot, world and potential as they are)."""
+    robot, query = problem.robot, problem.world.distance_field.query
+    return _native.ToolField(
+        robot.model,
+        robot.data,
+        robot.tool_frame_id,
+        query.point,
+        list(query.shapes),
+        list(query.transforms),
+        np.ascontiguousarray(query.sign, dtype=np.float64),
+        np.ascontiguousarray(query.centers, dtype=np.float64),
+        np.ascontiguousarray(problem.world.influence, dtype=np.float64),
+        query.request,
+        query.result,
+        np.ascontiguousarray(problem.goal, dtype=np.float64),
+        problem.potential.shape.power,
+        float(problem.potential.repulsive_weight),
+        robot.task_dim,
+    )
+
+
 class ToolLoop:
-    """The gradient steps of one plan whose tool point is kept clear, in compiled code.
+    """The steps of one plan whose tool point is kept clear, in compiled code.
+
+    Build it with :meth:`gradient` or :meth:`clfcbf`.
 
     Args:
-        problem: The plan's problem (its robot's model and data and its world's coal objects
-            are used as they are).
-        epsilon: Step size ``ε``.
-        tolerance: The loop stops when ``||control|| < tolerance``.
+        native: The compiled loop.
     """
 
-    def __init__(self, problem: Problem, epsilon: float, tolerance: float) -> None:
-        robot, query = problem.robot, problem.world.distance_field.query
-        self._loop = _native.ToolDescent(
-            robot.model,
-            robot.data,
-            robot.tool_frame_id,
-            query.point,
-            list(query.shapes),
-            list(query.transforms),
-            np.ascontiguousarray(query.sign, dtype=np.float64),
-            np.ascontiguousarray(query.centers, dtype=np.float64),
-            np.ascontiguousarray(problem.world.influence, dtype=np.float64),
-            query.request,
-            query.result,
-            np.ascontiguousarray(problem.goal, dtype=np.float64),
-            problem.potential.shape.power,
-            float(problem.potential.repulsive_weight),
+    def __init__(self, native: Any) -> None:
+        self._native = native
+
+    @classmethod
+    def gradient(cls, problem: Problem, epsilon: float, tolerance: float) -> ToolLoop:
+        """The gradient planner's steps ``v = −Jᵀ ∇U`` on ``problem``.
+
+        Args:
+            problem: The plan's problem.
+            epsilon: Step size ``ε``.
+            tolerance: The loop stops when ``||control|| < tolerance``.
+        """
+        return cls(_native.ToolDescent(_tool_field(problem), float(epsilon), float(tolerance)))
+
+    @classmethod
+    def clfcbf(
+        cls, problem: Problem, epsilon: float, tolerance: float, qp: ClfCbfSolve
+    ) -> ToolLoop | None:
+        """The CLF-CBF planner's steps on ``problem`` (no limit or velocity rows).
+
+        ``None`` when the loaded OSQP is not built with doubles and int indices, the layout
+        the compiled loop reads.
+
+        Args:
+            problem: The plan's problem.
+            epsilon: Step size ``ε``.
+            tolerance: The loop stops when ``||control|| < tolerance``.
+            qp: The QP's weights and the solve scheme.
+        """
+        if osqp_ext.OSQP_USE_FLOAT or osqp_ext.OSQP_USE_LONG:
+            return None
+        native = _native.ClfCbfToolLoop(
+            _tool_field(problem),
             float(epsilon),
             float(tolerance),
-            robot.task_dim,
+            qp.c_v,
+            qp.c_h,
+            qp.slack_weight,
+            str(osqp_ext.__file__),
+            float(osqp_ext.OSQP_INFTY),
+            qp.fast_eps,
+            qp.check_termination,
+            np.asarray(qp.retry_eps, dtype=np.float64),
+            qp.tight_eps,
+            qp.max_iter,
+            qp.exact_residual,
         )
+        return cls(native)
 
     def advance(
         self,
@@ -77,7 +130,8 @@ class ToolLoop:
         tool_path: FloatArray,
         values: FloatArray,
         clearance: FloatArray,
-    ) -> int:
+        slack: FloatArray,
+    ) -> Advance:
         """Step from point ``k`` while no stopping rule can apply.
 
         Args:
@@ -90,12 +144,61 @@ class ToolLoop:
             tool_path: Tool positions, (nb_steps, task_dim) [m], likewise.
             values: Total potential per point, (nb_steps,), likewise.
             clearance: Smallest distance per point, (nb_steps,) [m], likewise.
+            slack: CLF slack per point, (nb_steps,), likewise (NaN for the gradient planner).
 
         Returns:
-            The index of the first point the Python loop evaluates.
+            The first point the Python loop evaluates, with the control computed there if a
+            stopping rule on the control stopped the compiled loop.
         """
-        found: int = self._loop.advance(q, k, nb_steps, seconds, path, tool_path, values, clearance)
-        return found
+        found, velocity, delta = self._native.advance(
+            q, k, nb_steps, seconds, path, tool_path, values, clearance, slack
+        )
+        control = None if velocity is None else np.array(velocity, dtype=np.float64)
+        return Advance(int(found), control, None if math.isnan(delta) else float(delta))
+
+
+@dataclass(frozen=True)
+class Advance:
+    """Where a compiled loop stopped.
+
+    Attributes:
+        step: Index of the first point the Python loop evaluates.
+        velocity: The control computed at that point, (nv,), when a stopping rule on the
+            control (tolerance, step budget, non-finite control) stopped the loop; else
+            ``None`` and the Python loop computes it.
+        slack: The CLF slack ``δ`` of that control, or ``None``.
+    """
+
+    step: int
+    velocity: FloatArray | None
+    slack: float | None
+
+
+@dataclass(frozen=True)
+class ClfCbfSolve:
+    """The CLF-CBF QP's weights and OSQP solve scheme, as :mod:`planners.clfcbf` sets them.
+
+    Attributes:
+        c_v: CLF rate ``c_V``.
+        c_h: CBF rate ``c_h``.
+        slack_weight: ``m``.
+        fast_eps: ``eps_abs`` = ``eps_rel`` of every step's first, polished solve.
+        check_termination: OSQP's termination check interval of the loose solves.
+        retry_eps: Tolerances of the warm retries after a rejected polished point.
+        tight_eps: Tolerance of the fresh problem solved when no retry is exact.
+        max_iter: OSQP's iteration cap.
+        exact_residual: Largest primal and dual residual of an accepted polished point.
+    """
+
+    c_v: float
+    c_h: float
+    slack_weight: float
+    fast_eps: float
+    check_termination: int
+    retry_eps: tuple[float, ...]
+    tight_eps: float
+    max_iter: int
+    exact_residual: float
 
 
 def sweep_point_spheres(

@@ -202,10 +202,13 @@ def descend(problem: Problem, controller: Controller, params: DescentParams) -> 
     k = 0
     with np.errstate(over="ignore", invalid="ignore"):
         while True:
+            given: Control | None = None
             if loop is not None:
                 left = seconds_left(deadline, time.perf_counter())
-                k = loop.advance(q, k, n, left, path, tool_path, values, clearance)
-                loop = None
+                ran = loop.advance(q, k, n, left, path, tool_path, values, clearance, slack)
+                k, loop = ran.step, None
+                if ran.velocity is not None:
+                    given = Control(ran.velocity, slack=ran.slack)
             state = evaluate(problem, potential, q)
             path[k] = q
             tool_path[k] = state.tool.position[:dim]
@@ -226,7 +229,7 @@ def descend(problem: Problem, controller: Controller, params: DescentParams) -> 
                     "passed; the path so far is returned"
                 )
                 break
-            control = controller.compute_control(state)
+            control = given if given is not None else controller.compute_control(state)
             if control.slack is not None:
                 slack[k] = control.slack
             q_next = q + params.epsilon * control.velocity

@@ -32,7 +32,7 @@ class GradientController(Controller):
         robot = problem.robot
         if self.clamps_to_limits or problem.protect is not Protect.TOOL or robot.nq != robot.nv:
             return None
-        return ToolLoop(problem, params.epsilon, params.tolerance)
+        return ToolLoop.gradient(problem, params.epsilon, params.tolerance)
 
 
 class GradientPlanner:

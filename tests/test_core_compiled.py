@@ -1,4 +1,5 @@
-"""The compiled gradient steps against the Python loop they replace, and their input checks."""
+"""The compiled gradient and CLF-CBF steps against the Python loop they replace, and their
+input checks."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import pytest
 
 import robots
 from planners import (
+    ClfCbfPlanner,
     DescentParams,
     GradientPlanner,
     PotentialParams,
@@ -17,9 +19,11 @@ from planners import (
     World,
     load_world,
 )
+from planners.clfcbf import ClfCbfController
 from planners.compiled import ToolLoop, seconds_left
 from planners.descent import descend
 from planners.gradient import GradientController
+from planners.params import ClfCbfParams
 from planners.params import DescentParams as Params
 from planners.result import PlanResult, Status
 
@@ -35,10 +39,34 @@ class PythonGradient(GradientController):
         return None
 
 
+class PythonClfCbf(ClfCbfController):
+    """The CLF-CBF controller with every step taken by the Python loop."""
+
+    def compiled_loop(self, problem: Problem, params: Params) -> ToolLoop | None:
+        return None
+
+
 def both(problem: Problem, params: DescentParams) -> tuple[PlanResult, PlanResult]:
     compiled = GradientPlanner(params, joint_limits=False).plan(problem)
     python = descend(problem, PythonGradient(), params)
     return compiled, python
+
+
+def assert_same(compiled: PlanResult, python: PlanResult) -> None:
+    assert (compiled.status, compiled.steps, compiled.reason) == (
+        python.status,
+        python.steps,
+        python.reason,
+    )
+    np.testing.assert_allclose(compiled.path, python.path, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(compiled.tool_path, python.tool_path, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(compiled.potential, python.potential, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(compiled.clearance, python.clearance, rtol=0, atol=1e-9)
+    if python.slack is None:
+        assert compiled.slack is None
+    else:
+        assert compiled.slack is not None
+        np.testing.assert_allclose(compiled.slack, python.slack, rtol=0, atol=1e-9)
 
 
 EMPTY = World(spheres=())
@@ -61,16 +89,28 @@ CASES: list[tuple[robots.Robot, World, Any, Any, Shape, float, float, int]] = [
 def test_compiled_steps_equal_the_python_loop(case: int) -> None:
     robot, world, start, goal, shape, alpha, eps, n = CASES[case]
     problem = Problem.create(robot, world, start, goal, PotentialParams(shape, alpha))
-    compiled, python = both(problem, DescentParams(epsilon=eps, nb_steps=n))
-    assert (compiled.status, compiled.steps, compiled.reason) == (
-        python.status,
-        python.steps,
-        python.reason,
-    )
-    np.testing.assert_allclose(compiled.path, python.path, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(compiled.tool_path, python.tool_path, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(compiled.potential, python.potential, rtol=1e-9, atol=1e-12)
-    np.testing.assert_allclose(compiled.clearance, python.clearance, rtol=0, atol=1e-9)
+    assert_same(*both(problem, DescentParams(epsilon=eps, nb_steps=n)))
+
+
+CLF_CASES: list[tuple[robots.Robot, Any, Any, float, float, int]] = [
+    # (robot, start, goal, alpha, epsilon, nb_steps): the classic runs, a long point plan,
+    # the two-link arm and a start inside an obstacle
+    *[(POINT, s, g, 1.0, 0.5, 20) for s in WORLD.starts[:, :2] for g in (G1, G2)],
+    (POINT, WORLD.starts[2, :2], G2, 1.0, 0.05, 2000),
+    (ARM, WORLD.theta_starts[2], G2, 0.005, 0.01, 600),
+    (POINT, [3.75, 0.5], G2, 1.0, 0.5, 20),
+]
+
+
+@pytest.mark.parametrize("case", range(len(CLF_CASES)))
+def test_compiled_clfcbf_steps_equal_the_python_loop(case: int) -> None:
+    robot, start, goal, alpha, eps, n = CLF_CASES[case]
+    problem = Problem.create(robot, WORLD, start, goal, PotentialParams(Shape.QUADRATIC, alpha))
+    params = DescentParams(epsilon=eps, nb_steps=n)
+    compiled = ClfCbfPlanner(params).plan(problem)
+    qp = ClfCbfParams()
+    python = descend(problem, PythonClfCbf(qp, qp.slack_weight(alpha)), params)
+    assert_same(compiled, python)
 
 
 def test_the_cases_cover_every_status_a_gradient_plan_ends_on() -> None:
@@ -94,33 +134,48 @@ def test_compiled_loop_is_used_only_where_it_applies() -> None:
     assert isinstance(GradientController().compiled_loop(point, params), ToolLoop)
     assert GradientController(clamps_to_limits=True).compiled_loop(point, params) is None
     assert GradientController().compiled_loop(body, params) is None
+    qp = ClfCbfParams()
+    assert isinstance(ClfCbfController(qp, 1.0).compiled_loop(point, params), ToolLoop)
+    assert ClfCbfController(qp, 1.0).compiled_loop(body, params) is None
+    limits = (ARM.lower_limits, ARM.upper_limits)
+    assert ClfCbfController(qp, 1.0, limits).compiled_loop(point, params) is None
+    bounded = ClfCbfParams(velocity_bound=1.0)
+    assert ClfCbfController(bounded, 1.0).compiled_loop(point, params) is None
 
 
 def test_compiled_loop_rejects_arrays_it_cannot_read() -> None:
     problem = Problem.create(POINT, WORLD, WORLD.starts[0, :2], WORLD.goals[0, :2])
-    loop = ToolLoop(problem, 0.01, 1e-3)
+    loop = ToolLoop.gradient(problem, 0.01, 1e-3)
     n = 10
     path, tool, values, clear = np.empty((n, 2)), np.empty((n, 2)), np.empty(n), np.empty(n)
+    slack = np.empty(n)
     with pytest.raises(TypeError, match="q must be a C-contiguous float64 array"):
-        loop.advance(np.zeros(2, dtype=np.float32), 0, n, 1.0, path, tool, values, clear)
+        loop.advance(np.zeros(2, dtype=np.float32), 0, n, 1.0, path, tool, values, clear, slack)
     with pytest.raises(ValueError, match="q must have 2 values, got 3"):
-        loop.advance(np.zeros(3), 0, n, 1.0, path, tool, values, clear)
+        loop.advance(np.zeros(3), 0, n, 1.0, path, tool, values, clear, slack)
     with pytest.raises(ValueError, match="the path arrays must hold nb_steps points"):
-        loop.advance(np.zeros(2), 0, n + 1, 1.0, path, tool, values, clear)
+        loop.advance(np.zeros(2), 0, n + 1, 1.0, path, tool, values, clear, slack)
     frozen = np.zeros(2)
     frozen.setflags(write=False)
     with pytest.raises(ValueError, match="read-only"):
-        loop.advance(frozen, 0, n, 1.0, path, tool, values, clear)
+        loop.advance(frozen, 0, n, 1.0, path, tool, values, clear, slack)
 
 
 def test_compiled_loop_stops_at_its_deadline_and_leaves_the_point_to_python() -> None:
     problem = Problem.create(
         POINT, WORLD, WORLD.starts[0, :2], WORLD.goals[0, :2], PotentialParams(Shape.CONIC, 0.1)
     )
-    loop = ToolLoop(problem, 0.01, 1e-3)
+    loop = ToolLoop.gradient(problem, 0.01, 1e-3)
     n = 1000
     path, tool, values, clear = np.empty((n, 2)), np.empty((n, 2)), np.empty(n), np.empty(n)
+    slack = np.empty(n)
     q = problem.start.copy()
-    assert loop.advance(q, 0, n, -1.0, path, tool, values, clear) == 0
+    stopped = loop.advance(q, 0, n, -1.0, path, tool, values, clear, slack)
+    assert (stopped.step, stopped.velocity, stopped.slack) == (0, None, None)
     np.testing.assert_array_equal(q, problem.start)
-    assert loop.advance(q, 0, n, seconds_left(float("inf"), 0.0), path, tool, values, clear) > 0
+    assert (
+        loop.advance(
+            q, 0, n, seconds_left(float("inf"), 0.0), path, tool, values, clear, slack
+        ).step
+        > 0
+    )
