@@ -398,7 +398,8 @@ class ClfCbfToolLoop {
         infinity_(infinity),
         exact_residual_(exact_residual),
         nv_(static_cast<OSQPInt>(field_.nv())),
-        rows_(static_cast<OSQPInt>(1 + field_.obstacles())) {
+        rows_(static_cast<OSQPInt>(1 + field_.obstacles())),
+        row_(field_.nv()) {
     const OSQPInt cols = nv_ + 1;
     cost_.assign(cols, 2.0);
     cost_[nv_] = 2.0 * slack_weight;
@@ -447,11 +448,11 @@ class ClfCbfToolLoop {
   // came out (the Python loop then solves that point and reports why).
   bool step(Eigen::VectorXd& v, double& delta) {
     const std::size_t rows = static_cast<std::size_t>(rows_);
-    const Eigen::VectorXd clf = field_.jacobian.transpose() * field_.attractive_gradient;
-    for (OSQPInt j = 0; j < nv_; ++j) a_[j * rows] = clf[j];
+    row_.noalias() = field_.jacobian.transpose() * field_.attractive_gradient;
+    for (OSQPInt j = 0; j < nv_; ++j) a_[j * rows] = row_[j];
     for (std::size_t i = 0; i + 1 < rows; ++i) {
-      const Eigen::VectorXd row = field_.jacobian.transpose() * field_.distance_gradient(i);
-      for (OSQPInt j = 0; j < nv_; ++j) a_[j * rows + 1 + i] = row[j];
+      row_.noalias() = field_.jacobian.transpose() * field_.distance_gradient(i);
+      for (OSQPInt j = 0; j < nv_; ++j) a_[j * rows + 1 + i] = row_[j];
       lower_[1 + i] = std::max(-c_h_ * field_.distance(i), -infinity_);
     }
     upper_[0] = std::min(-c_v_ * field_.attractive, infinity_);
@@ -519,6 +520,7 @@ class ClfCbfToolLoop {
   OsqpApi api_;
   double epsilon_, tolerance_, c_v_, c_h_, infinity_, exact_residual_;
   OSQPInt nv_, rows_;
+  Eigen::VectorXd row_;  // one row of A, (nv,)
   std::vector<OSQPFloat> cost_, linear_, a_, lower_, upper_;
   std::vector<OSQPInt> p_pointers_, p_indices_, a_pointers_, a_indices_;
   OSQPSettings fast_{}, tight_{};

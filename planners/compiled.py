@@ -11,6 +11,10 @@ the Python loop, which evaluates that point and words the verdict, so a plan's s
 reason come from one place.
 
 :func:`sweep_point_spheres` runs the point robot's sweep cells among spheres all at once.
+
+The compiled loops release the GIL while they step and write into the robot's Pinocchio data and
+the world's coal result: like the Python loop, a plan needs its ``Robot`` and ``World`` to itself
+(one plan at a time per robot and world; the service plans on one thread per worker).
 """
 
 from __future__ import annotations
