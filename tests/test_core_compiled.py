@@ -7,6 +7,8 @@ from typing import Any
 
 import numpy as np
 import pytest
+from hypothesis import event, given, settings
+from hypothesis import strategies as st
 
 import robots
 from planners import (
@@ -16,6 +18,7 @@ from planners import (
     PotentialParams,
     Problem,
     Shape,
+    Sphere,
     World,
     load_world,
 )
@@ -179,3 +182,40 @@ def test_compiled_loop_stops_at_its_deadline_and_leaves_the_point_to_python() ->
         ).step
         > 0
     )
+
+
+SPHERE = st.tuples(
+    st.floats(-8.0, 8.0), st.floats(-8.0, 8.0), st.floats(0.3, 3.0), st.floats(0.2, 3.0)
+)
+
+
+@settings(max_examples=400, deadline=None, derandomize=True)
+@given(
+    spheres=st.lists(SPHERE, min_size=0, max_size=5),
+    start=st.tuples(st.floats(-10.0, 10.0), st.floats(-10.0, 10.0)),
+    goal=st.tuples(st.floats(-10.0, 10.0), st.floats(-10.0, 10.0)),
+    shape=st.sampled_from(list(Shape)),
+    alpha=st.floats(0.01, 20.0),
+    eps=st.floats(0.001, 0.5),
+    clfcbf=st.booleans(),
+)
+def test_compiled_steps_equal_the_python_loop_on_random_worlds(
+    spheres: list[tuple[float, float, float, float]],
+    start: tuple[float, float],
+    goal: tuple[float, float],
+    shape: Shape,
+    alpha: float,
+    eps: float,
+    clfcbf: bool,
+) -> None:
+    world = World(spheres=tuple(Sphere(np.array([x, y, 0.0]), r, eta) for x, y, r, eta in spheres))
+    problem = Problem.create(POINT, world, start, goal, PotentialParams(shape, alpha))
+    params = DescentParams(epsilon=eps, nb_steps=150)
+    if clfcbf:
+        qp = ClfCbfParams()
+        compiled = ClfCbfPlanner(params).plan(problem)
+        python = descend(problem, PythonClfCbf(qp, qp.slack_weight(alpha)), params)
+    else:
+        compiled, python = both(problem, params)
+    event(f"{'clfcbf' if clfcbf else 'potential'} {python.status.value}")
+    assert_same(compiled, python)
