@@ -44,6 +44,7 @@ from planners import (
 )
 from planners.classic import ARM_GRADIENT, POINT_CLFCBF, POINT_GRADIENT
 from planners.sweep import SweepGrid, plan_cell, sweep
+from service.keys import Endpoint
 from service.ports import free_port, tcp_endpoint
 
 WORLD = load_world("sphereworld")
@@ -248,7 +249,13 @@ def quantiles(samples: list[float]) -> str:
 
 
 def service_part(n: int) -> list[str]:
-    """Round trip against a raw zenoh get, throughput with 1 and 2 workers, first request."""
+    """Round trip against a raw zenoh echo, throughput with 1 and 2 workers, first request.
+
+    The round trips alternate a small plan through :class:`PlanClient` and a raw zenoh get of
+    the answering worker's ``echo`` key with the plan's request bytes as payload, from the same
+    process to the same worker; both stop at the first reply. ``10 n`` of each are timed,
+    back-to-back and paced.
+    """
     lines = []
     payload = json.dumps(SMALL).encode()
     throughput = {}
@@ -272,26 +279,7 @@ def service_part(n: int) -> list[str]:
                         f"{statistics.median(warm) * 1e3:.1f} ms: "
                         f"{first / statistics.median(warm):.2f}×"
                     )
-                    raw = raw_session(service.endpoint)
-                    key = "armplan/health"
-                    for pace in (0.0, 0.02):
-                        plans, gets = [], []
-                        for _ in range(n):
-                            t = time.perf_counter()
-                            client.plan(SMALL)
-                            plans.append(time.perf_counter() - t)
-                            time.sleep(pace)
-                            t = time.perf_counter()
-                            list(raw.get(key, payload=payload, timeout=10.0))
-                            gets.append(time.perf_counter() - t)
-                            time.sleep(pace)
-                        ratio = statistics.median(plans) / statistics.median(gets)
-                        lines.append(
-                            f"service  {'paced 20 ms' if pace else 'back-to-back'}: plan "
-                            f"({len(payload)} B request) {quantiles(plans)}; raw zenoh get "
-                            f"(same payload) {quantiles(gets)}; ratio {ratio:.2f}×"
-                        )
-                    raw.close()  # type: ignore[no-untyped-call]
+                    lines += _round_trips(client, service.endpoint, payload, 10 * n)
                 throughput[workers] = _throughput(client, clients=4, per_client=n // 2)
         finally:
             service.stop()
@@ -301,6 +289,48 @@ def service_part(n: int) -> list[str]:
         f"{throughput[2] / throughput[1]:.2f}×"
     )
     return lines
+
+
+def _round_trips(client: PlanClient, endpoint: str, payload: bytes, rounds: int) -> list[str]:
+    """Small plans against raw gets of the same worker's echo key, back-to-back and paced.
+
+    Args:
+        client: A client of a one-worker service.
+        endpoint: The service's endpoint (for the raw session).
+        payload: The small plan's request, also the echo's payload.
+        rounds: How many of each are timed per pace.
+    """
+    worker = client.workers()[0]
+    key = client.keys.worker(worker, Endpoint.ECHO)
+    raw = raw_session(endpoint)
+    try:
+        echoed = raw.get(key, payload=payload, timeout=10.0).recv()
+        if echoed.ok is None or echoed.ok.payload.to_bytes() != payload:
+            raise SystemExit(f"{key} did not echo the request")
+        reply = client.plan(SMALL).model_dump_json().encode()
+        lines = []
+        for pace in (0.0, 0.02):
+            plans, gets = [], []
+            for _ in range(rounds):
+                t = time.perf_counter()
+                client.plan(SMALL)
+                plans.append(time.perf_counter() - t)
+                time.sleep(pace)
+                t = time.perf_counter()
+                raw.get(key, payload=payload, timeout=10.0).recv()
+                gets.append(time.perf_counter() - t)
+                time.sleep(pace)
+            median = statistics.median(plans) / statistics.median(gets)
+            p99 = float(np.percentile(plans, 99) / np.percentile(gets, 99))
+            lines.append(
+                f"service  {'paced 20 ms' if pace else 'back-to-back'} ({rounds} each): plan "
+                f"({len(payload)} B request, {len(reply)} B reply) {quantiles(plans)}; raw zenoh "
+                f"get of {key.rsplit('/', 1)[-1]} ({len(payload)} B payload and reply) "
+                f"{quantiles(gets)}; ratio median {median:.2f}× p99 {p99:.2f}×"
+            )
+        return lines
+    finally:
+        raw.close()  # type: ignore[no-untyped-call]
 
 
 def _throughput(client: PlanClient, clients: int, per_client: int) -> float:

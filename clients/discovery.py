@@ -5,8 +5,6 @@ from __future__ import annotations
 import itertools
 import random
 import threading
-from collections.abc import Iterator
-from contextlib import contextmanager
 
 import zenoh
 
@@ -68,25 +66,43 @@ class WorkerRegistry:
             rotated = candidates[shift:] + candidates[:shift]
             return min(rotated, key=lambda w: len(self._inflight.get(w, [])))
 
-    @contextmanager
-    def in_flight(self, worker: str | None) -> Iterator[zenoh.CancellationToken]:
+    def in_flight(self, worker: str | None) -> _InFlight:
         """A cancellation token for one request to ``worker``, cancelled if it disappears.
 
+        Use as a context manager: the token is registered on entry and withdrawn on exit.
         ``None`` (a request on a shared key) gives a token that is never cancelled.
         """
-        token = zenoh.CancellationToken()
-        if worker is None:
-            yield token
-            return
+        return _InFlight(self, worker)
+
+    def _register(self, worker: str, token: zenoh.CancellationToken) -> None:
         with self._cond:
             self._inflight.setdefault(worker, []).append(token)
             if worker not in self._alive:
                 token.cancel()  # type: ignore[no-untyped-call]
-        try:
-            yield token
-        finally:
-            with self._cond:
-                tokens = self._inflight.get(worker, [])
-                tokens.remove(token)
-                if not tokens:
-                    self._inflight.pop(worker, None)
+
+    def _withdraw(self, worker: str, token: zenoh.CancellationToken) -> None:
+        with self._cond:
+            tokens = self._inflight.get(worker, [])
+            tokens.remove(token)
+            if not tokens:
+                self._inflight.pop(worker, None)
+
+
+class _InFlight:
+    """One request in flight to a worker of a :class:`WorkerRegistry` (a context manager)."""
+
+    __slots__ = ("registry", "token", "worker")
+
+    def __init__(self, registry: WorkerRegistry, worker: str | None) -> None:
+        self.registry = registry
+        self.worker = worker
+        self.token = zenoh.CancellationToken()
+
+    def __enter__(self) -> zenoh.CancellationToken:
+        if self.worker is not None:
+            self.registry._register(self.worker, self.token)
+        return self.token
+
+    def __exit__(self, *_exc: object) -> None:
+        if self.worker is not None:
+            self.registry._withdraw(self.worker, self.token)

@@ -64,6 +64,12 @@ def _json_default(value: object) -> Any:
     raise TypeError(f"{type(value).__name__} is not JSON serializable")
 
 
+_ENCODER: Final = json.JSONEncoder(default=_json_default)
+"""Writes mappings as ``json.dumps(mapping, default=_json_default)`` does, built once."""
+_JSON: Final = zenoh.Encoding(JSON_ENCODING)
+"""The encoding of every request, built once."""
+
+
 def encode_request(request: Request) -> bytes:
     """The JSON payload of ``request``.
 
@@ -80,7 +86,7 @@ def encode_request(request: Request) -> bytes:
     if isinstance(request, PlanRequest | SweepRequest):
         return request.model_dump_json(exclude_none=True).encode()
     try:
-        return json.dumps(dict(request), default=_json_default).encode()
+        return _ENCODER.encode(request if type(request) is dict else dict(request)).encode()
     except (TypeError, ValueError) as exc:
         raise RequestFormatError(f"the request cannot be written as JSON: {exc}") from exc
 
@@ -268,8 +274,6 @@ class PlanClient:
     ) -> tuple[bytes, str | None]:
         """Ask the workers in turn until one answers; the reply payload and who answered."""
         session = self._require_session()
-        if not self.registry.workers():
-            self.registry.wait_for(1, self.discovery_timeout)
         tried: set[str] = set()
         failures: list[str] = []
         for attempt in range(self.attempts):
@@ -277,6 +281,9 @@ class PlanClient:
                 with self._lock:
                     self._retries += 1
             worker = self.registry.pick(tried)
+            if worker is None and not attempt:
+                self.registry.wait_for(1, self.discovery_timeout)
+                worker = self.registry.pick(tried)
             key = (
                 self.keys.worker(worker, endpoint)
                 if worker is not None
@@ -311,7 +318,7 @@ class PlanClient:
             replies = session.get(
                 key,
                 payload=payload or None,
-                encoding=zenoh.Encoding(JSON_ENCODING),
+                encoding=_JSON,
                 timeout=timeout,
                 cancellation_token=token,
             )

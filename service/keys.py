@@ -26,6 +26,8 @@ class Endpoint(StrEnum):
     """One worker's state."""
     SCHEMA = "schema"
     """JSON Schemas of the messages, and the caps."""
+    ECHO = "echo"
+    """A diagnostic echo: the reply is the query's payload, unchanged (a transport baseline)."""
 
 
 class InvalidPrefixError(ValueError):

@@ -6,8 +6,9 @@ import json
 import logging
 import re
 import time
+from collections import OrderedDict
 from collections.abc import Mapping
-from typing import TypeVar
+from typing import Final, TypeVar
 
 import numpy as np
 
@@ -46,13 +47,20 @@ M = TypeVar("M", PlanRequest, SweepRequest)
 
 _STRUCTURE = re.compile(rb'[\[\]{}"\\]')
 """The bytes of JSON text that open or close arrays, objects and strings, and escapes."""
+_UNICODE_ESCAPE: Final = b"\\u"
+"""The start of a ``\\uXXXX`` escape: the only way UTF-8 JSON text can hold a surrogate."""
+WORLD_CACHE_SIZE: Final = 8
+"""How many inline worlds a worker keeps built (with their coal objects), last used first."""
 
 
 def _nests_deeper_than(payload: bytes, cap: int) -> bool:
     """Whether the arrays and objects of JSON text nest deeper than ``cap`` (strings skipped).
 
-    Linear in the payload, and stops at the first level above ``cap``.
+    Linear in the payload, and stops at the first level above ``cap``; text with at most
+    ``cap`` opening brackets and braces (strings included) cannot nest deeper and is not scanned.
     """
+    if payload.count(b"[") + payload.count(b"{") <= cap:
+        return False
     depth, in_string, skip_to = 0, False, -1
     for match in _STRUCTURE.finditer(payload):
         at = match.start()
@@ -128,7 +136,7 @@ def parse_message(payload: bytes, model: type[M]) -> M:
         raise MalformedJsonError(f"the request is not UTF-8 text: {exc}") from exc
     except (json.JSONDecodeError, ValueError) as exc:
         raise MalformedJsonError(f"the request is not valid JSON: {exc}") from exc
-    if _has_lone_surrogate(data):
+    if _UNICODE_ESCAPE in payload and _has_lone_surrogate(data):
         raise MalformedJsonError(
             "the request holds a lone UTF-16 surrogate escape (\\ud800 to \\udfff), which "
             "is not text"
@@ -166,7 +174,9 @@ class PlanExecutor:
     reported as unknown). Not thread-safe: a robot's Pinocchio data is updated in place, so
     one thread plans. Requests with ``visualize`` are drawn in ``view``; :meth:`close` stops
     its meshcat server. URDF robots of requests are loaded from the folders of ``urdf`` only,
-    and the last :data:`service.urdf_robots.URDF_CACHE_SIZE` of them are kept loaded.
+    and the last :data:`service.urdf_robots.URDF_CACHE_SIZE` of them are kept loaded; the
+    last :data:`WORLD_CACHE_SIZE` inline worlds are kept built, by content, so that a world
+    sent again reuses its coal objects.
 
     Args:
         worker_id: Id written in every reply.
@@ -187,6 +197,7 @@ class PlanExecutor:
             except robots.RobotError as exc:
                 LOG.warning("robot %s is not available on this worker: %s", name, exc)
         self._worlds = {name: planners.load_world(name) for name in planners.shipped_worlds()}
+        self._inline_worlds: OrderedDict[str, planners.World] = OrderedDict()
         self.robots_reply = RobotsReply(
             robots=[self._robot_info(r) for r in self._robots.values()],
             worlds=sorted(self._worlds),
@@ -235,11 +246,25 @@ class PlanExecutor:
     def world(self, spec: str | WorldSpec) -> planners.World:
         """The world of a request: a shipped one by name, or an inline one.
 
+        An inline world is built once per content (its JSON) and kept among the last
+        :data:`WORLD_CACHE_SIZE` used; one the core rejects is not kept.
+
         Raises:
             planners.UnknownWorldError: No shipped world has that name.
             planners.WorldFormatError: An inline sphere the core rejects (e.g. radius 0).
         """
-        return build_world(spec, self._worlds)
+        if isinstance(spec, str):
+            return build_world(spec, self._worlds)
+        key = spec.model_dump_json(exclude_none=True)
+        world = self._inline_worlds.get(key)
+        if world is None:
+            world = build_world(spec, self._worlds)
+            self._inline_worlds[key] = world
+            if len(self._inline_worlds) > WORLD_CACHE_SIZE:
+                self._inline_worlds.popitem(last=False)
+        else:
+            self._inline_worlds.move_to_end(key)
+        return world
 
     def problem(self, request: PlanRequest) -> planners.Problem:
         """The validated problem of ``request``, with a start in free space.

@@ -629,7 +629,10 @@ class SweepRequest(Message):
 
 
 def _nullable(values: NDArray[np.float64]) -> Any:
-    """``values`` as nested lists, ``None`` where not finite."""
+    """``values`` as nested lists of Python floats, ``None`` where not finite."""
+    values = np.asarray(values, dtype=np.float64)
+    if np.isfinite(values).all():
+        return values.tolist()
     out = values.astype(object)
     out[~np.isfinite(values)] = None
     return out.tolist()
@@ -702,32 +705,36 @@ class PlanResponse(BaseModel):
     ) -> PlanResponse:
         """The reply of ``request`` planned as ``result``.
 
+        Every value is converted here to the exact type of its field (Python floats, ints,
+        bools, ``None`` for non-finite numbers), so the model is built without validating it
+        again: a 20,000-point reply would spend tens of milliseconds re-checking its floats.
+
         Args:
             result: The plan.
-            request: What was asked.
+            request: What was asked (validated).
             worker: Id of the worker that planned.
             planning_time_s: Time spent planning [s].
             viewer_url: Page of the scene that shows the plan, if it was drawn.
             viewer_error: Why the plan could not be drawn, if drawing was asked and failed.
         """
-        return cls(
+        return cls.model_construct(
             id=request.id,
             robot=request.robot_name,
             planner=request.planner,
-            status=result.status,
-            reason=result.reason,
-            succeeded=result.succeeded,
+            status=Status(result.status),
+            reason=str(result.reason),
+            succeeded=bool(result.succeeded),
             path=_nullable(result.path),
             tool_path=_nullable(result.tool_path),
             potential=_nullable(result.potential),
             clearance=_nullable(result.clearance),
             slack=None if result.slack is None else _nullable(result.slack),
-            steps=result.steps,
-            min_clearance=_finite_or_none(result.min_clearance),
-            final_distance=_finite_or_none(result.final_distance),
-            goal_reached=result.goal_reached,
-            failed_step=result.failed_step,
-            planning_time_s=planning_time_s,
+            steps=int(result.steps),
+            min_clearance=_finite_or_none(float(result.min_clearance)),
+            final_distance=_finite_or_none(float(result.final_distance)),
+            goal_reached=bool(result.goal_reached),
+            failed_step=None if result.failed_step is None else int(result.failed_step),
+            planning_time_s=float(planning_time_s),
             worker=worker,
             viewer_url=viewer_url,
             viewer_error=viewer_error,

@@ -1,18 +1,21 @@
 """One planner worker: a zenoh session, its queryables, its liveliness token and a plan thread.
 
-A worker answers ``<prefix>/{plan,sweep,robots,health,schema}`` (shared by every worker) and
-``<prefix>/worker/<id>/{plan,sweep,robots,health,schema}`` (its own), and holds the liveliness
-token ``<prefix>/worker/<id>``. Plan and sweep queries are queued to one planning thread
+A worker answers ``<prefix>/{plan,sweep,robots,health,schema,echo}`` (shared by every worker)
+and ``<prefix>/worker/<id>/{plan,sweep,robots,health,schema,echo}`` (its own), and holds the
+liveliness token ``<prefix>/worker/<id>``. Plan and sweep queries are queued to one planning thread
 (planning is CPU-bound; parallelism comes from several worker processes); a worker holds at most
 :data:`service.protocol.MAX_PENDING_PLANS` of them and answers the next ones ``unavailable`` at
-once. The other keys are answered at once, so a busy worker still reports its health. Every
-query gets exactly one reply: a plan, or an error reply whose payload is an
-:class:`service.protocol.ErrorReply`.
+once. The other keys are answered at once, so a busy worker still reports its health; ``echo``
+replies with the query's payload unchanged (a diagnostic: the cost of a round trip to this
+worker without any planning), or ``too_large`` above
+:data:`service.protocol.MAX_REQUEST_BYTES`. Every query gets exactly one reply: a plan, or an
+error reply whose payload is an :class:`service.protocol.ErrorReply`.
 """
 
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import logging
 import os
@@ -24,18 +27,28 @@ import threading
 import time
 import uuid
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from functools import partial
 from types import FrameType
-from typing import Final
+from typing import Final, NamedTuple
 
 import zenoh
 from pydantic import BaseModel
 
-from service.errors import WorkerBusyError, WorkerStoppingError, error_reply
+from service.errors import (
+    PayloadTooLargeError,
+    WorkerBusyError,
+    WorkerStoppingError,
+    error_reply,
+)
 from service.keys import Endpoint, Keys
 from service.planning import PlanExecutor
-from service.protocol import JSON_ENCODING, MAX_PENDING_PLANS, HealthReply, schemas
+from service.protocol import (
+    JSON_ENCODING,
+    MAX_PENDING_PLANS,
+    MAX_REQUEST_BYTES,
+    HealthReply,
+    schemas,
+)
 from service.session import SessionSettings
 from service.urdf_robots import ALLOW_OPTION, UrdfAccess
 
@@ -47,6 +60,8 @@ PARENT_POLL_S: Final = 1.0
 """How often a worker process checks that its supervisor is still alive [s]."""
 READY_LINE: Final = "ready"
 """What a worker process writes on its standard output once it answers queries."""
+_JSON: Final = zenoh.Encoding(JSON_ENCODING)
+"""The encoding of every reply but the echo's, built once."""
 
 
 def new_worker_id() -> str:
@@ -54,8 +69,7 @@ def new_worker_id() -> str:
     return uuid.uuid4().hex[:12]
 
 
-@dataclass(frozen=True)
-class _Pending:
+class _Pending(NamedTuple):
     """A plan or sweep query waiting for the plan thread."""
 
     endpoint: Endpoint
@@ -86,7 +100,7 @@ class Worker:
         self.executor = executor
         self.max_pending = max_pending
         self.worker_id = executor.worker_id
-        self._queue: queue.Queue[_Pending | None] = queue.Queue()
+        self._queue: queue.SimpleQueue[_Pending | None] = queue.SimpleQueue()
         self._lock = threading.Lock()
         self._stopping = False
         self._pending = 0
@@ -173,6 +187,9 @@ class Worker:
 
     def _on_query(self, endpoint: Endpoint, key: str, query: zenoh.Query) -> None:
         """Queue a plan or sweep query, or answer any other query at once; never raises."""
+        if endpoint is Endpoint.ECHO:
+            self._echo(query, key)
+            return
         if endpoint in self._planned:
             with self._lock:
                 stopping = self._stopping
@@ -193,6 +210,21 @@ class Worker:
             self._reply(query, key, None, exc)
         else:
             self._reply(query, key, body, None)
+
+    def _echo(self, query: zenoh.Query, key: str) -> None:
+        """Reply with the query's payload and encoding, unchanged; ``too_large`` above the cap."""
+        try:
+            payload = query.payload
+            body = payload.to_bytes() if payload is not None else b""
+            if len(body) > MAX_REQUEST_BYTES:
+                raise PayloadTooLargeError(
+                    f"the echo payload is {len(body)} bytes, above the cap of "
+                    f"{MAX_REQUEST_BYTES} bytes"
+                )
+        except Exception as exc:  # every failure becomes an error reply
+            self._reply(query, key, None, exc)
+        else:
+            self._reply(query, key, body, None, query.encoding)
 
     def _plan_loop(self) -> None:
         while (item := self._queue.get()) is not None:
@@ -228,22 +260,32 @@ class Worker:
                 self._rejected += 1
 
     def _reply(
-        self, query: zenoh.Query, key: str, body: bytes | None, exc: BaseException | None
+        self,
+        query: zenoh.Query,
+        key: str,
+        body: bytes | None,
+        exc: BaseException | None,
+        encoding: zenoh.Encoding | None = _JSON,
     ) -> bool:
         """Send ``body``, or the error reply of ``exc``, and release the query.
+
+        Args:
+            query: The query to answer.
+            key: The key it was received on (the reply's key).
+            body: The reply's payload, or ``None`` for the error reply of ``exc``.
+            exc: Why the query failed, when ``body`` is ``None``.
+            encoding: The encoding of ``body`` (JSON unless told; error replies are JSON).
 
         Returns:
             Whether a reply was sent.
         """
         try:
             if body is not None:
-                query.reply(key, body, encoding=zenoh.Encoding(JSON_ENCODING))
+                query.reply(key, body, encoding=encoding)
             else:
                 error = error_reply(exc or RuntimeError("no reply"), self.worker_id)
                 LOG.info("%s: %s %s", key, error.error.code.value, error.error.message)
-                query.reply_err(
-                    error.model_dump_json().encode(), encoding=zenoh.Encoding(JSON_ENCODING)
-                )
+                query.reply_err(error.model_dump_json().encode(), encoding=_JSON)
             return True
         except Exception:  # the querier may be gone, or the session closed
             LOG.warning("could not reply on %s", key, exc_info=True)
@@ -283,6 +325,9 @@ def run_worker(
         executor = PlanExecutor(new_worker_id(), urdf=UrdfAccess.create(allow_urdf))
         worker = Worker(settings, Keys(prefix), executor)
         worker.start()
+        # The robots, worlds and modules loaded so far live as long as the process: leave
+        # them out of the garbage collector's full passes, which then only walk new objects.
+        gc.freeze()
     except Exception:
         LOG.exception("worker could not start")
         return 1

@@ -16,7 +16,7 @@ from clients import encode_request
 from clients.discovery import WorkerRegistry
 from service.errors import error_detail, field_path
 from service.keys import Endpoint, InvalidPrefixError, Keys
-from service.planning import PlanExecutor
+from service.planning import WORLD_CACHE_SIZE, PlanExecutor, parse_request
 from service.protocol import (
     MAX_JSON_DEPTH,
     MAX_NB_STEPS,
@@ -30,6 +30,7 @@ from service.protocol import (
     PlanResponse,
     SweepRequest,
     SweepResponse,
+    WorldSpec,
     schemas,
 )
 from service.session import DEFAULT_ENDPOINT, SessionSettings
@@ -143,6 +144,136 @@ def test_messages_name_what_is_allowed(executor: PlanExecutor) -> None:
     assert details["world"].allowed == planners.shipped_worlds()
     assert details["field"].field == "potential.alpha"
     assert details["field"].allowed == ["shape", "repulsive_weight"]
+
+
+def nested(depth: int, inside: str = "1") -> str:
+    return "[" * depth + inside + "]" * depth
+
+
+def with_id(value: str) -> bytes:
+    """``BASE`` with ``"id": value``, ``value`` written as it is (JSON text)."""
+    return text(raw().decode()[:-1] + ', "id": ' + value + "}")
+
+
+@pytest.mark.parametrize(
+    ("payload", "code"),
+    [
+        pytest.param(
+            with_id(nested(MAX_JSON_DEPTH - 1)), ErrorCode.INVALID_REQUEST, id="32 levels"
+        ),
+        pytest.param(with_id(nested(MAX_JSON_DEPTH)), ErrorCode.TOO_LARGE, id="33 levels"),
+        pytest.param(
+            with_id(nested(MAX_JSON_DEPTH, '"[[["')),
+            ErrorCode.TOO_LARGE,
+            id="33 levels and a string",
+        ),
+        pytest.param(
+            with_id("[" + "[1], " * 40 + "[1]]"), ErrorCode.INVALID_REQUEST, id="shallow arrays"
+        ),
+        pytest.param(raw(id="[{" * 50), None, id="brackets inside a string"),
+        pytest.param(with_id('"\\\\ud800"'), None, id="escaped backslash"),
+        pytest.param(with_id('"\\u00e9"'), None, id="non-surrogate escape"),
+        pytest.param(with_id('"\\ud83d\\ude00"'), None, id="surrogate pair"),
+        pytest.param(with_id('"x\\ud800"'), ErrorCode.MALFORMED_JSON, id="lone surrogate"),
+        pytest.param(with_id('{"\\udfff": 1}'), ErrorCode.MALFORMED_JSON, id="lone surrogate key"),
+        pytest.param(with_id('"\\uD800"'), ErrorCode.MALFORMED_JSON, id="upper-case surrogate"),
+    ],
+)
+def test_nesting_and_surrogates_are_checked_whatever_the_payload(
+    executor: PlanExecutor, payload: bytes, code: ErrorCode | None
+) -> None:
+    if code is None:
+        assert parse_request(payload).robot == "point"
+        return
+    with pytest.raises(Exception) as caught:
+        executor.plan(payload)
+    assert error_detail(caught.value).code is code
+
+
+def test_inline_worlds_are_built_once_per_content(executor: PlanExecutor) -> None:
+    def spec(y: float) -> WorldSpec:
+        return WorldSpec.model_validate({"spheres": [{**SPHERE, "center": [0.0, y]}]})
+
+    first = executor.world(spec(9.0))
+    assert executor.world(spec(9.0)) is first
+    assert executor.world(spec(9.5)) is not first
+    assert executor.world(spec(9.0)).to_dict() == first.to_dict()
+    for k in range(WORLD_CACHE_SIZE):
+        executor.world(spec(20.0 + k))
+    again = executor.world(spec(9.0))
+    assert again is not first and again.to_dict() == first.to_dict()
+    bad = WorldSpec.model_validate({"spheres": [{**SPHERE, "radius": 0.0}]})
+    for _ in range(2):
+        with pytest.raises(planners.WorldFormatError):
+            executor.world(bad)
+
+
+def test_a_plan_in_a_kept_world_equals_one_in_a_new_world() -> None:
+    world = {"spheres": [SPHERE, {**SPHERE, "center": [4.0, -1.0], "radius": 1.0}]}
+    payload = raw(world=world, nb_steps=200)
+    kept = PlanExecutor("kept")
+    replies = [kept.plan(payload) for _ in range(2)]
+    fresh = PlanExecutor("fresh").plan(payload)
+    volatile = {"worker", "planning_time_s"}
+    assert replies[0].model_dump(exclude=volatile) == fresh.model_dump(exclude=volatile)
+    assert replies[1].model_dump(exclude=volatile) == fresh.model_dump(exclude=volatile)
+
+
+def validated(reply: PlanResponse) -> PlanResponse:
+    return PlanResponse.model_validate(reply.model_dump())
+
+
+@pytest.mark.parametrize(
+    "changes",
+    [
+        pytest.param({"nb_steps": 5, "id": "a"}, id="max_steps"),
+        pytest.param({"epsilon": 5.0, "nb_steps": 50}, id="collision"),
+        pytest.param({"world": {"spheres": []}, "nb_steps": 3}, id="no obstacles"),
+        pytest.param({"planner": "clfcbf"}, id="clfcbf"),
+        pytest.param({"robot": "two_link", "start": [2.3469, 1.2722], "nb_steps": 20}, id="arm"),
+    ],
+)
+def test_reply_holds_exactly_what_validation_would(
+    executor: PlanExecutor, changes: dict[str, Any]
+) -> None:
+    reply = executor.plan(raw(**changes))
+    assert reply.__dict__ == validated(reply).__dict__
+    assert reply.model_dump_json() == validated(reply).model_dump_json()
+
+
+def test_reply_of_numpy_scalars_and_non_finite_values_is_plain_json() -> None:
+    nan, inf = float("nan"), float("inf")
+    result = planners.PlanResult(
+        status=planners.Status.DIVERGED,
+        reason="diverged",
+        path=np.array([[0.0, 1.0], [nan, inf]]),
+        tool_path=np.array([[0.0, 1.0], [2.0, -inf]]),
+        potential=np.array([1, 2], dtype=np.int64),
+        clearance=np.array([0.5, nan]),
+        steps=cast(int, np.int64(1)),
+        min_clearance=cast(float, np.float64(0.5)),
+        final_distance=cast(float, np.float64(nan)),
+        goal_reached=cast(bool, np.bool_(False)),
+        failed_step=cast(int, np.int64(1)),
+        slack=np.array([0.25, nan]),
+    )
+    request = PlanRequest.model_validate(BASE)
+    reply = PlanResponse.from_result(result, request, "w", cast(float, np.float64(0.125)))
+    assert reply.__dict__ == validated(reply).__dict__
+    assert json.loads(reply.model_dump_json()) == {
+        **json.loads(validated(reply).model_dump_json()),
+        "path": [[0.0, 1.0], [None, None]],
+        "tool_path": [[0.0, 1.0], [2.0, None]],
+        "potential": [1.0, 2.0],
+        "clearance": [0.5, None],
+        "slack": [0.25, None],
+        "steps": 1,
+        "final_distance": None,
+        "failed_step": 1,
+        "planning_time_s": 0.125,
+    }
+    assert {type(v) for v in (reply.steps, reply.failed_step)} == {int}
+    assert type(reply.potential[0]) is float and type(reply.goal_reached) is bool
 
 
 def test_unexpected_exception_is_internal() -> None:

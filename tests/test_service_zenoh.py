@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+import zenoh
 from zenoh_fixtures import (
     BlockingExecutor,
     RunningProcess,
@@ -32,7 +33,7 @@ from zenoh_fixtures import (
 import planners
 import robots
 from clients import PlanClient, PlanError
-from service.keys import Keys
+from service.keys import Endpoint, Keys
 from service.planning import PlanExecutor
 from service.ports import free_port, tcp_endpoint
 from service.protocol import (
@@ -40,6 +41,7 @@ from service.protocol import (
     MAX_OBSTACLES,
     MAX_REQUEST_BYTES,
     ErrorCode,
+    ErrorReply,
     PlanRequest,
     PlanResponse,
 )
@@ -268,6 +270,40 @@ def test_internal_error_is_a_reply_and_the_worker_keeps_serving(
         assert_same_plan(plan_client.plan(VALID), expected["point-clfcbf"])
         health = plan_client.health()
     assert [(h.worker, h.answered, h.rejected) for h in health] == [(worker.worker_id, 1, 1)]
+
+
+ECHO_PAYLOADS = {
+    "plan request": json.dumps(VALID).encode(),
+    "binary": bytes(range(256)) * 3,
+    "one byte": b"\x00",
+    "at the cap": b"x" * MAX_REQUEST_BYTES,
+}
+
+
+def test_echo_returns_exactly_the_bytes_sent(router: RunningProcess, client: PlanClient) -> None:
+    keys = Keys()
+    (worker,) = client.workers()
+    counts = [(h.answered, h.rejected) for h in client.health()]
+    session = zenoh.open(SessionSettings.for_client(connect=(router.listening,)).config())
+    try:
+        for key in (keys.shared(Endpoint.ECHO), keys.worker(worker, Endpoint.ECHO)):
+            for name, payload in ECHO_PAYLOADS.items():
+                text_encoding = zenoh.Encoding("text/plain")
+                replies = list(session.get(key, payload=payload, encoding=text_encoding))
+                assert [r.ok is not None for r in replies] == [True], (key, name)
+                sample = replies[0].ok
+                assert sample is not None
+                assert sample.payload.to_bytes() == payload, (key, name)
+                assert (str(sample.key_expr), str(sample.encoding)) == (key, "text/plain")
+            (empty,) = session.get(key)
+            assert empty.ok is not None and empty.ok.payload.to_bytes() == b""
+            (above,) = session.get(key, payload=b"x" * (MAX_REQUEST_BYTES + 1))
+            assert above.err is not None
+            error = ErrorReply.model_validate_json(above.err.payload.to_bytes())
+            assert (error.error.code, error.worker) == (ErrorCode.TOO_LARGE, worker)
+    finally:
+        session.close()  # type: ignore[no-untyped-call]
+    assert [(h.answered, h.rejected) for h in client.health()] == counts
 
 
 def test_robots_schema_and_health_keys(client: PlanClient) -> None:
