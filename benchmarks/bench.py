@@ -200,6 +200,15 @@ def sweep_part(repeats: int) -> list[str]:
 
 REQUEST = {"robot": "point", "planner": "potential", "start": [-7.5, 1.5], "goal": [8.25, 0.0]}
 SMALL = {**REQUEST, "nb_steps": 5}
+HEAVY = {
+    **REQUEST,
+    "planner": "clfcbf",
+    "epsilon": 0.005,
+    "nb_steps": 2000,
+    "tolerance": 0.0,
+}
+"""A plan whose planning (2,000 CLF-CBF steps, ~20 ms) outweighs its round trip: throughput
+then measures the workers, not the client process."""
 
 
 class Service:
@@ -284,7 +293,7 @@ def service_part(n: int) -> list[str]:
         finally:
             service.stop()
     lines.append(
-        f"service  throughput (4 concurrent clients, 1,000-step plans): 1 worker "
+        f"service  throughput (4 concurrent clients, 2,000-step CLF-CBF plans): 1 worker "
         f"{throughput[1]:.1f} plans/s, 2 workers {throughput[2]:.1f} plans/s: "
         f"{throughput[2] / throughput[1]:.2f}×"
     )
@@ -338,7 +347,7 @@ def _throughput(client: PlanClient, clients: int, per_client: int) -> float:
 
     def work() -> None:
         for _ in range(per_client):
-            client.plan(REQUEST)
+            client.plan(HEAVY)
 
     threads = [threading.Thread(target=work) for _ in range(clients)]
     t = time.perf_counter()

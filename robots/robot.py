@@ -62,6 +62,13 @@ class RobotInfo:
     default_protect: str
 
 
+def _frozen(values: object) -> FloatArray:
+    """A read-only float copy of a Pinocchio vector."""
+    out = np.array(values, dtype=float)
+    out.setflags(write=False)
+    return out
+
+
 def _convex(geometry: object) -> object:
     """A mesh's convex hull (coal ``Convex``), or the geometry itself if it is not a mesh."""
     build = getattr(geometry, "buildConvexHull", None)
@@ -138,6 +145,11 @@ class Robot:
         self.task_dim = task_dim
         self.default_protect = "tool" if task_dim == 2 else "body"
         self._convex_geometries: list[object] | None = None
+        # What the model says of its joints, read once: checks run on every request.
+        self._joint_names = tuple(str(n) for n in list(self.model.names)[1:])
+        self._lower = _frozen(self.model.lowerPositionLimit)
+        self._upper = _frozen(self.model.upperPositionLimit)
+        self._velocity = _frozen(self.model.velocityLimit)
 
     @property
     def nq(self) -> int:
@@ -152,22 +164,22 @@ class Robot:
     @property
     def joint_names(self) -> list[str]:
         """Names of the actuated joints, in configuration order."""
-        return [str(n) for n in list(self.model.names)[1:]]
+        return list(self._joint_names)
 
     @property
     def lower_limits(self) -> FloatArray:
-        """Lower joint position limits [rad] or [m]."""
-        return np.asarray(self.model.lowerPositionLimit, dtype=float)
+        """Lower joint position limits [rad] or [m] (read-only)."""
+        return self._lower
 
     @property
     def upper_limits(self) -> FloatArray:
-        """Upper joint position limits [rad] or [m]."""
-        return np.asarray(self.model.upperPositionLimit, dtype=float)
+        """Upper joint position limits [rad] or [m] (read-only)."""
+        return self._upper
 
     @property
     def velocity_limits(self) -> FloatArray:
-        """Joint velocity limits of the URDF [rad/s] or [m/s]."""
-        return np.asarray(self.model.velocityLimit, dtype=float)
+        """Joint velocity limits of the URDF [rad/s] or [m/s] (read-only)."""
+        return self._velocity
 
     def info(self) -> RobotInfo:
         """The robot as a listing shows it."""
@@ -282,8 +294,8 @@ class Robot:
             raise WrongDimensionError(field, self.nq, arr.size)
         if not np.all(np.isfinite(arr)):
             raise NonFiniteError(field, arr.tolist())
-        lower, upper = self.lower_limits, self.upper_limits
-        for i, name in enumerate(self.joint_names):
-            if not lower[i] <= arr[i] <= upper[i]:
-                raise OutOfLimitsError(field, name, float(arr[i]), lower[i], upper[i])
+        lower, upper = self._lower, self._upper
+        if not (np.all(lower <= arr) and np.all(arr <= upper)):
+            i = int(np.flatnonzero((arr < lower) | (arr > upper))[0])
+            raise OutOfLimitsError(field, self._joint_names[i], float(arr[i]), lower[i], upper[i])
         return arr

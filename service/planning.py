@@ -267,12 +267,11 @@ class PlanExecutor:
         return world
 
     def problem(self, request: PlanRequest) -> planners.Problem:
-        """The validated problem of ``request``, with a start in free space.
+        """The validated problem of ``request`` (a start in collision is found by planning).
 
         Raises:
             robots.RobotError: Unknown robot, or a start or goal the robot cannot take.
             planners.PlannerError: Unknown world or invalid parameter.
-            StartInCollisionError: The tool is inside an obstacle at the start.
         """
         robot = self.robot(request.robot)
         world = self.world(request.world)
@@ -284,11 +283,14 @@ class PlanExecutor:
             request.potential.params(),
             request.protect,
         )
-        barrier = problem.protection.barrier(robot.kinematics(problem.start))
-        if barrier.minimum < 0.0:
-            row = int(np.argmin(barrier.distance))
-            raise StartInCollisionError(problem.protection.label(row), float(barrier.distance[row]))
         return problem
+
+    @staticmethod
+    def start_collision(problem: planners.Problem) -> StartInCollisionError:
+        """The error of a problem whose start is in collision: the nearest row, named."""
+        barrier = problem.protection.barrier(problem.robot.kinematics(problem.start))
+        row = int(np.argmin(barrier.distance))
+        return StartInCollisionError(problem.protection.label(row), float(barrier.distance[row]))
 
     def plan(self, payload: bytes) -> PlanResponse:
         """Validate and plan one request.
@@ -300,6 +302,7 @@ class PlanExecutor:
             The plan, whatever its status.
 
         Raises:
+            StartInCollisionError: The start is inside an obstacle.
             Exception: Any failure; :func:`service.errors.error_detail` gives its code.
         """
         request = parse_request(payload)
@@ -313,6 +316,9 @@ class PlanExecutor:
         began = time.perf_counter()
         result = planner.plan(problem)
         elapsed = time.perf_counter() - began
+        if result.status is planners.Status.COLLISION and result.steps == 0:
+            # The loop's first check, the same barrier rows: the start is inside an obstacle.
+            raise self.start_collision(problem)
         if not request.visualize:
             return PlanResponse.from_result(result, request, self.worker_id, elapsed)
         shown = self.view.draw(problem, result)

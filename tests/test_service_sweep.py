@@ -164,6 +164,9 @@ def test_sweep_deadline_over_the_cap_is_too_large_and_a_tiny_one_times_out(
     with pytest.raises(PlanError) as caught:
         client.sweep({**SWEEP, "time_limit": 31.0})
     assert (caught.value.code, caught.value.field) == (ErrorCode.TOO_LARGE, "time_limit")
-    long = {**SWEEP, "shape": ["conic"], "epsilon": [0.001], "nb_steps": 20000}
-    reply = client.sweep({**long, "time_limit": 0.05})
+    # conic cells chatter until the deadline: 100 cells × 20,000 steps are far more than 5 ms
+    # of work even stepped together in compiled code
+    alphas = [0.1 + 0.01 * i for i in range(10)]
+    long = {**SWEEP, "shape": ["conic"], "repulsive_weight": alphas, "epsilon": [0.001]}
+    reply = client.sweep({**long, "nb_steps": 20000, "time_limit": 0.005})
     assert reply.cells and all(c.status == planners.Status.TIMED_OUT for c in reply.cells)
