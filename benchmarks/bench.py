@@ -200,15 +200,21 @@ def sweep_part(repeats: int) -> list[str]:
 
 REQUEST = {"robot": "point", "planner": "potential", "start": [-7.5, 1.5], "goal": [8.25, 0.0]}
 SMALL = {**REQUEST, "nb_steps": 5}
+PANDA = robots.load("panda")
 HEAVY = {
-    **REQUEST,
+    "robot": "panda",
     "planner": "clfcbf",
-    "epsilon": 0.005,
-    "nb_steps": 2000,
-    "tolerance": 0.0,
+    "start": [-0.9, 0.2, 0.0, -1.8, 0.0, 2.0, 0.8],
+    "goal": PANDA.tool_position([0.9, 0.2, 0.0, -1.8, 0.0, 2.0, 0.8]).tolist(),
+    "world": {
+        "spheres": [],
+        "obstacles": [
+            {"type": "sphere", "radius": 0.08, "position": [0.35, 0.0, 0.6], "influence": 0.1}
+        ],
+    },
 }
-"""A plan whose planning (2,000 CLF-CBF steps, ~20 ms) outweighs its round trip: throughput
-then measures the workers, not the client process."""
+"""The Panda's whole-body CLF-CBF plan around a ball (400 steps, ~0.1 s of planning, a ~100 kB
+reply): planning outweighs the round trip, so throughput measures the workers."""
 
 
 class Service:
@@ -275,6 +281,7 @@ def service_part(n: int) -> list[str]:
             with PlanClient(service.endpoint, timeout=30.0) as client:
                 client.workers(workers, timeout=60.0)
                 ready = time.perf_counter() - began
+                link = _warm_link(client, service.endpoint)
                 t = time.perf_counter()
                 client.plan(REQUEST)
                 first = time.perf_counter() - t
@@ -284,20 +291,36 @@ def service_part(n: int) -> list[str]:
                 if workers == 1:
                     lines.append(
                         f"service  first request {first * 1e3:.1f} ms after start-up "
-                        f"({ready:.1f} s to ready) against warm median "
+                        f"({ready:.1f} s to ready; the client's own new link first carried "
+                        f"one 64 KiB echo in {link * 1e3:.1f} ms) against warm median "
                         f"{statistics.median(warm) * 1e3:.1f} ms: "
                         f"{first / statistics.median(warm):.2f}×"
                     )
                     lines += _round_trips(client, service.endpoint, payload, 10 * n)
+                _throughput(client, clients=2 * workers, per_client=1)  # every worker warm
                 throughput[workers] = _throughput(client, clients=4, per_client=n // 2)
         finally:
             service.stop()
     lines.append(
-        f"service  throughput (4 concurrent clients, 2,000-step CLF-CBF plans): 1 worker "
+        f"service  throughput (4 concurrent clients, Panda whole-body CLF-CBF plans): 1 worker "
         f"{throughput[1]:.1f} plans/s, 2 workers {throughput[2]:.1f} plans/s: "
         f"{throughput[2] / throughput[1]:.2f}×"
     )
     return lines
+
+
+def _warm_link(client: PlanClient, endpoint: str) -> float:
+    """One 64 KiB echo through the client's session: its time [s].
+
+    A new zenoh link carries its first large message slowly (~10 ms here); the first request
+    after start-up is then timed on a link as warm as the later ones, so that it measures
+    the service's start-up, not the client's connection.
+    """
+    key = client.keys.worker(client.workers()[0], Endpoint.ECHO)
+    t = time.perf_counter()
+    if not any(r.ok is not None for r in client.session.get(key, payload=bytes(65536))):
+        raise SystemExit(f"{key} did not answer")
+    return time.perf_counter() - t
 
 
 def _round_trips(client: PlanClient, endpoint: str, payload: bytes, rounds: int) -> list[str]:

@@ -171,6 +171,15 @@ class PlanClient:
             self._session = None
 
     @property
+    def session(self) -> zenoh.Session:
+        """The open zenoh session (e.g. to query a worker's ``echo`` key).
+
+        Raises:
+            ServiceUnavailableError: The client is not open.
+        """
+        return self._require_session()
+
+    @property
     def retries(self) -> int:
         """How many times a request was sent again to another worker."""
         with self._lock:

@@ -11,7 +11,7 @@
 // sweep_point_spheres runs the batched sweep of planners/sweep.py over every cell at once,
 // with the closed-form distances of a point to spheres.
 //
-// Both release the GIL while they run.
+// The loops release the GIL while they step.
 
 #include <Python.h>
 #include <dlfcn.h>
@@ -563,14 +563,15 @@ void sweep_point_spheres(bp::object centers_obj, bp::object radius_obj, bp::obje
   NoGil released;
   std::vector<Py_ssize_t> live(m);
   for (Py_ssize_t i = 0; i < m; ++i) live[i] = i;
-  std::vector<double> d(ns), gx(ns), gy(ns);
+  std::vector<double> d(ns), gx(ns), gy(ns), inv_eta(ns);
+  for (Py_ssize_t s = 0; s < ns; ++s) inv_eta[s] = 1.0 / eta.f()[s];
   const double* c = centers.f();
   for (int k = 0; k < nb_steps && !live.empty(); ++k) {
     const bool late = Clock::now() > deadline;
     std::size_t kept = 0;
     for (const Py_ssize_t i : live) {
       double* xi = x.f() + 2 * i;
-      double clr = ns ? kInf : kInf;
+      double clr = kInf;
       bool nan = false, touching = false;
       for (Py_ssize_t s = 0; s < ns; ++s) {
         const double ox = xi[0] - c[2 * s], oy = xi[1] - c[2 * s + 1];
@@ -579,6 +580,7 @@ void sweep_point_spheres(bp::object centers_obj, bp::object radius_obj, bp::obje
         nan = nan || std::isnan(d[s]);
         clr = std::min(clr, d[s]);
         touching = touching || d[s] <= 0.0;
+        // the same operations, in the same order, as the one-at-a-time plans' distances
         gx[s] = (norm > 0.0 ? ox / norm : 0.0) * sign.f()[s];
         gy[s] = (norm > 0.0 ? oy / norm : 0.0) * sign.f()[s];
       }
@@ -591,8 +593,8 @@ void sweep_point_spheres(bp::object centers_obj, bp::object radius_obj, bp::obje
       }
       double rx = 0.0, ry = 0.0;
       for (Py_ssize_t s = 0; s < ns; ++s) {
-        const double gap = 1.0 / d[s] - 1.0 / eta.f()[s];
-        const double coef = d[s] < eta.f()[s] ? gap / (d[s] * d[s]) : 0.0;
+        if (!(d[s] < eta.f()[s])) continue;
+        const double coef = (1.0 / d[s] - inv_eta[s]) / (d[s] * d[s]);
         rx += coef * gx[s];
         ry += coef * gy[s];
       }

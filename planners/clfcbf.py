@@ -41,7 +41,6 @@ from planners.params import (
     DescentParams,
 )
 from planners.problem import Problem
-from planners.protection import Protect
 from planners.result import PlanResult
 
 FloatArray = NDArray[np.float64]
@@ -568,12 +567,10 @@ class ClfCbfController(Controller):
 
     def compiled_loop(self, problem: Problem, params: DescentParams) -> ToolLoop | None:
         """The compiled steps (same QP and solve scheme): tool protection, no limit rows."""
-        robot = problem.robot
         if (
-            problem.protect is not Protect.TOOL
-            or self.limits is not None
+            self.limits is not None
             or self.params.velocity_bound is not None
-            or robot.nq != robot.nv
+            or not ToolLoop.applies(problem)
         ):
             return None
         return ToolLoop.clfcbf(problem, params.epsilon, params.tolerance, self._solve_scheme())

@@ -31,6 +31,7 @@ from numpy.typing import NDArray
 
 from planners import _native  # type: ignore[attr-defined]
 from planners.problem import Problem
+from planners.protection import Protect
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -77,6 +78,12 @@ class ToolLoop:
 
     def __init__(self, native: Any) -> None:
         self._native = native
+
+    @staticmethod
+    def applies(problem: Problem) -> bool:
+        """Whether a compiled loop can take ``problem``'s steps (tool protection, nq == nv)."""
+        robot = problem.robot
+        return problem.protect is Protect.TOOL and robot.nq == robot.nv
 
     @classmethod
     def gradient(cls, problem: Problem, epsilon: float, tolerance: float) -> ToolLoop:

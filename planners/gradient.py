@@ -6,7 +6,6 @@ from planners.compiled import ToolLoop
 from planners.descent import Control, Controller, StepState, descend
 from planners.params import GRADIENT_DEFAULTS, DescentParams
 from planners.problem import Problem
-from planners.protection import Protect
 from planners.result import PlanResult
 
 
@@ -29,8 +28,7 @@ class GradientController(Controller):
 
     def compiled_loop(self, problem: Problem, params: DescentParams) -> ToolLoop | None:
         """The compiled steps when only the tool is protected and no step is clipped."""
-        robot = problem.robot
-        if self.clamps_to_limits or problem.protect is not Protect.TOOL or robot.nq != robot.nv:
+        if self.clamps_to_limits or not ToolLoop.applies(problem):
             return None
         return ToolLoop.gradient(problem, params.epsilon, params.tolerance)
 

@@ -303,26 +303,25 @@ def _batch(
         grid.goal_tolerance,
         seconds_left(deadline, time.perf_counter()),
     )
-    status = [_CODES[int(code) - 1] for code in codes]
-    final_x = x
-    out = []
-    for i, c in enumerate(cases):
-        e = final_x[i] - goal[i]
-        out.append(
-            SweepCell(
-                c.planner,
-                c.shape,
-                c.repulsive_weight,
-                c.epsilon,
-                c.start,
-                c.goal,
-                status[i],
-                int(steps[i]),
-                float(min_clear[i]),
-                math.sqrt(float(e @ e)),
-                tuple(float(v) for v in final_x[i]),
-            )
+    e = x - goal
+    distance = np.sqrt(e[:, 0] * e[:, 0] + e[:, 1] * e[:, 1]).tolist()
+    finals, clear = x.tolist(), min_clear.tolist()
+    out = [
+        SweepCell(
+            c.planner,
+            c.shape,
+            c.repulsive_weight,
+            c.epsilon,
+            c.start,
+            c.goal,
+            _CODES[code - 1],
+            n,
+            clear[i],
+            distance[i],
+            tuple(finals[i]),
         )
+        for i, (c, code, n) in enumerate(zip(cases, codes.tolist(), steps.tolist(), strict=True))
+    ]
     return out
 
 

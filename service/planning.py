@@ -50,6 +50,28 @@ _STRUCTURE = re.compile(rb'[\[\]{}"\\]')
 _UNICODE_ESCAPE: Final = b"\\u"
 """The start of a ``\\uXXXX`` escape: the only way UTF-8 JSON text can hold a surrogate."""
 WORLD_CACHE_SIZE: Final = 8
+
+WARM_UP_REQUESTS: Final = (
+    {"robot": "point", "planner": "potential", "start": [-7.5, 1.5], "goal": [8.25, 0.0]},
+    {"robot": "point", "planner": "clfcbf", "start": [-7.5, 1.5], "goal": [8.25, 0.0]},
+    {"robot": "two_link", "planner": "potential", "start": [-2.951, 1.3], "goal": [8.25, 0.0]},
+    {
+        "robot": "panda",
+        "planner": "clfcbf",
+        "start": [0.0, 0.0, 0.0, -1.5, 0.0, 1.5, 0.8],
+        "goal": [0.4, 0.0, 0.5],
+        "nb_steps": 2,
+    },
+    {
+        "robot": "ur5",
+        "planner": "potential",
+        "start": [0.0, -1.5, 1.5, 0.0, 1.5, 0.0],
+        "goal": [0.4, 0.2, 0.4],
+        "nb_steps": 2,
+    },
+)
+"""Requests a worker plans once before it announces itself, so that the first client's request
+finds parsing, planning and the reply's JSON warm."""
 """How many inline worlds a worker keeps built (with their coal objects), last used first."""
 
 
@@ -265,6 +287,20 @@ class PlanExecutor:
         else:
             self._inline_worlds.move_to_end(key)
         return world
+
+    def warm_up(self) -> None:
+        """Plan each of :data:`WARM_UP_REQUESTS` once and discard the replies.
+
+        The requests go through this class's own :meth:`plan`, whatever a subclass makes of
+        it (a test's executor may hold its plans until released). Best effort: a request
+        that fails is logged and the worker starts anyway (its clients then get the error
+        reply the failure maps to).
+        """
+        for request in WARM_UP_REQUESTS:
+            try:
+                PlanExecutor.plan(self, json.dumps(request).encode()).model_dump_json()
+            except Exception:
+                LOG.warning("warm-up request %s failed", request, exc_info=True)
 
     def problem(self, request: PlanRequest) -> planners.Problem:
         """The validated problem of ``request`` (a start in collision is found by planning).

@@ -27,6 +27,7 @@ import threading
 import time
 import uuid
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 from functools import partial
 from types import FrameType
 from typing import Final, NamedTuple
@@ -59,6 +60,11 @@ STOP_GRACE_S: Final = 5.0
 PARENT_POLL_S: Final = 1.0
 """How often a worker process checks that its supervisor is still alive [s]."""
 READY_LINE: Final = "ready"
+
+WARM_ECHOES: Final = 3
+"""Largest echoes a starting worker sends itself through its zenoh link (see
+:meth:`Worker.warm_transport`)."""
+WARM_ECHO_TIMEOUT_S: Final = 1.0
 """What a worker process writes on its standard output once it answers queries."""
 _JSON: Final = zenoh.Encoding(JSON_ENCODING)
 """The encoding of every reply but the echo's, built once."""
@@ -130,11 +136,12 @@ class Worker:
         self.stop()
 
     def start(self) -> None:
-        """Open the session, declare the queryables and the liveliness token.
+        """Warm the executor up, open the session, declare the queryables and the token.
 
         Raises:
             zenoh.ZError: The session could not be opened (e.g. no router to connect to).
         """
+        self.executor.warm_up()
         self._session = session = zenoh.open(self.settings.config())
         for endpoint in Endpoint:
             for key in (self.keys.shared(endpoint), self.keys.worker(self.worker_id, endpoint)):
@@ -143,9 +150,40 @@ class Worker:
                         key, partial(self._on_query, endpoint, key), complete=True
                     )
                 )
+        self.warm_transport()
         self._thread.start()
         self._token = session.liveliness().declare_token(self.keys.token(self.worker_id))
         LOG.info("worker %s (pid %d) serving %s/*", self.worker_id, os.getpid(), self.keys.prefix)
+
+    def warm_transport(self) -> None:
+        """Send this worker's echo key a few of the largest payloads, from a second session.
+
+        The first large replies a new worker sends through zenoh are slow (10–30 ms each on
+        the benchmark machine, against ~1 ms later); this pays for them before the worker
+        announces itself. The queries go out the way a client's do: to the router the worker
+        is a client of, or to the worker's own listener. Best effort: a session that cannot
+        open or an echo without an answer (e.g. an ACL that lets this user serve but not
+        query) ends it, within :data:`WARM_ECHO_TIMEOUT_S` per echo.
+        """
+        listen = self.settings.listen_endpoints()
+        probe = self.settings if not listen else self.settings.as_client_of(listen[0])
+        if probe.effective_mode() != "client":
+            probe = replace(probe, mode="client", listen=())
+        key = self.keys.worker(self.worker_id, Endpoint.ECHO)
+        payload = bytes(MAX_REQUEST_BYTES)
+        try:
+            session = zenoh.open(probe.config())
+        except zenoh.ZError as exc:
+            LOG.info("no transport warm-up: %s", exc)
+            return
+        try:
+            for _ in range(WARM_ECHOES):
+                replies = session.get(key, payload=payload, timeout=WARM_ECHO_TIMEOUT_S)
+                if not any(r.ok is not None for r in replies):
+                    LOG.info("no transport warm-up: %s did not answer its own echo", key)
+                    break
+        finally:
+            session.close()  # type: ignore[no-untyped-call]
 
     def stop(self) -> None:
         """Stop answering: withdraw the token, answer queued plans ``unavailable``, close.

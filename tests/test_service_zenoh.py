@@ -249,9 +249,10 @@ def test_internal_error_is_a_reply_and_the_worker_keeps_serving(
 ) -> None:
     calls = itertools.count()
     plan = planners.ClfCbfPlanner.plan
+    armed = threading.Event()  # set once the worker has started (and warmed up)
 
     def fail_once(self: planners.ClfCbfPlanner, problem: planners.Problem) -> Any:
-        if next(calls) == 0:
+        if armed.is_set() and next(calls) == 0:
             raise RuntimeError("solver crashed")
         return plan(self, problem)
 
@@ -262,6 +263,7 @@ def test_internal_error_is_a_reply_and_the_worker_keeps_serving(
         Worker(settings, keys, PlanExecutor(new_worker_id())) as worker,
         PlanClient(router.listening, prefix=keys.prefix) as plan_client,
     ):
+        armed.set()
         assert plan_client.workers(1, timeout=30.0) == [worker.worker_id]
         with pytest.raises(PlanError) as caught:
             plan_client.plan(VALID)
