@@ -269,47 +269,64 @@ def service_part(n: int) -> list[str]:
     The round trips alternate a small plan through :class:`PlanClient` and a raw zenoh get of
     the answering worker's ``echo`` key with the plan's request bytes as payload, from the same
     process to the same worker; both stop at the first reply. ``10 n`` of each are timed,
-    back-to-back and paced.
+    back-to-back and paced. Throughput runs a 1-worker and a 2-worker service side by side
+    and alternates bursts between them (5 each), so that both see the same machine.
     """
     lines = []
     payload = json.dumps(SMALL).encode()
-    throughput = {}
-    for workers in (1, 2):
+    services: list[Service] = []
+    try:
         began = time.perf_counter()
-        service = Service(workers)
-        try:
-            with PlanClient(service.endpoint, timeout=30.0) as client:
-                client.workers(workers, timeout=60.0)
-                ready = time.perf_counter() - began
-                link = _warm_link(client, service.endpoint)
-                t = time.perf_counter()
-                client.plan(REQUEST)
-                first = time.perf_counter() - t
-                warm = [
-                    repeat(lambda client=client: client.plan(REQUEST), 1).median for _ in range(n)
-                ]
-                if workers == 1:
-                    lines.append(
-                        f"service  first request {first * 1e3:.1f} ms after start-up "
-                        f"({ready:.1f} s to ready; the client's own new link first carried "
-                        f"one 64 KiB echo in {link * 1e3:.1f} ms) against warm median "
-                        f"{statistics.median(warm) * 1e3:.1f} ms: "
-                        f"{first / statistics.median(warm):.2f}×"
-                    )
-                    lines += _round_trips(client, service.endpoint, payload, 10 * n)
-                _throughput(client, clients=2 * workers, per_client=1)  # every worker warm
-                throughput[workers] = _throughput(client, clients=4, per_client=n // 2)
-        finally:
+        services.append(Service(1))
+        with PlanClient(services[0].endpoint, timeout=30.0) as client:
+            client.workers(1, timeout=60.0)
+            ready = time.perf_counter() - began
+            link = _warm_link(client)
+            t = time.perf_counter()
+            client.plan(REQUEST)
+            first = time.perf_counter() - t
+            warm = [repeat(lambda: client.plan(REQUEST), 1).median for _ in range(n)]
+            lines.append(
+                f"service  first request {first * 1e3:.1f} ms after start-up "
+                f"({ready:.1f} s to ready; the client's own new link first carried "
+                f"one 64 KiB echo in {link * 1e3:.1f} ms) against warm median "
+                f"{statistics.median(warm) * 1e3:.1f} ms: "
+                f"{first / statistics.median(warm):.2f}×"
+            )
+            lines += _round_trips(client, services[0].endpoint, payload, 10 * n)
+        services.append(Service(2))
+        lines.append(_throughputs(services, per_client=max(n // 10, 2)))
+    finally:
+        for service in services:
             service.stop()
-    lines.append(
-        f"service  throughput (4 concurrent clients, Panda whole-body CLF-CBF plans): 1 worker "
-        f"{throughput[1]:.1f} plans/s, 2 workers {throughput[2]:.1f} plans/s: "
-        f"{throughput[2] / throughput[1]:.2f}×"
-    )
     return lines
 
 
-def _warm_link(client: PlanClient, endpoint: str) -> float:
+def _throughputs(services: list[Service], per_client: int, rounds: int = 5) -> str:
+    """Plans/s of each service under 4 concurrent clients, in alternating bursts."""
+    clients = [PlanClient(s.endpoint, timeout=60.0) for s in services]
+    rates: list[list[float]] = [[] for _ in services]
+    try:
+        for client, service in zip(clients, services, strict=True):
+            client.open()
+            client.workers(service.workers, timeout=60.0)
+            _throughput(client, clients=2 * service.workers, per_client=1)  # every worker warm
+        for _ in range(rounds):
+            for client, found in zip(clients, rates, strict=True):
+                found.append(_throughput(client, clients=4, per_client=per_client))
+    finally:
+        for client in clients:
+            client.close()
+    one, two = (Timing.of(r) for r in rates)
+    return (
+        f"service  throughput (4 concurrent clients, Panda whole-body CLF-CBF plans, {rounds} "
+        f"alternating bursts of {4 * per_client}): 1 worker {one.median:.1f} plans/s "
+        f"[{one.low:.1f}–{one.high:.1f}], 2 workers {two.median:.1f} plans/s "
+        f"[{two.low:.1f}–{two.high:.1f}]: {two.median / one.median:.2f}×"
+    )
+
+
+def _warm_link(client: PlanClient) -> float:
     """One 64 KiB echo through the client's session: its time [s].
 
     A new zenoh link carries its first large message slowly (~10 ms here); the first request

@@ -66,13 +66,30 @@ class WorkerRegistry:
             rotated = candidates[shift:] + candidates[:shift]
             return min(rotated, key=lambda w: len(self._inflight.get(w, [])))
 
-    def in_flight(self, worker: str | None) -> _InFlight:
+    def reserve(self, avoid: set[str]) -> InFlight | None:
+        """The worker :meth:`pick` chooses, with the request already counted in flight to it.
+
+        Picking and counting under one lock lets concurrent requests of this client see each
+        other, so that they spread over the workers. Use the result as a context manager (see
+        :meth:`in_flight`); ``None`` if no worker lives.
+        """
+        with self._cond:
+            worker = self.pick(avoid)
+            if worker is None:
+                return None
+            flight = InFlight(self, worker)
+            self._register(worker, flight.token)
+            flight.registered = True
+            return flight
+
+    def in_flight(self, worker: str | None) -> InFlight:
         """A cancellation token for one request to ``worker``, cancelled if it disappears.
 
-        Use as a context manager: the token is registered on entry and withdrawn on exit.
-        ``None`` (a request on a shared key) gives a token that is never cancelled.
+        Use as a context manager: the token is registered on entry (unless
+        :meth:`reserve` did) and withdrawn on exit. ``None`` (a request on a shared key)
+        gives a token that is never cancelled.
         """
-        return _InFlight(self, worker)
+        return InFlight(self, worker)
 
     def _register(self, worker: str, token: zenoh.CancellationToken) -> None:
         with self._cond:
@@ -88,19 +105,27 @@ class WorkerRegistry:
                 self._inflight.pop(worker, None)
 
 
-class _InFlight:
-    """One request in flight to a worker of a :class:`WorkerRegistry` (a context manager)."""
+class InFlight:
+    """One request in flight to a worker of a :class:`WorkerRegistry` (a context manager).
 
-    __slots__ = ("registry", "token", "worker")
+    Attributes:
+        worker: The worker asked, or ``None`` for a request on a shared key.
+        token: Cancelled when the worker disappears.
+        registered: Whether the request is already counted in flight.
+    """
+
+    __slots__ = ("registered", "registry", "token", "worker")
 
     def __init__(self, registry: WorkerRegistry, worker: str | None) -> None:
         self.registry = registry
         self.worker = worker
         self.token = zenoh.CancellationToken()
+        self.registered = False
 
     def __enter__(self) -> zenoh.CancellationToken:
-        if self.worker is not None:
+        if self.worker is not None and not self.registered:
             self.registry._register(self.worker, self.token)
+            self.registered = True
         return self.token
 
     def __exit__(self, *_exc: object) -> None:

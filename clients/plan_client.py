@@ -23,7 +23,7 @@ from typing import Any, Final, TypeVar
 import zenoh
 from pydantic import BaseModel, ValidationError
 
-from clients.discovery import WorkerRegistry
+from clients.discovery import InFlight, WorkerRegistry
 from clients.errors import PlanError, ReplyFormatError, RequestFormatError, ServiceUnavailableError
 from service.keys import DEFAULT_PREFIX, Endpoint, Keys
 from service.protocol import (
@@ -289,16 +289,19 @@ class PlanClient:
             if attempt:
                 with self._lock:
                     self._retries += 1
-            worker = self.registry.pick(tried)
-            if worker is None and not attempt:
+            flight = self.registry.reserve(tried)
+            if flight is None and not attempt:
                 self.registry.wait_for(1, self.discovery_timeout)
-                worker = self.registry.pick(tried)
+                flight = self.registry.reserve(tried)
+            if flight is None:
+                flight = self.registry.in_flight(None)
+            worker = flight.worker
             key = (
                 self.keys.worker(worker, endpoint)
                 if worker is not None
                 else self.keys.shared(endpoint)
             )
-            outcome = self._ask(session, key, worker, payload, timeout or self.timeout)
+            outcome = self._ask(session, key, flight, payload, timeout or self.timeout)
             if isinstance(outcome, bytes):
                 return outcome, worker
             failures.append(f"{worker or key}: {outcome.reason}")
@@ -314,16 +317,24 @@ class PlanClient:
         self,
         session: zenoh.Session,
         key: str,
-        worker: str | None,
+        flight: InFlight,
         payload: bytes,
         timeout: float,
     ) -> bytes | _Retry:
         """One attempt on ``key``: the reply payload, or why another worker should be asked.
 
+        Args:
+            session: The open session.
+            key: The worker's key (or the shared one).
+            flight: The request, counted in flight to its worker until it ends.
+            payload: The request's JSON.
+            timeout: How long to wait for the reply [s].
+
         Raises:
             PlanError: The worker answered with a non-retryable error reply.
         """
-        with self.registry.in_flight(worker) as token:
+        worker = flight.worker
+        with flight as token:
             replies = session.get(
                 key,
                 payload=payload or None,

@@ -429,3 +429,22 @@ def test_registry_spreads_requests_and_cancels_on_loss() -> None:
     assert registry.workers() == ["b"]
     event("b", zenoh.SampleKind.DELETE)
     assert registry.pick(set()) is None
+
+
+def test_reserved_requests_count_at_once_so_concurrent_ones_spread() -> None:
+    keys = Keys()
+    registry = WorkerRegistry(keys)
+    for worker in ("a", "b"):
+        registry.on_sample(cast(zenoh.Sample, _Sample(keys.token(worker), zenoh.SampleKind.PUT)))
+    with registry.in_flight("a"):
+        # three requests reserved before any starts: b first, then one more to each
+        held = [registry.reserve(set()) for _ in range(3)]
+        workers = sorted(str(f.worker) for f in held if f is not None)
+        assert workers == ["a", "b", "b"]
+        for flight in held:
+            assert flight is not None
+            with flight as token:
+                assert not token.is_cancelled
+    # every request was withdrawn on exit: the counts are even again
+    again = [registry.reserve(set()) for _ in range(2)]
+    assert sorted(str(f.worker) for f in again if f is not None) == ["a", "b"]
