@@ -270,7 +270,7 @@ def service_part(n: int) -> list[str]:
     the answering worker's ``echo`` key with the plan's request bytes as payload, from the same
     process to the same worker; both stop at the first reply. ``10 n`` of each are timed,
     back-to-back and paced. Throughput runs a 1-worker and a 2-worker service side by side
-    and alternates bursts between them (5 each), so that both see the same machine.
+    and alternates bursts between them (9 each), so that both see the same machine.
     """
     lines = []
     payload = json.dumps(SMALL).encode()
@@ -295,15 +295,19 @@ def service_part(n: int) -> list[str]:
             )
             lines += _round_trips(client, services[0].endpoint, payload, 10 * n)
         services.append(Service(2))
-        lines.append(_throughputs(services, per_client=max(n // 10, 2)))
+        lines.append(_throughputs(services, per_client=max(n // 20, 2)))
     finally:
         for service in services:
             service.stop()
     return lines
 
 
-def _throughputs(services: list[Service], per_client: int, rounds: int = 5) -> str:
-    """Plans/s of each service under 4 concurrent clients, in alternating bursts."""
+def _throughputs(services: list[Service], per_client: int, rounds: int = 9) -> str:
+    """Plans/s of each service under 4 concurrent clients, in alternating bursts.
+
+    The ratio is the median of each round's ratio (a 2-worker burst over the 1-worker burst
+    just before it), so that slow spells of the machine fall on both sides of a ratio.
+    """
     clients = [PlanClient(s.endpoint, timeout=60.0) for s in services]
     rates: list[list[float]] = [[] for _ in services]
     try:
@@ -318,11 +322,13 @@ def _throughputs(services: list[Service], per_client: int, rounds: int = 5) -> s
         for client in clients:
             client.close()
     one, two = (Timing.of(r) for r in rates)
+    ratio = Timing.of([b / a for a, b in zip(*rates, strict=True)])
     return (
         f"service  throughput (4 concurrent clients, Panda whole-body CLF-CBF plans, {rounds} "
         f"alternating bursts of {4 * per_client}): 1 worker {one.median:.1f} plans/s "
         f"[{one.low:.1f}–{one.high:.1f}], 2 workers {two.median:.1f} plans/s "
-        f"[{two.low:.1f}–{two.high:.1f}]: {two.median / one.median:.2f}×"
+        f"[{two.low:.1f}–{two.high:.1f}]: ratio median {ratio.median:.2f}× "
+        f"[{ratio.low:.2f}–{ratio.high:.2f}]"
     )
 
 
