@@ -335,13 +335,20 @@ class PlanClient:
         """
         worker = flight.worker
         with flight as token:
-            replies = session.get(
-                key,
-                payload=payload or None,
-                encoding=_JSON,
-                timeout=timeout,
-                cancellation_token=token,
-            )
+            try:
+                replies = session.get(
+                    key,
+                    payload=payload or None,
+                    encoding=_JSON,
+                    timeout=timeout,
+                    cancellation_token=token,
+                )
+            except zenoh.ZError:
+                # The worker vanished between its reservation and the query: zenoh
+                # refuses to start a query whose token is already cancelled.
+                if token.is_cancelled:
+                    return _Retry("the worker disappeared")
+                raise
             for reply in replies:
                 if reply.ok is not None:
                     return reply.ok.payload.to_bytes()

@@ -33,6 +33,7 @@ from zenoh_fixtures import (
 import planners
 import robots
 from clients import PlanClient, PlanError
+from clients.discovery import InFlight
 from service.keys import Endpoint, Keys
 from service.planning import PlanExecutor
 from service.ports import free_port, tcp_endpoint
@@ -418,6 +419,53 @@ def test_a_worker_dying_mid_run_loses_no_request(pair: RunningProcess, signum: i
     assert sum(retries) >= 1, (retries, seen)
     assert all(o.worker != victim for o in outcomes if o.sent_after_kill), (victim, seen)
     assert victim not in replacement, (victim, replacement)
+
+
+def test_a_worker_gone_between_its_reservation_and_the_query_is_retried_elsewhere(
+    router: RunningProcess,
+    expected: dict[str, planners.PlanResult],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    settings = SessionSettings.for_client(connect=(router.listening,))
+    keys = Keys("armplan_vanish_test")
+    workers = {
+        w.worker_id: w
+        for w in (
+            Worker(settings, keys, PlanExecutor(new_worker_id())),
+            Worker(settings, keys, PlanExecutor(new_worker_id())),
+        )
+    }
+    vanished: list[str] = []
+    try:
+        for worker in workers.values():
+            worker.start()
+        with PlanClient(router.listening, prefix=keys.prefix, timeout=10.0) as plan_client:
+            assert len(plan_client.workers(2, timeout=30.0)) == 2
+            registry = plan_client.registry
+            reserve = registry.reserve
+
+            def reserve_then_lose(tried: set[str]) -> InFlight | None:
+                # The first reserved worker stops before the client sends its query.
+                flight = reserve(tried)
+                if flight is not None and not vanished and flight.worker is not None:
+                    vanished.append(flight.worker)
+                    workers[flight.worker].stop()
+                    for _ in range(300):
+                        if flight.token.is_cancelled:
+                            break
+                        time.sleep(0.01)
+                return flight
+
+            monkeypatch.setattr(registry, "reserve", reserve_then_lose)
+            reply = plan_client.plan(VALID)
+            retries = plan_client.retries
+    finally:
+        for worker in workers.values():
+            worker.stop()
+    assert len(vanished) == 1 and reply.worker not in vanished, (vanished, reply.worker)
+    assert reply.worker in workers
+    assert retries == 1
+    assert_same_plan(reply, expected["point-clfcbf"])
 
 
 def test_a_request_to_a_stuck_worker_times_out_and_goes_to_another(
