@@ -15,13 +15,15 @@ $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 
-# A C++ compiler and the Python headers build the compiled step loops (planners/_native.cpp).
+# A C++ compiler and the Python headers build the compiled extensions (planners/_native.cpp,
+# robots/_scene.cpp).
 toolchain:
 	@command -v g++ >/dev/null && $(PYTHON) -c 'import sysconfig, os, sys; \
 	  sys.exit(not os.path.exists(os.path.join(sysconfig.get_paths()["include"], "Python.h")))' || \
 	  { apt-get update -qq && apt-get install -y -qq g++ python3-dev >/dev/null; }
 
-NATIVE := setup.py planners/_native.cpp planners/include/osqp_configure.h
+NATIVE := setup.py planners/_native.cpp robots/_scene.cpp planners/include/native_support.hpp \
+  planners/include/osqp_configure.h
 
 $(VENV)/.runtime: pyproject.toml $(NATIVE) | toolchain $(BIN)/python
 	$(BIN)/python -m pip install -q -e .

@@ -1,4 +1,7 @@
-"""Build of the compiled step loops (``planners._native``) against Pinocchio, coal and Boost.Python.
+"""Build of the compiled extensions against Pinocchio, coal and Boost.Python.
+
+``planners._native`` runs the planners' step loops; ``robots._scene`` the per-step work of the
+whole-body distances.
 
 The headers and libraries come from the ``pin`` wheel's ``cmeel.prefix`` (a build requirement
 in ``pyproject.toml``); at run time the same libraries are already loaded by ``import
@@ -35,35 +38,61 @@ def _osqp_headers() -> Path:
 PREFIX = _cmeel_prefix()
 PY = f"{sys.version_info.major}{sys.version_info.minor}"
 
-native = Extension(
-    "planners._native",
-    sources=["planners/_native.cpp"],
-    include_dirs=[
-        str(PREFIX / "include"),
-        str(PREFIX / "include" / "eigen3"),
-        str(_osqp_headers()),
-        "planners/include",
-    ],
-    library_dirs=[str(PREFIX / "lib")],
-    libraries=["pinocchio_default", "coal", f"boost_python{PY}", "dl"],
-    define_macros=[
-        ("PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION", None),
-        ("BOOST_PYTHON_MAX_ARITY", "20"),
-        ("BOOST_MPL_LIMIT_LIST_SIZE", "30"),
-        ("BOOST_MPL_LIMIT_VECTOR_SIZE", "30"),
-        ("BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS", None),
-        ("BOOST_FUSION_INVOKE_MAX_ARITY", "12"),
-        ("COAL_BACKWARD_COMPATIBILITY_WITH_HPP_FCL", None),
-        ("COAL_HAS_OCTOMAP", None),
-        ("COAL_HAVE_OCTOMAP", None),
-        ("OCTOMAP_MAJOR_VERSION", "1"),
-        ("OCTOMAP_MINOR_VERSION", "10"),
-        ("OCTOMAP_PATCH_VERSION", "0"),
-    ],
-    # No -march: the wheels' Eigen objects are laid out for the baseline x86-64 alignment.
-    extra_compile_args=["-std=c++17", "-O3", "-fvisibility=hidden", "-Wno-deprecated-declarations"],
-    runtime_library_dirs=["$ORIGIN/../cmeel.prefix/lib"],
-    language="c++",
+COMMON_DEFINES = [
+    ("PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION", None),
+    ("BOOST_PYTHON_MAX_ARITY", "20"),
+    ("BOOST_MPL_LIMIT_LIST_SIZE", "30"),
+    ("BOOST_MPL_LIMIT_VECTOR_SIZE", "30"),
+    ("BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS", None),
+    ("BOOST_FUSION_INVOKE_MAX_ARITY", "12"),
+    ("COAL_BACKWARD_COMPATIBILITY_WITH_HPP_FCL", None),
+    ("COAL_HAS_OCTOMAP", None),
+    ("COAL_HAVE_OCTOMAP", None),
+    ("OCTOMAP_MAJOR_VERSION", "1"),
+    ("OCTOMAP_MINOR_VERSION", "10"),
+    ("OCTOMAP_PATCH_VERSION", "0"),
+]
+"""The compile definitions of the pin wheel's CMake targets (pinocchio, coal)."""
+
+
+def _extension(
+    name: str,
+    source: str,
+    libraries: list[str],
+    defines: list[tuple[str, str | None]],
+) -> Extension:
+    """A C++ extension built against the pin wheel's Pinocchio, coal, Eigen and Boost.Python."""
+    return Extension(
+        name,
+        sources=[source],
+        include_dirs=[
+            str(PREFIX / "include"),
+            str(PREFIX / "include" / "eigen3"),
+            str(_osqp_headers()),
+            "planners/include",
+        ],
+        library_dirs=[str(PREFIX / "lib")],
+        libraries=[*libraries, "coal", f"boost_python{PY}"],
+        define_macros=COMMON_DEFINES + defines,
+        # No -march: the wheels' Eigen objects are laid out for the baseline x86-64 alignment.
+        extra_compile_args=[
+            "-std=c++17",
+            "-O3",
+            "-fvisibility=hidden",
+            "-Wno-deprecated-declarations",
+        ],
+        runtime_library_dirs=["$ORIGIN/../cmeel.prefix/lib"],
+        language="c++",
+    )
+
+
+native = _extension("planners._native", "planners/_native.cpp", ["pinocchio_default", "dl"], [])
+# GeometryData's layout depends on PINOCCHIO_WITH_COLLISION, as in the wheel's own build.
+scene = _extension(
+    "robots._scene",
+    "robots/_scene.cpp",
+    ["pinocchio_collision", "pinocchio_default"],
+    [("PINOCCHIO_WITH_COLLISION", None), ("PINOCCHIO_WITH_HPP_FCL", None)],
 )
 
-setup(ext_modules=[native])
+setup(ext_modules=[native, scene])

@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 import zenoh
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -45,6 +46,7 @@ from planners import (
 from planners.classic import ARM_GRADIENT, POINT_CLFCBF, POINT_GRADIENT
 from planners.sweep import SweepGrid, plan_cell, sweep
 from service.keys import Endpoint
+from service.planning import PlanExecutor, parse_request
 from service.ports import free_port, tcp_endpoint
 
 WORLD = load_world("sphereworld")
@@ -215,6 +217,78 @@ HEAVY = {
 }
 """The Panda's whole-body CLF-CBF plan around a ball (400 steps, ~0.1 s of planning, a ~100 kB
 reply): planning outweighs the round trip, so throughput measures the workers."""
+
+
+def plain_body_rows(scene: robots.BodyScene) -> robots.BodyDistances:
+    """A plain reading of a scene's rows: Pinocchio and coal from Python, one pair at a time.
+
+    This is how armplan read them before ``robots/_scene.cpp``: placements and distances
+    through ``pin``'s Python API, each result read by its accessors into arrays allocated
+    once per call, the joint Jacobians from :meth:`robots.Robot.joint_jacobians`, and the
+    gradient ``−nᵀ (J_v − [p₁ − o]× J_ω)`` by numpy (filled obstacles only: the benchmark's
+    world has no enclosure).
+    """
+    robot = scene.robot
+    n = scene.n_pairs
+    dist = np.empty(n)
+    p1 = np.empty((n, 3))
+    p2 = np.empty((n, 3))
+    normal = np.empty((n, 3))
+    pin.updateGeometryPlacements(robot.model, robot.data, scene.geometry_model, scene.geometry_data)
+    pin.computeDistances(scene.geometry_model, scene.geometry_data)
+    for k, res in enumerate(scene.geometry_data.distanceResults):
+        dist[k] = res.min_distance
+        p1[k] = res.getNearestPoint1()
+        p2[k] = res.getNearestPoint2()
+        normal[k] = res.normal
+    origins, jacs = robot.joint_jacobians()
+    bodies = [int(g.parentJoint) for g in robot.collision_model.geometryObjects]
+    joints = np.tile(bodies, n // len(bodies))
+    gradient = -np.einsum("ni,nij->nj", normal, jacs[joints, :3]) + np.einsum(
+        "ni,nij->nj", np.cross(normal, p1 - origins[joints]), jacs[joints, 3:]
+    )
+    return robots.BodyDistances(dist, gradient, p1, p2, normal)
+
+
+def body_part(repeats: int) -> list[str]:
+    """Whole-body rows of the Panda (compiled against :func:`plain_body_rows`) and its plan.
+
+    The rows are checked equal first (both read the same coal results, to 1e-12); the plan
+    is then timed with the compiled rows and with the plain ones swapped in.
+    """
+    executor = PlanExecutor("bench")
+    problem = executor.problem(parse_request(json.dumps(HEAVY).encode()))
+    scene = problem.protection.scene  # type: ignore[attr-defined]
+    robot = problem.robot
+    robot.kinematics(problem.start)
+    plain = plain_body_rows(scene)
+    ours = scene.distances()
+    for name in ("distance", "gradient", "body_point", "obstacle_point", "normal"):
+        if np.abs(getattr(ours, name) - getattr(plain, name)).max() > 1e-12:
+            raise SystemExit(f"whole-body rows: {name} differs from the plain reading")
+    t_ours = repeat(scene.distances, repeats * 100)
+    t_plain = repeat(lambda: plain_body_rows(scene), repeats * 100)
+    descent = parse_request(json.dumps(HEAVY).encode()).descent_params(spatial=True)
+    planner = ClfCbfPlanner(descent)
+    compiled = planner.plan(problem)
+    t_plan = repeat(lambda: planner.plan(problem), max(repeats // 3, 2))
+    original = robots.BodyScene.distances
+    robots.BodyScene.distances = plain_body_rows  # type: ignore[method-assign]
+    try:
+        swapped = planner.plan(problem)
+        t_swapped = repeat(lambda: planner.plan(problem), max(repeats // 3, 2))
+    finally:
+        robots.BodyScene.distances = original  # type: ignore[method-assign]
+    if swapped.steps != compiled.steps or np.abs(swapped.path - compiled.path).max() > 1e-9:
+        raise SystemExit("the Panda plan differs with the plain whole-body rows")
+    steps = compiled.steps
+    return [
+        f"body     panda    {scene.n_pairs} rows: compiled {t_ours.us()}  plain "
+        f"{t_plain.us()}  plain/compiled {t_plain.median / t_ours.median:5.1f}×  answers: ok",
+        f"body     panda    whole-body CLF-CBF plan ({steps} steps): {t_plan.median * 1e3:.1f} "
+        f"ms ({t_plan.median / steps * 1e6:.0f} µs/step), with the plain rows "
+        f"{t_swapped.median * 1e3:.1f} ms: {t_swapped.median / t_plan.median:.2f}×  answers: ok",
+    ]
 
 
 class Service:
@@ -412,6 +486,7 @@ def main() -> int:
     args = parser.parse_args()
     repeats = 3 if args.quick else 15
     lines = gradient_part(repeats) + clfcbf_part(repeats * 4) + sweep_part(max(repeats // 3, 1))
+    lines += body_part(repeats)
     if not args.skip_service:
         lines += service_part(20 if args.quick else 100)
     print("\n".join(lines))

@@ -30,57 +30,22 @@
 #include <pinocchio/algorithm/frames.hpp>
 #include <pinocchio/algorithm/jacobian.hpp>
 
+#include "native_support.hpp"
 #include "osqp_api_types.h"
 
 namespace bp = boost::python;
 
 namespace {
 
+using armplan_native::Array;
+using armplan_native::extract_ref;
+using armplan_native::raise;
 using Model = pinocchio::ModelTpl<double, 0, pinocchio::JointCollectionDefaultTpl>;
 using Data = pinocchio::DataTpl<double, 0, pinocchio::JointCollectionDefaultTpl>;
 using Clock = std::chrono::steady_clock;
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr double kInf = std::numeric_limits<double>::infinity();
-
-[[noreturn]] void raise(PyObject* type, const std::string& message) {
-  PyErr_SetString(type, message.c_str());
-  bp::throw_error_already_set();
-  throw 0;  // unreachable
-}
-
-// A C-contiguous buffer of 8-byte numbers (float64 'd' or int64 'l'/'q') seen through the
-// buffer protocol, checked for its size.
-class Array {
- public:
-  Array(const bp::object& obj, const char* name, char kind, Py_ssize_t size, bool writable) {
-    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
-    if (PyObject_GetBuffer(obj.ptr(), &view_, flags) != 0) bp::throw_error_already_set();
-    const std::string format = view_.format ? view_.format : "B";
-    const bool ok_kind = kind == 'd' ? format == "d" : (format == "l" || format == "q");
-    if (view_.itemsize != 8 || !ok_kind) {
-      PyBuffer_Release(&view_);
-      raise(PyExc_TypeError, std::string(name) + " must be a C-contiguous " +
-                                 (kind == 'd' ? "float64" : "int64") + " array");
-    }
-    if (size >= 0 && view_.len / 8 != size) {
-      const Py_ssize_t got = view_.len / 8;
-      PyBuffer_Release(&view_);
-      raise(PyExc_ValueError, std::string(name) + " must have " + std::to_string(size) +
-                                  " values, got " + std::to_string(got));
-    }
-  }
-  Array(const Array&) = delete;
-  Array& operator=(const Array&) = delete;
-  ~Array() { PyBuffer_Release(&view_); }
-
-  double* f() const { return static_cast<double*>(view_.buf); }
-  long long* i() const { return static_cast<long long*>(view_.buf); }
-  Py_ssize_t size() const { return view_.len / 8; }
-
- private:
-  Py_buffer view_{};
-};
 
 class NoGil {
  public:
@@ -97,13 +62,6 @@ Clock::time_point deadline_after(double seconds) {
   if (!(seconds < 1e9)) return Clock::time_point::max();
   return Clock::now() + std::chrono::duration_cast<Clock::duration>(
                             std::chrono::duration<double>(std::max(seconds, 0.0)));
-}
-
-template <class T>
-T& extract_ref(const bp::object& obj, const char* name) {
-  bp::extract<T&> got(obj);
-  if (!got.check()) raise(PyExc_TypeError, std::string(name) + " has the wrong type");
-  return got();
 }
 
 // A tool point among obstacles: kinematics, distances and potentials at one configuration.

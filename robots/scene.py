@@ -15,6 +15,10 @@ is never over-estimated.
 The gradient of a pair's distance with respect to the configuration is
 ``−nᵀ (J_v − [p₁ − o_joint]× J_ω)``: ``n`` the unit normal from the body to the obstacle, ``p₁``
 the witness point on the body and ``J`` the body joint's Jacobian in ``LOCAL_WORLD_ALIGNED``.
+
+Each step's placements, coal distances, reading of the results and gradients run in compiled
+code (``robots/_scene.cpp``) on these same Pinocchio and coal objects; the enclosure rows stay
+here.
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
+from robots import _scene  # type: ignore[attr-defined]
 from robots.exceptions import ConfigurationError
 from robots.robot import Robot
 
@@ -153,7 +158,7 @@ class BodyScene:
             request.enable_signed_distance = True
             request.gjk_tolerance = GJK_TOLERANCE
             request.epa_tolerance = GJK_TOLERANCE
-        self._body_joint = np.array([int(b.parentJoint) for b in bodies], dtype=int)
+        self._body_joint = np.array([int(b.parentJoint) for b in bodies], dtype=np.int64)
         self._pair_joint = np.tile(self._body_joint, nf + len(enclosures))
         self._n_filled = nf * nb
         for e in enclosures:
@@ -190,23 +195,20 @@ class BodyScene:
         p2 = np.empty((n, 3))
         normal = np.empty((n, 3))
         if self._n_filled:
-            pin.updateGeometryPlacements(
-                robot.model, robot.data, self.geometry_model, self.geometry_data
+            _scene.filled_rows(
+                robot.model,
+                robot.data,
+                self.geometry_model,
+                self.geometry_data,
+                dist,
+                p1,
+                p2,
+                normal,
             )
-            pin.computeDistances(self.geometry_model, self.geometry_data)
-            for k, res in enumerate(self.geometry_data.distanceResults):
-                dist[k] = res.min_distance
-                p1[k] = res.getNearestPoint1()
-                p2[k] = res.getNearestPoint2()
-                normal[k] = res.normal
         if self._enclosures:
             self._enclosure_distances(dist, p1, p2, normal)
-        origins, jacs = robot.joint_jacobians()
-        joints = self._pair_joint
-        lever = p1 - origins[joints]
-        gradient = -np.einsum("ni,nij->nj", normal, jacs[joints, :3]) + np.einsum(
-            "ni,nij->nj", np.cross(normal, lever), jacs[joints, 3:]
-        )
+        gradient = np.empty((n, robot.nv))
+        _scene.pair_gradients(robot.model, robot.data, self._pair_joint, p1, normal, gradient)
         return BodyDistances(dist, gradient, p1, p2, normal)
 
     def at(self, q: FloatArray) -> BodyDistances:

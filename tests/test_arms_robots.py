@@ -96,3 +96,79 @@ def test_pair_gradients_match_finite_differences(robot: robots.Robot) -> None:
         np.testing.assert_allclose(res.gradient[smooth], fd[smooth], atol=1e-4)
         penetrating += int(np.sum(res.distance[smooth] < 0.0))
     assert penetrating > 0  # the check covered pairs in penetration too
+
+
+def python_rows(scene: BodyScene, got: robots.BodyDistances) -> robots.BodyDistances:
+    """``got``'s rows read from coal's results one by one, and the gradient by numpy.
+
+    The filled rows come from the results of the computation that gave ``got`` (a new one
+    would start GJK from other guesses); the enclosure rows are ``got``'s own.
+    """
+    robot = scene.robot
+    filled = scene.geometry_data.distanceResults
+    rows = len(filled)
+
+    def stack(values: list[np.ndarray], rest: np.ndarray) -> np.ndarray:
+        return np.concatenate([np.reshape(values, (rows, -1)), rest[rows:].reshape(-1, 3)])
+
+    dist = np.concatenate([[r.min_distance for r in filled], got.distance[rows:]])
+    p1 = stack([r.getNearestPoint1() for r in filled], got.body_point)
+    p2 = stack([r.getNearestPoint2() for r in filled], got.obstacle_point)
+    normal = stack([r.normal for r in filled], got.normal)
+    origins, jacs = robot.joint_jacobians()
+    bodies = [int(g.parentJoint) for g in robot.collision_model.geometryObjects]
+    joints = np.tile(bodies, scene.n_pairs // len(bodies))
+    lever = p1 - origins[joints]
+    gradient = -np.einsum("ni,nij->nj", normal, jacs[joints, :3]) + np.einsum(
+        "ni,nij->nj", np.cross(normal, lever), jacs[joints, 3:]
+    )
+    return robots.BodyDistances(dist, gradient, p1, p2, normal)
+
+
+@pytest.mark.parametrize("robot", [PANDA, UR5], ids=["panda", "ur5"])
+def test_compiled_rows_equal_the_rows_read_one_by_one(robot: robots.Robot) -> None:
+    scene = scene_for(robot)
+    rng = np.random.default_rng(11)
+    lo, up = robot.lower_limits, robot.upper_limits
+    fixed = 0
+    for q in rng.uniform(np.maximum(lo, -2.5), np.minimum(up, 2.5), size=(8, robot.nq)):
+        robot.kinematics(q)
+        got = scene.distances()
+        want = python_rows(scene, got)
+        for name in ("distance", "body_point", "obstacle_point", "normal", "gradient"):
+            np.testing.assert_allclose(
+                getattr(got, name), getattr(want, name), rtol=0, atol=1e-12, err_msg=name
+            )
+        fixed += int(np.sum(np.all(got.gradient == 0.0, axis=1)))
+    assert got.distance.size == scene.n_pairs == 5 * scene.n_bodies
+    if robot is PANDA:
+        assert fixed > 0  # the Panda's base link is fixed to the universe: zero rows covered
+
+
+def test_compiled_rows_name_a_wrong_array() -> None:
+    from robots import _scene  # type: ignore[attr-defined]
+
+    scene = scene_for(PANDA)
+    PANDA.kinematics(np.zeros(PANDA.nq))
+    n, nv = scene.n_pairs, PANDA.nv
+    joints = np.zeros(n, dtype=np.int64)
+    with pytest.raises(TypeError, match="dist must be a C-contiguous float64 array"):
+        _scene.filled_rows(
+            PANDA.model, PANDA.data, scene.geometry_model, scene.geometry_data,
+            np.empty(n, dtype=np.float32), np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3)),
+        )  # fmt: skip
+    with pytest.raises(ValueError, match=r"p1 must have \d+ values, got 3"):
+        _scene.filled_rows(
+            PANDA.model, PANDA.data, scene.geometry_model, scene.geometry_data,
+            np.empty(n), np.empty(3), np.empty((n, 3)), np.empty((n, 3)),
+        )  # fmt: skip
+    with pytest.raises(ValueError, match="joint 99 is not a joint of the model"):
+        joints[3] = 99
+        _scene.pair_gradients(
+            PANDA.model, PANDA.data, joints, np.zeros((n, 3)), np.zeros((n, 3)), np.empty((n, nv))
+        )
+    with pytest.raises(TypeError, match="geometry_data has the wrong type"):
+        _scene.filled_rows(
+            PANDA.model, PANDA.data, scene.geometry_model, PANDA.data,
+            np.empty(n), np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3)),
+        )  # fmt: skip
