@@ -87,7 +87,8 @@ def _extension(
 
 
 native = _extension("planners._native", "planners/_native.cpp", ["pinocchio_default", "dl"], [])
-# GeometryData's layout depends on PINOCCHIO_WITH_COLLISION, as in the wheel's own build.
+# GeometryData's layout depends on PINOCCHIO_WITH_COLLISION: defined as the wheel's
+# pinocchio_collision target defines it.
 scene = _extension(
     "robots._scene",
     "robots/_scene.cpp",

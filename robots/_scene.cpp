@@ -42,9 +42,9 @@ void filled_rows(const bp::object& model_obj, const bp::object& data_obj,
   auto& geometry_data = extract_ref<pinocchio::GeometryData>(geometry_data_obj, "geometry_data");
   Array dist(dist_obj, "dist", 'd', -1, true);
   const Py_ssize_t n = dist.size();
-  Array p1(p1_obj, "p1", 'd', 3 * n, true);
-  Array p2(p2_obj, "p2", 'd', 3 * n, true);
-  Array normal(normal_obj, "normal", 'd', 3 * n, true);
+  Array p1(p1_obj, "p1", 'd', 3 * n, true, 3);
+  Array p2(p2_obj, "p2", 'd', 3 * n, true, 3);
+  Array normal(normal_obj, "normal", 'd', 3 * n, true, 3);
   const std::size_t pairs = geometry_model.collisionPairs.size();
   if (geometry_data.distanceResults.size() != pairs)
     raise(PyExc_ValueError, "geometry_data does not belong to geometry_model");
@@ -73,9 +73,9 @@ void pair_gradients(const bp::object& model_obj, const bp::object& data_obj,
   Data& data = extract_ref<Data>(data_obj, "data");
   Array joint(joint_obj, "joint", 'i', -1, false);
   const Py_ssize_t n = joint.size();
-  Array p1(p1_obj, "p1", 'd', 3 * n, false);
-  Array normal(normal_obj, "normal", 'd', 3 * n, false);
-  Array gradient(gradient_obj, "gradient", 'd', n * model.nv, true);
+  Array p1(p1_obj, "p1", 'd', 3 * n, false, 3);
+  Array normal(normal_obj, "normal", 'd', 3 * n, false, 3);
+  Array gradient(gradient_obj, "gradient", 'd', n * model.nv, true, model.nv);
   for (Py_ssize_t r = 0; r < n; ++r) {
     const long long j = joint.i()[r];
     if (j < 0 || j >= model.njoints)

@@ -101,8 +101,9 @@ def test_pair_gradients_match_finite_differences(robot: robots.Robot) -> None:
 def python_rows(scene: BodyScene, got: robots.BodyDistances) -> robots.BodyDistances:
     """``got``'s rows read from coal's results one by one, and the gradient by numpy.
 
-    The filled rows come from the results of the computation that gave ``got`` (a new one
-    would start GJK from other guesses); the enclosure rows are ``got``'s own.
+    The filled rows come from the results of the computation that gave ``got`` (a new one may
+    differ within GJK's tolerance: coal starts from the previous results); the enclosure rows
+    are ``got``'s own.
     """
     robot = scene.robot
     filled = scene.geometry_data.distanceResults
@@ -151,24 +152,37 @@ def test_compiled_rows_name_a_wrong_array() -> None:
     scene = scene_for(PANDA)
     PANDA.kinematics(np.zeros(PANDA.nq))
     n, nv = scene.n_pairs, PANDA.nv
+    pairs = 4 * scene.n_bodies  # the filled obstacles' rows
+    model, data, gm, gd = PANDA.model, PANDA.data, scene.geometry_model, scene.geometry_data
+
+    def rows(dist: np.ndarray, p1: np.ndarray) -> None:
+        _scene.filled_rows(model, data, gm, gd, dist, p1, np.empty_like(p1), np.empty_like(p1))
+
+    def gradients(joints: np.ndarray, p1: np.ndarray, gradient: np.ndarray) -> None:
+        _scene.pair_gradients(model, data, joints, p1, np.zeros_like(p1), gradient)
+
+    with pytest.raises(TypeError, match=r"^dist must be a C-contiguous float64 array$"):
+        rows(np.empty(n, dtype=np.float32), np.empty((n, 3)))
+    with pytest.raises(ValueError, match=rf"^p1 must have {3 * n} values, got {3 * n - 3}$"):
+        rows(np.empty(n), np.empty((n - 1, 3)))
+    with pytest.raises(ValueError, match=rf"^p1 must have shape \(n, 3\), got \(3, {n}\)$"):
+        rows(np.empty(n), np.empty((3, n)))
+    with pytest.raises(ValueError, match=rf"^dist must have at least {pairs} rows, got 5$"):
+        rows(np.empty(5), np.empty((5, 3)))
+    with pytest.raises(TypeError, match=r"^geometry_data has the wrong type$"):
+        _scene.filled_rows(model, data, gm, data, np.empty(n), *np.empty((3, n, 3)))
+    other = BodyScene(PANDA, [ObstacleGeometry("ball", coal.Sphere(0.1), pin.SE3.Identity())])
+    with pytest.raises(ValueError, match=r"^geometry_data does not belong to geometry_model$"):
+        _scene.filled_rows(model, data, gm, other.geometry_data, np.empty(n), *np.empty((3, n, 3)))
     joints = np.zeros(n, dtype=np.int64)
-    with pytest.raises(TypeError, match="dist must be a C-contiguous float64 array"):
-        _scene.filled_rows(
-            PANDA.model, PANDA.data, scene.geometry_model, scene.geometry_data,
-            np.empty(n, dtype=np.float32), np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3)),
-        )  # fmt: skip
-    with pytest.raises(ValueError, match=r"p1 must have \d+ values, got 3"):
-        _scene.filled_rows(
-            PANDA.model, PANDA.data, scene.geometry_model, scene.geometry_data,
-            np.empty(n), np.empty(3), np.empty((n, 3)), np.empty((n, 3)),
-        )  # fmt: skip
-    with pytest.raises(ValueError, match="joint 99 is not a joint of the model"):
-        joints[3] = 99
-        _scene.pair_gradients(
-            PANDA.model, PANDA.data, joints, np.zeros((n, 3)), np.zeros((n, 3)), np.empty((n, nv))
-        )
-    with pytest.raises(TypeError, match="geometry_data has the wrong type"):
-        _scene.filled_rows(
-            PANDA.model, PANDA.data, scene.geometry_model, PANDA.data,
-            np.empty(n), np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3)),
-        )  # fmt: skip
+    for bad in (99, -1):
+        joints[3] = bad
+        with pytest.raises(ValueError, match=f"^joint {bad} is not a joint of the model$"):
+            gradients(joints, np.zeros((n, 3)), np.empty((n, nv)))
+    joints[3] = 1
+    with pytest.raises(
+        ValueError, match=rf"^gradient must have shape \(n, {nv}\), got \({nv}, {n}\)$"
+    ):
+        gradients(joints, np.zeros((n, 3)), np.empty((nv, n)))
+    with pytest.raises(TypeError, match=r"^joint must be a C-contiguous int64 array$"):
+        gradients(joints.astype(np.int32), np.zeros((n, 3)), np.empty((n, nv)))

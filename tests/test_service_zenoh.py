@@ -85,8 +85,13 @@ PLAN_CASES = {
     "two_link-clfcbf": request("two_link", "clfcbf", ARM_STARTS[1], G2, 1.0, 0.5, 20),
 }
 VALID = PLAN_CASES["point-clfcbf"]
-SLOW = request("two_link", "potential", ARM_STARTS[0], G2, 0.005, 5e-4, 6000, tolerance=0.0)
-"""About a third of a second of planning: always uses its 6000 points."""
+SLOW = {
+    **request("two_link", "clfcbf", ARM_STARTS[1], G2, 1.0, 0.05, 3000, tolerance=0.0),
+    "velocity_bound": 1e3,
+}
+"""About a fifth of a second of planning: it always uses its 3000 points (tolerance 0), and its
+velocity-bound rows keep the steps in the Python loop (a compiled loop plans the same request
+without them in ~20 ms, too fast for a kill to find requests in flight)."""
 
 
 def plan_in_process(req: dict[str, Any]) -> planners.PlanResult:
@@ -101,7 +106,8 @@ def plan_in_process(req: dict[str, Any]) -> planners.PlanResult:
     )
     descent = planners.DescentParams(req["epsilon"], req["nb_steps"], req["tolerance"])
     if req["planner"] == "clfcbf":
-        return planners.ClfCbfPlanner(descent, planners.ClfCbfParams()).plan(problem)
+        params = planners.ClfCbfParams(velocity_bound=req.get("velocity_bound"))
+        return planners.ClfCbfPlanner(descent, params).plan(problem)
     return planners.GradientPlanner(descent).plan(problem)
 
 
@@ -454,6 +460,7 @@ def test_a_worker_gone_between_its_reservation_and_the_query_is_retried_elsewher
                         if flight.token.is_cancelled:
                             break
                         time.sleep(0.01)
+                    assert flight.token.is_cancelled, "the stopped worker's token is still live"
                 return flight
 
             monkeypatch.setattr(registry, "reserve", reserve_then_lose)

@@ -18,10 +18,12 @@ namespace bp = boost::python;
 }
 
 // A C-contiguous buffer of 8-byte numbers (float64 'd' or int64 'l'/'q') seen through the
-// buffer protocol, checked for its size.
+// buffer protocol, checked for its size (when size >= 0) and for being a 2-D array of `cols`
+// columns (when cols > 0), so that rows can be read at multiples of `cols`.
 class Array {
  public:
-  Array(const bp::object& obj, const char* name, char kind, Py_ssize_t size, bool writable) {
+  Array(const bp::object& obj, const char* name, char kind, Py_ssize_t size, bool writable,
+        Py_ssize_t cols = -1) {
     int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
     if (PyObject_GetBuffer(obj.ptr(), &view_, flags) != 0) bp::throw_error_already_set();
     const std::string format = view_.format ? view_.format : "B";
@@ -30,6 +32,15 @@ class Array {
       PyBuffer_Release(&view_);
       raise(PyExc_TypeError, std::string(name) + " must be a C-contiguous " +
                                  (kind == 'd' ? "float64" : "int64") + " array");
+    }
+    if (cols > 0 && (view_.ndim != 2 || view_.shape[1] != cols)) {
+      std::string got = "(";
+      for (int d = 0; d < view_.ndim; ++d)
+        got += (d ? ", " : "") + std::to_string(view_.shape[d]);
+      got += view_.ndim == 1 ? ",)" : ")";
+      PyBuffer_Release(&view_);
+      raise(PyExc_ValueError, std::string(name) + " must have shape (n, " + std::to_string(cols) +
+                                  "), got " + got);
     }
     if (size >= 0 && view_.len / 8 != size) {
       const Py_ssize_t got = view_.len / 8;
