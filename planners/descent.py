@@ -16,7 +16,6 @@ from planners.potentials import PotentialValue, Total, barrier_potential, pull_b
 from planners.problem import Problem
 from planners.protection import Barrier
 from planners.result import PlanResult, Status
-from planners.world import Clearance
 from robots import ToolKinematics
 
 FloatArray = NDArray[np.float64]
@@ -29,19 +28,16 @@ class StepState:
     Attributes:
         q: Configuration, shape (nq,).
         tool: Tool position and Jacobian.
-        clearance: Distances of the tool to every obstacle.
         attractive: Attractive potential at the tool (task space).
-        total: Total potential with the tool's repulsion (task space).
-        barrier: The protected rows (tool or whole body) in joint space.
+        barrier: The protected rows (tool or whole body) in joint space; with tool
+            protection, ``barrier.tool`` holds the tool's distances to every obstacle.
         joint_total: The planned potential ``U_attr + α Σ U_rep`` over the barrier rows, with
             its joint-space gradient.
     """
 
     q: FloatArray
     tool: ToolKinematics
-    clearance: Clearance
     attractive: PotentialValue
-    total: PotentialValue
     barrier: Barrier
     joint_total: PotentialValue
 
@@ -84,23 +80,26 @@ class Controller(ABC):
 
 
 def evaluate(problem: Problem, potential: Total, q: FloatArray) -> StepState:
-    """Kinematics, distances and potentials at ``q``, each computed once."""
+    """Kinematics, distances and potentials at ``q``, each computed once.
+
+    The repulsion acts on the protected rows: the tool's distances (summed in task space,
+    then pulled back) or the whole body's pairs (summed in joint space).
+    """
     tool = problem.robot.kinematics(q)
     barrier = problem.protection.barrier(tool)
-    clearance = barrier.tool or problem.world.clearance(tool.position)
     attractive = potential.attractive.compute(tool.position)
-    repulsive = potential.repulsive.from_clearance(clearance)
     w = potential.weight
-    total = PotentialValue(
-        attractive.value + w * repulsive.value, attractive.gradient + w * repulsive.gradient
-    )
     if barrier.tool is not None:
+        repulsive = potential.repulsive.from_clearance(barrier.tool)
+        total = PotentialValue(
+            attractive.value + w * repulsive.value, attractive.gradient + w * repulsive.gradient
+        )
         joint_total = pull_back(tool.jacobian, total)
     else:
         rows = barrier_potential(barrier.distance, barrier.gradient, barrier.influence)
         att = pull_back(tool.jacobian, attractive)
         joint_total = PotentialValue(att.value + w * rows.value, att.gradient + w * rows.gradient)
-    return StepState(q, tool, clearance, attractive, total, barrier, joint_total)
+    return StepState(q, tool, attractive, barrier, joint_total)
 
 
 def _nearest(problem: Problem, barrier: Barrier) -> str:
