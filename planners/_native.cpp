@@ -40,8 +40,8 @@ namespace {
 using armplan_native::Array;
 using armplan_native::extract_ref;
 using armplan_native::raise;
-using Model = pinocchio::ModelTpl<double, 0, pinocchio::JointCollectionDefaultTpl>;
-using Data = pinocchio::DataTpl<double, 0, pinocchio::JointCollectionDefaultTpl>;
+using armplan_native::Data;
+using armplan_native::Model;
 using Clock = std::chrono::steady_clock;
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();

@@ -26,8 +26,8 @@ namespace {
 using armplan_native::Array;
 using armplan_native::extract_ref;
 using armplan_native::raise;
-using Model = pinocchio::ModelTpl<double, 0, pinocchio::JointCollectionDefaultTpl>;
-using Data = pinocchio::DataTpl<double, 0, pinocchio::JointCollectionDefaultTpl>;
+using armplan_native::Data;
+using armplan_native::Model;
 using Row3 = Eigen::Map<Eigen::Vector3d>;
 
 // Rows 0..n_pairs-1 of dist (n,), p1, p2, normal (n, 3), n >= the number of collision pairs.

@@ -36,6 +36,12 @@ def scene_for(robot: robots.Robot) -> BodyScene:
     )
 
 
+def configurations(robot: robots.Robot, seed: int, count: int) -> np.ndarray:
+    """``count`` random configurations within the limits (and within ±2.5)."""
+    lo, up = np.maximum(robot.lower_limits, -2.5), np.minimum(robot.upper_limits, 2.5)
+    return np.random.default_rng(seed).uniform(lo, up, size=(count, robot.nq))
+
+
 def finite_difference(scene: BodyScene, q: np.ndarray, h: float = 1e-5) -> np.ndarray:
     fd = np.empty((scene.n_pairs, q.size))
     for j in range(q.size):  # a deep, garbage EPA result only ever lands in a rejected row
@@ -83,10 +89,8 @@ def test_load_urdf_takes_any_file_and_names_a_bad_frame() -> None:
 @pytest.mark.parametrize("robot", [PANDA, UR5], ids=["panda", "ur5"])
 def test_pair_gradients_match_finite_differences(robot: robots.Robot) -> None:
     scene = scene_for(robot)
-    rng = np.random.default_rng(7)
-    lo, up = robot.lower_limits, robot.upper_limits
     penetrating = 0
-    for q in rng.uniform(np.maximum(lo, -2.5), np.minimum(up, 2.5), size=(6, robot.nq)):
+    for q in configurations(robot, 7, 6):
         res = scene.at(q)
         fd = finite_difference(scene, q)
         # Where the nearest feature switches (a max over vertices, flat faces) the distance has
@@ -129,10 +133,8 @@ def python_rows(scene: BodyScene, got: robots.BodyDistances) -> robots.BodyDista
 @pytest.mark.parametrize("robot", [PANDA, UR5], ids=["panda", "ur5"])
 def test_compiled_rows_equal_the_rows_read_one_by_one(robot: robots.Robot) -> None:
     scene = scene_for(robot)
-    rng = np.random.default_rng(11)
-    lo, up = robot.lower_limits, robot.upper_limits
     fixed = 0
-    for q in rng.uniform(np.maximum(lo, -2.5), np.minimum(up, 2.5), size=(8, robot.nq)):
+    for q in configurations(robot, 11, 8):
         robot.kinematics(q)
         got = scene.distances()
         want = python_rows(scene, got)

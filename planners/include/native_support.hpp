@@ -1,4 +1,5 @@
-// Helpers shared by the compiled extensions: Python errors, checked buffers, object references.
+// Helpers shared by the compiled extensions: Python errors, checked buffers, object references,
+// and the Pinocchio model and data types that Python's pinocchio holds.
 #pragma once
 
 #include <Python.h>
@@ -7,9 +8,14 @@
 
 #include <string>
 
+#include <pinocchio/multibody/fwd.hpp>
+
 namespace armplan_native {
 
 namespace bp = boost::python;
+
+using Model = pinocchio::ModelTpl<double, 0, pinocchio::JointCollectionDefaultTpl>;
+using Data = pinocchio::DataTpl<double, 0, pinocchio::JointCollectionDefaultTpl>;
 
 [[noreturn]] inline void raise(PyObject* type, const std::string& message) {
   PyErr_SetString(type, message.c_str());
