@@ -22,8 +22,7 @@ toolchain:
 	  sys.exit(not os.path.exists(os.path.join(sysconfig.get_paths()["include"], "Python.h")))' || \
 	  { apt-get update -qq && apt-get install -y -qq g++ python3-dev >/dev/null; }
 
-NATIVE := setup.py planners/_native.cpp robots/_scene.cpp planners/include/native_support.hpp \
-  planners/include/osqp_configure.h
+NATIVE := setup.py planners/_native.cpp robots/_scene.cpp $(wildcard include/*.h include/armplan/*.hpp)
 
 $(VENV)/.runtime: pyproject.toml $(NATIVE) | toolchain $(BIN)/python
 	$(BIN)/python -m pip install -q -e .

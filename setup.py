@@ -69,7 +69,7 @@ def _extension(
             str(PREFIX / "include"),
             str(PREFIX / "include" / "eigen3"),
             str(_osqp_headers()),
-            "planners/include",
+            "include",
         ],
         library_dirs=[str(PREFIX / "lib")],
         libraries=[*libraries, "coal", f"boost_python{PY}"],

@@ -30,7 +30,7 @@
 #include <pinocchio/algorithm/frames.hpp>
 #include <pinocchio/algorithm/jacobian.hpp>
 
-#include "native_support.hpp"
+#include "armplan/support.hpp"
 #include "osqp_api_types.h"
 
 namespace bp = boost::python;

@@ -17,7 +17,7 @@
 #include <pinocchio/collision/distance.hpp>
 #include <pinocchio/geometry.hpp>
 
-#include "native_support.hpp"
+#include "armplan/support.hpp"
 
 namespace bp = boost::python;
 

@@ -1,4 +1,4 @@
-// Helpers shared by the compiled extensions: Python errors, checked buffers, object references,
+// Helpers shared by the compiled extensions (planners._native, robots._scene): Python errors, checked buffers, object references,
 // and the Pinocchio model and data types that Python's pinocchio holds.
 #pragma once
 
