@@ -1,7 +1,7 @@
 """Build of the compiled extensions against Pinocchio, coal and Boost.Python.
 
-``planners._native`` runs the planners' step loops; ``robots._scene`` the per-step work of the
-whole-body distances.
+``planners._native`` runs the planners' step loops and the QP solve scheme; ``robots._scene``
+the per-step work of the whole-body distances. Their shared C++ lives in ``include/``.
 
 The headers and libraries come from the ``pin`` wheel's ``cmeel.prefix`` (a build requirement
 in ``pyproject.toml``); at run time the same libraries are already loaded by ``import
@@ -86,14 +86,13 @@ def _extension(
     )
 
 
-native = _extension("planners._native", "planners/_native.cpp", ["pinocchio_default", "dl"], [])
-# GeometryData's layout depends on PINOCCHIO_WITH_COLLISION: defined as the wheel's
+# GeometryData's layout depends on PINOCCHIO_WITH_COLLISION: both extensions read it (the
+# whole-body rows of include/armplan/body_rows.hpp), defined as the wheel's
 # pinocchio_collision target defines it.
-scene = _extension(
-    "robots._scene",
-    "robots/_scene.cpp",
-    ["pinocchio_collision", "pinocchio_default"],
-    [("PINOCCHIO_WITH_COLLISION", None), ("PINOCCHIO_WITH_HPP_FCL", None)],
-)
+COLLISION = [("PINOCCHIO_WITH_COLLISION", None), ("PINOCCHIO_WITH_HPP_FCL", None)]
+LIBRARIES = ["pinocchio_collision", "pinocchio_default"]
+
+native = _extension("planners._native", "planners/_native.cpp", [*LIBRARIES, "dl"], COLLISION)
+scene = _extension("robots._scene", "robots/_scene.cpp", [*LIBRARIES, "dl"], COLLISION)
 
 setup(ext_modules=[native, scene])

@@ -35,6 +35,7 @@ import reference as ref
 import robots
 from clients import PlanClient
 from planners import (
+    ClfCbfParams,
     ClfCbfPlanner,
     DescentParams,
     GradientPlanner,
@@ -44,6 +45,8 @@ from planners import (
     load_world,
 )
 from planners.classic import ARM_GRADIENT, POINT_CLFCBF, POINT_GRADIENT
+from planners.clfcbf import ClfCbfController
+from planners.descent import descend
 from planners.sweep import SweepGrid, plan_cell, sweep
 from service.keys import Endpoint
 from service.planning import PlanExecutor, parse_request
@@ -219,7 +222,7 @@ HEAVY = {
 reply): planning outweighs the round trip, so throughput measures the workers."""
 
 
-def plain_body_rows(scene: robots.BodyScene) -> robots.BodyDistances:
+def plain_body_rows(scene: robots.BodyScene, state: robots.KinematicState) -> robots.BodyDistances:
     """A plain reading of a scene's rows: Pinocchio and coal from Python, one pair at a time.
 
     This is how armplan read them before ``robots/_scene.cpp``: placements and distances
@@ -241,7 +244,7 @@ def plain_body_rows(scene: robots.BodyScene) -> robots.BodyDistances:
         p1[k] = res.getNearestPoint1()
         p2[k] = res.getNearestPoint2()
         normal[k] = res.normal
-    origins, jacs = robot.joint_jacobians()
+    origins, jacs = robot.joint_jacobians(state)
     bodies = [int(g.parentJoint) for g in robot.collision_model.geometryObjects]
     joints = np.tile(bodies, n // len(bodies))
     gradient = -np.einsum("ni,nij->nj", normal, jacs[joints, :3]) + np.einsum(
@@ -250,44 +253,56 @@ def plain_body_rows(scene: robots.BodyScene) -> robots.BodyDistances:
     return robots.BodyDistances(dist, gradient, p1, p2, normal)
 
 
+class PythonClfCbf(ClfCbfController):
+    """The CLF-CBF controller with every step in the Python loop (the compiled rows kept)."""
+
+    def compiled_loop(self, problem: Problem, params: DescentParams) -> None:
+        """None: the Python loop takes every step."""
+        return None
+
+
 def body_part(repeats: int) -> list[str]:
     """Whole-body rows of the Panda (compiled against :func:`plain_body_rows`) and its plan.
 
-    The rows are checked equal first (both read the same coal results, to 1e-12); the plan
-    is then timed with the compiled rows and with the plain ones swapped in.
+    The rows are checked equal first (both read the same coal results, to 1e-12). The plan
+    (whole body, joint limits) is timed in the compiled loop and in the Python loop, after
+    checking both give the same path (1e-9).
     """
     executor = PlanExecutor("bench")
     problem = executor.problem(parse_request(json.dumps(HEAVY).encode()))
     scene = problem.protection.scene  # type: ignore[attr-defined]
     robot = problem.robot
-    robot.kinematics(problem.start)
-    plain = plain_body_rows(scene)
-    ours = scene.distances()
+    state = robot.kinematics(problem.start)
+    plain = plain_body_rows(scene, state)
+    ours = scene.distances(state)
     for name in ("distance", "gradient", "body_point", "obstacle_point", "normal"):
         if np.abs(getattr(ours, name) - getattr(plain, name)).max() > 1e-12:
             raise SystemExit(f"whole-body rows: {name} differs from the plain reading")
-    t_ours = repeat(scene.distances, repeats * 100)
-    t_plain = repeat(lambda: plain_body_rows(scene), repeats * 100)
-    descent = parse_request(json.dumps(HEAVY).encode()).descent_params(spatial=True)
-    planner = ClfCbfPlanner(descent)
-    compiled = planner.plan(problem)
-    t_plan = repeat(lambda: planner.plan(problem), max(repeats // 3, 2))
-    original = robots.BodyScene.distances
-    robots.BodyScene.distances = plain_body_rows  # type: ignore[method-assign]
-    try:
-        swapped = planner.plan(problem)
-        t_swapped = repeat(lambda: planner.plan(problem), max(repeats // 3, 2))
-    finally:
-        robots.BodyScene.distances = original  # type: ignore[method-assign]
-    if swapped.steps != compiled.steps or np.abs(swapped.path - compiled.path).max() > 1e-9:
-        raise SystemExit("the Panda plan differs with the plain whole-body rows")
+    t_ours = repeat(lambda: scene.distances(state), repeats * 100)
+    t_plain = repeat(lambda: plain_body_rows(scene, state), repeats * 100)
+    descent = parse_request(json.dumps(HEAVY).encode()).descent_params(
+        ClfCbfPlanner.default_descent(robot)
+    )
+    qp = ClfCbfParams()
+    m = qp.slack_weight(1.0, robot.spatial)
+    limits = (robot.lower_limits, robot.upper_limits)
+    compiled = descend(problem, ClfCbfController(qp, m, limits), descent)
+    python = descend(problem, PythonClfCbf(qp, m, limits), descent)
+    if python.steps != compiled.steps or np.abs(python.path - compiled.path).max() > 1e-9:
+        raise SystemExit("the Panda plan differs between the compiled and the Python loop")
+    runs = max(repeats // 3, 2)
+    t_plan = repeat(lambda: descend(problem, ClfCbfController(qp, m, limits), descent), runs)
+    t_python = repeat(lambda: descend(problem, PythonClfCbf(qp, m, limits), descent), runs)
     steps = compiled.steps
+    per_step = t_plan.median / steps * 1e6
     return [
         f"body     panda    {scene.n_pairs} rows: compiled {t_ours.us()}  plain "
         f"{t_plain.us()}  plain/compiled {t_plain.median / t_ours.median:5.1f}×  answers: ok",
-        f"body     panda    whole-body CLF-CBF plan ({steps} steps): {t_plan.median * 1e3:.1f} "
-        f"ms ({t_plan.median / steps * 1e6:.0f} µs/step), with the plain rows "
-        f"{t_swapped.median * 1e3:.1f} ms: {t_swapped.median / t_plan.median:.2f}×  answers: ok",
+        f"body     panda    whole-body CLF-CBF plan with joint limits ({steps} steps, "
+        f"{ClfCbfController(qp, m, limits).layout(robot.nv, scene.n_pairs).n_rows} QP rows): "
+        f"compiled loop {t_plan.median * 1e3:.1f} ms ({per_step:.0f} µs/step, target ≤ 30), "
+        f"Python loop {t_python.median * 1e3:.1f} ms ({t_python.median / steps * 1e6:.0f} "
+        f"µs/step): {t_python.median / t_plan.median:.2f}×  answers: ok",
     ]
 
 
@@ -298,7 +313,7 @@ class Service:
         self.port = free_port()
         self.endpoint = tcp_endpoint(self.port)
         self.process = subprocess.Popen(
-            [sys.executable, "-m", "service.cli", "serve", "--workers", str(workers),
+            [sys.executable, "-m", "cli.main", "serve", "--workers", str(workers),
              "--listen", self.endpoint, "--log-level", "WARNING"],
             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
         )  # fmt: skip

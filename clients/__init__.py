@@ -1,4 +1,4 @@
-"""Clients of the armplan service: the Python library and the ``armplan plan`` command."""
+"""Clients of the armplan service: :class:`PlanClient`, worker discovery and client errors."""
 
 from clients.errors import (
     ClientError,

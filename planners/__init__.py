@@ -1,6 +1,11 @@
-"""Planners: sphere worlds, potentials, the gradient planner and the CLF-CBF planner."""
+"""Planners: worlds, potentials, the gradient and CLF-CBF planners, sweeps.
 
-from planners.clfcbf import ClfCbfPlanner, QpData, QpSolution, QpSolver, build_qp
+The descent loop has two controllers: the gradient of the potential, and the CLF-CBF QP (a
+stack of row blocks solved by OSQP); their steps run in compiled code. Imports only
+:mod:`robots` among the project's packages.
+"""
+
+from planners.clfcbf import ClfCbfPlanner
 from planners.exceptions import (
     InvalidParameterError,
     PlannerError,
@@ -9,6 +14,15 @@ from planners.exceptions import (
     WorldFormatError,
 )
 from planners.gradient import GradientPlanner
+from planners.osqp_backend import (
+    DEFAULT_SCHEME,
+    QpData,
+    QpPattern,
+    QpSolution,
+    QpSolver,
+    SolveScheme,
+    invalid_data,
+)
 from planners.params import (
     CLFCBF_DEFAULTS,
     GRADIENT_DEFAULTS,
@@ -30,29 +44,41 @@ from planners.potentials import (
 )
 from planners.problem import Problem
 from planners.protection import Barrier, Protect
+from planners.qp import (
+    BarrierRows,
+    ClfRow,
+    JointLimitRows,
+    QpBlock,
+    QpBuilder,
+    QpInputs,
+    QpLayout,
+    VelocityRows,
+    build_qp,
+    clfcbf_layout,
+)
+from planners.registry import PLANNER_NAMES, PLANNERS
 from planners.result import PlanResult, Status
 from planners.world import Clearance, Solid, Sphere, World, load_world, shipped_worlds
 
-PLANNERS: dict[str, type[GradientPlanner] | type[ClfCbfPlanner]] = {
-    GradientPlanner.name: GradientPlanner,
-    ClfCbfPlanner.name: ClfCbfPlanner,
-}
-"""Planner classes by their request name."""
-
 __all__ = [
     "CLFCBF_DEFAULTS",
+    "DEFAULT_SCHEME",
     "GRADIENT_DEFAULTS",
     "PLANNERS",
+    "PLANNER_NAMES",
     "SPATIAL_CLFCBF_DEFAULTS",
     "SPATIAL_SLACK_WEIGHT",
     "Attractive",
     "Barrier",
+    "BarrierRows",
     "Clearance",
     "ClfCbfParams",
     "ClfCbfPlanner",
+    "ClfRow",
     "DescentParams",
     "GradientPlanner",
     "InvalidParameterError",
+    "JointLimitRows",
     "JointPotential",
     "PlanResult",
     "PlannerError",
@@ -61,20 +87,29 @@ __all__ = [
     "PotentialValue",
     "Problem",
     "Protect",
+    "QpBlock",
+    "QpBuilder",
     "QpData",
+    "QpInputs",
+    "QpLayout",
+    "QpPattern",
     "QpSolution",
     "QpSolver",
     "Repulsive",
     "Shape",
     "Solid",
+    "SolveScheme",
     "Sphere",
     "Status",
     "Total",
     "UnknownChoiceError",
     "UnknownWorldError",
+    "VelocityRows",
     "World",
     "WorldFormatError",
     "build_qp",
+    "clfcbf_layout",
+    "invalid_data",
     "load_world",
     "pull_back",
     "shipped_worlds",

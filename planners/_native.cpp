@@ -1,26 +1,29 @@
-// planners._native: compiled step loops of the planners (wrapped by planners/compiled.py).
+// planners._native: compiled step loops of the planners and the QP solver (wrapped by
+// planners/compiled.py and planners/osqp_backend.py).
 //
-// ToolField evaluates a tool point among obstacles: the same Pinocchio kinematics as
-// robots.Robot.kinematics, the same coal distance functors, request and result objects as
-// planners.world.DistanceField (taken from Python, not rebuilt), and the same formulas as
-// planners/potentials.py. ToolDescent (gradient) and ClfCbfToolLoop (CLF-CBF, with OSQP's C
-// API from the library the osqp package loaded) run the descent loop of planners/descent.py
-// over it. They stop at the first point where any stopping rule of the loop could apply and
-// leave that point to the Python loop, which evaluates it and words the verdict.
+// A field evaluates a configuration into a Point: the same Pinocchio kinematics as
+// robots.Robot.kinematics, the protected rows (the tool point against the coal objects of
+// planners.world.DistanceField, or every body through the rows of robots.BodyScene, both taken
+// from Python, not rebuilt) and the potentials of planners/potentials.py. GradientLoop and
+// ClfCbfLoop run the descent loop of planners/descent.py over a field; ClfCbfLoop fills the QP
+// of planners/qp.py block by block, as the layout's blocks say, and solves it with the scheme of
+// include/armplan/osqp_qp.hpp. The loops stop at the first point where any stopping rule of the
+// Python loop could apply and leave that point to it, which evaluates it and words the verdict.
 //
 // sweep_point_spheres runs the batched sweep of planners/sweep.py over every cell at once,
-// with the closed-form distances of a point to spheres.
+// with the closed-form distances of a point to spheres; its Stop codes are exported.
 //
 // The loops release the GIL while they step.
 
 #include <Python.h>
-#include <dlfcn.h>
 
 #include <boost/python.hpp>
 
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <memory>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -30,19 +33,24 @@
 #include <pinocchio/algorithm/frames.hpp>
 #include <pinocchio/algorithm/jacobian.hpp>
 
+#include "armplan/body_rows.hpp"
+#include "armplan/osqp_qp.hpp"
 #include "armplan/support.hpp"
-#include "osqp_api_types.h"
 
 namespace bp = boost::python;
 
 namespace {
 
 using armplan_native::Array;
-using armplan_native::extract_ref;
-using armplan_native::raise;
+using armplan_native::BodyRows;
 using armplan_native::Data;
+using armplan_native::extract_ref;
 using armplan_native::Model;
+using armplan_native::OsqpQp;
+using armplan_native::QpOutcome;
+using armplan_native::raise;
 using Clock = std::chrono::steady_clock;
+using RowMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr double kInf = std::numeric_limits<double>::infinity();
@@ -58,157 +66,279 @@ class NoGil {
   PyThreadState* state_;
 };
 
-Clock::time_point deadline_after(double seconds) {
-  if (!(seconds < 1e9)) return Clock::time_point::max();
+// seconds: None (no deadline) or the time left [s].
+Clock::time_point deadline_after(const bp::object& seconds) {
+  if (seconds.is_none()) return Clock::time_point::max();
+  const double left = bp::extract<double>(seconds)();
+  if (std::isnan(left)) raise(PyExc_ValueError, "seconds must be None or a number");
   return Clock::now() + std::chrono::duration_cast<Clock::duration>(
-                            std::chrono::duration<double>(std::max(seconds, 0.0)));
+                            std::chrono::duration<double>(std::max(left, 0.0)));
 }
 
-// A tool point among obstacles: kinematics, distances and potentials at one configuration.
-class ToolField {
+template <class T>
+T get(const bp::object& obj, const char* name) {
+  return bp::extract<T>(obj.attr(name))();
+}
+
+// Everything the loops read at one configuration.
+struct Point {
+  Eigen::Vector3d position;                        // tool position [m]
+  Eigen::Matrix<double, 3, Eigen::Dynamic> jacobian;  // tool Jacobian, (3, nv)
+  double attractive = 0.0;                         // U_attr
+  Eigen::Vector3d attractive_gradient;             // grad U_attr in task space
+  double value = 0.0;                              // the planned potential
+  Eigen::VectorXd gradient;                        // its joint-space gradient, (nv,)
+  double minimum = kInf;                           // smallest protected distance [m]
+  Eigen::VectorXd distance;                        // protected distances, (n,) [m]
+  RowMatrix barrier;                               // their joint-space gradients, (n, nv)
+  std::vector<char> active;                        // rows the QP enforces, (n,)
+};
+
+// The robot's kinematics and the goal's attractive potential (planners.potentials.Attractive).
+class Kinematics {
  public:
-  // Args (Python): model, data (pinocchio), frame_id, point (coal shape of the tool point),
-  // shapes, transforms (coal, one per obstacle), sign (float64 (n,)), centers (float64 (m, 3),
-  // the sphere centers, the first m obstacles), influence (float64 (n,)), request, result (coal),
-  // goal (float64 (3,)), power (1 conic, 2 quadratic), weight (alpha), task_dim.
-  ToolField(bp::object model, bp::object data, int frame_id, bp::object point, bp::list shapes,
-            bp::list transforms, bp::object sign, bp::object centers, bp::object influence,
-            bp::object request, bp::object result, bp::object goal, int power, double weight,
-            int task_dim)
-      : keep_(bp::make_tuple(model, data, point, shapes, transforms, request, result)),
-        model_(extract_ref<Model>(model, "model")),
-        data_(extract_ref<Data>(data, "data")),
-        frame_id_(static_cast<pinocchio::FrameIndex>(frame_id)),
-        request_(extract_ref<coal::DistanceRequest>(request, "request")),
-        result_(extract_ref<coal::DistanceResult>(result, "result")),
-        power_(power),
-        weight_(weight),
-        task_dim_(task_dim),
+  explicit Kinematics(const bp::object& spec)
+      : keep_(bp::make_tuple(spec.attr("model"), spec.attr("data"))),
+        model_(extract_ref<Model>(keep_[0], "spec.model")),
+        data_(extract_ref<Data>(keep_[1], "spec.data")),
+        power_(get<int>(spec, "power")),
+        task_dim_(get<int>(spec, "task_dim")),
         jacobian6_(6, model_.nv) {
-    if (frame_id < 0 || frame_id >= model_.nframes)
+    const int frame = get<int>(spec, "frame_id");
+    if (frame < 0 || frame >= model_.nframes)
       raise(PyExc_ValueError, "frame_id is not a frame of the model");
-    if (power != 1 && power != 2) raise(PyExc_ValueError, "power must be 1 or 2");
-    if (task_dim < 1 || task_dim > 3) raise(PyExc_ValueError, "task_dim must be 1, 2 or 3");
+    frame_id_ = static_cast<pinocchio::FrameIndex>(frame);
+    if (power_ != 1 && power_ != 2) raise(PyExc_ValueError, "power must be 1 or 2");
+    if (task_dim_ < 1 || task_dim_ > 3) raise(PyExc_ValueError, "task_dim must be 1, 2 or 3");
     if (model_.nq != model_.nv) raise(PyExc_ValueError, "the model must have nq == nv");
-    const auto& tool = extract_ref<coal::CollisionGeometry>(point, "point");
-    const Py_ssize_t n = bp::len(shapes);
-    if (bp::len(transforms) != n)
-      raise(PyExc_ValueError, "shapes and transforms must have the same length");
-    for (Py_ssize_t i = 0; i < n; ++i) {
-      const auto& shape = extract_ref<coal::CollisionGeometry>(shapes[i], "shapes[i]");
-      pairs_.emplace_back(&tool, &shape);
-      transforms_.push_back(&extract_ref<coal::Transform3s>(transforms[i], "transforms[i]"));
-    }
-    Array s(sign, "sign", 'd', n, false), eta(influence, "influence", 'd', n, false);
-    sign_.assign(s.f(), s.f() + n);
-    influence_.assign(eta.f(), eta.f() + n);
-    Array c(centers, "centers", 'd', -1, false);
-    if (c.size() % 3 != 0 || c.size() / 3 > n)
-      raise(PyExc_ValueError, "centers must have shape (m, 3) with m <= the obstacles");
-    for (Py_ssize_t i = 0; i < c.size() / 3; ++i)
-      centers_.emplace_back(c.f()[3 * i], c.f()[3 * i + 1], c.f()[3 * i + 2]);
-    Array g(goal, "goal", 'd', 3, false);
+    Array g(spec.attr("goal"), "goal", 'd', 3, false);
     goal_ = Eigen::Vector3d(g.f()[0], g.f()[1], g.f()[2]);
-    distance_.resize(n);
-    gradient_.resize(n);
   }
 
-  // Kinematics (as robots.Robot.kinematics), distances (as planners.world.DistanceField) and
-  // potentials (as planners.potentials) at q. Returns false where the Python loop must look:
-  // a non-finite configuration or tool position, or a distance that is not > 0.
-  bool evaluate(const Eigen::Ref<const Eigen::VectorXd>& q) {
+  Py_ssize_t nv() const { return model_.nv; }
+  int task_dim() const { return task_dim_; }
+  const Model& model() const { return model_; }
+  Data& data() const { return data_; }
+
+  // As robots.Robot.kinematics; false for a non-finite configuration or tool position.
+  bool compute(const Eigen::Ref<const Eigen::VectorXd>& q, Point& pt) {
     pinocchio::computeJointJacobians(model_, data_, q);
     pinocchio::updateFramePlacements(model_, data_);
     jacobian6_.setZero();
     pinocchio::getFrameJacobian(model_, data_, frame_id_, pinocchio::LOCAL_WORLD_ALIGNED,
                                 jacobian6_);
-    position = data_.oMf[frame_id_].translation();
-    jacobian = jacobian6_.topRows<3>();
-    if (!q.allFinite() || !position.allFinite()) return false;
-    point_tf_.setTranslation(position);
-    minimum = kInf;
+    pt.position = data_.oMf[frame_id_].translation();
+    pt.jacobian = jacobian6_.topRows<3>();
+    if (!q.allFinite() || !pt.position.allFinite()) return false;
+    const Eigen::Vector3d e = pt.position - goal_;
+    const double dist = std::sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]);
+    if (power_ == 2) {
+      pt.attractive = dist * dist;
+      pt.attractive_gradient = 2.0 * e;
+    } else if (dist == 0.0) {
+      pt.attractive = 0.0;
+      pt.attractive_gradient.setZero();
+    } else {
+      pt.attractive = dist;
+      pt.attractive_gradient = e / dist;
+    }
+    return true;
+  }
+
+ private:
+  bp::tuple keep_;
+  const Model& model_;
+  Data& data_;
+  pinocchio::FrameIndex frame_id_ = 0;
+  int power_, task_dim_;
+  Eigen::Vector3d goal_;
+  pinocchio::Data::Matrix6x jacobian6_;
+};
+
+// What a plan keeps clear: fills a Point at a configuration.
+class Field {
+ public:
+  explicit Field(const bp::object& spec)
+      : kinematics_(spec), weight_(get<double>(spec, "weight")) {}
+  virtual ~Field() = default;
+  Field(const Field&) = delete;
+  Field& operator=(const Field&) = delete;
+
+  // Kinematics, rows and potentials at q. False where the Python loop must look: a
+  // non-finite configuration or tool position, or a protected distance that is not > 0.
+  virtual bool evaluate(const Eigen::Ref<const Eigen::VectorXd>& q, Point& pt) = 0;
+  virtual std::size_t n_rows() const = 0;
+
+  Py_ssize_t nv() const { return kinematics_.nv(); }
+  int task_dim() const { return kinematics_.task_dim(); }
+  const Model& model() const { return kinematics_.model(); }
+
+  Point point() const {
+    Point pt;
+    pt.jacobian.resize(3, nv());
+    pt.gradient.resize(nv());
+    pt.distance.resize(static_cast<Py_ssize_t>(n_rows()));
+    pt.barrier.resize(static_cast<Py_ssize_t>(n_rows()), nv());
+    pt.active.assign(n_rows(), 1);
+    return pt;
+  }
+
+ protected:
+  Kinematics kinematics_;
+  double weight_;
+};
+
+// The tool point among the obstacles of a planners.world.DistanceField (planners.world
+// clearance, planners.potentials.Repulsive summed in task space, then pulled back).
+class ToolField : public Field {
+ public:
+  // spec: a planners.compiled.FieldSpec with query (a planners.world.CoalQuery) and
+  // influence; rows: whether to fill the barrier's joint-space gradients (the QP's rows).
+  ToolField(const bp::object& spec, bool rows)
+      : Field(spec), rows_(rows) {
+    const bp::object query = spec.attr("query");
+    keep_ = bp::make_tuple(query, query.attr("request"), query.attr("result"));
+    request_ = &extract_ref<coal::DistanceRequest>(keep_[1], "query.request");
+    result_ = &extract_ref<coal::DistanceResult>(keep_[2], "query.result");
+    const auto& tool = extract_ref<coal::CollisionGeometry>(query.attr("point"), "query.point");
+    const bp::object shapes = query.attr("shapes"), transforms = query.attr("transforms");
+    const Py_ssize_t n = bp::len(shapes);
+    if (bp::len(transforms) != n)
+      raise(PyExc_ValueError, "shapes and transforms must have the same length");
+    for (Py_ssize_t i = 0; i < n; ++i) {
+      const auto& shape = extract_ref<coal::CollisionGeometry>(shapes[i], "query.shapes[i]");
+      pairs_.emplace_back(&tool, &shape);
+      transforms_.push_back(
+          &extract_ref<coal::Transform3s>(transforms[i], "query.transforms[i]"));
+    }
+    Array s(query.attr("sign"), "query.sign", 'd', n, false);
+    Array eta(spec.attr("influence"), "influence", 'd', n, false);
+    sign_.assign(s.f(), s.f() + n);
+    influence_.assign(eta.f(), eta.f() + n);
+    Array c(query.attr("centers"), "query.centers", 'd', -1, false);
+    if (c.size() % 3 != 0 || c.size() / 3 > n)
+      raise(PyExc_ValueError, "centers must have shape (m, 3) with m <= the obstacles");
+    for (Py_ssize_t i = 0; i < c.size() / 3; ++i)
+      centers_.emplace_back(c.f()[3 * i], c.f()[3 * i + 1], c.f()[3 * i + 2]);
+    gradient_.resize(n);
+  }
+
+  std::size_t n_rows() const override { return pairs_.size(); }
+
+  bool evaluate(const Eigen::Ref<const Eigen::VectorXd>& q, Point& pt) override {
+    if (!kinematics_.compute(q, pt)) return false;
+    point_tf_.setTranslation(pt.position);
+    pt.minimum = kInf;
     for (std::size_t i = 0; i < pairs_.size(); ++i) {
-      double d = pairs_[i](point_tf_, *transforms_[i], request_, result_);
-      Eigen::Vector3d grad = result_.normal;
-      if (i < centers_.size() && position == centers_[i]) grad.setZero();
+      double d = pairs_[i](point_tf_, *transforms_[i], *request_, *result_);
+      Eigen::Vector3d grad = result_->normal;
+      if (i < centers_.size() && pt.position == centers_[i]) grad.setZero();
       d *= sign_[i];
       grad *= -sign_[i];
       if (!(std::isfinite(d) && d > 0.0)) return false;
-      distance_[i] = d;
+      pt.distance[static_cast<Py_ssize_t>(i)] = d;
       gradient_[i] = grad;
-      minimum = std::min(minimum, d);
-    }
-    const Eigen::Vector3d e = position - goal_;
-    const double dist = std::sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]);
-    if (power_ == 2) {
-      attractive = dist * dist;
-      attractive_gradient = 2.0 * e;
-    } else if (dist == 0.0) {
-      attractive = 0.0;
-      attractive_gradient.setZero();
-    } else {
-      attractive = dist;
-      attractive_gradient = e / dist;
+      pt.minimum = std::min(pt.minimum, d);
     }
     double rep_value = 0.0;
     Eigen::Vector3d rep = Eigen::Vector3d::Zero();
     for (std::size_t i = 0; i < pairs_.size(); ++i) {
-      const double d = distance_[i];
+      const double d = pt.distance[static_cast<Py_ssize_t>(i)];
       if (!(d < influence_[i])) continue;
       const double gap = 1.0 / d - 1.0 / influence_[i];
       rep_value += gap * gap;
       rep -= (gap / (d * d)) * gradient_[i];
     }
-    value = attractive + weight_ * (0.5 * rep_value);
-    total_gradient = attractive_gradient + weight_ * rep;
+    pt.value = pt.attractive + weight_ * (0.5 * rep_value);
+    const Eigen::Vector3d total = pt.attractive_gradient + weight_ * rep;
+    pt.gradient.noalias() = pt.jacobian.transpose() * total;
+    if (rows_)
+      for (std::size_t i = 0; i < pairs_.size(); ++i)
+        pt.barrier.row(static_cast<Py_ssize_t>(i)).noalias() =
+            (pt.jacobian.transpose() * gradient_[i]).transpose();
     return true;
   }
 
-  Py_ssize_t nv() const { return model_.nv; }
-  int task_dim() const { return task_dim_; }
-  std::size_t obstacles() const { return pairs_.size(); }
-  const Eigen::Vector3d& distance_gradient(std::size_t i) const { return gradient_[i]; }
-  double distance(std::size_t i) const { return distance_[i]; }
-
-  // Results of the last evaluate().
-  Eigen::Vector3d position;
-  Eigen::Matrix<double, 3, Eigen::Dynamic> jacobian;
-  double minimum = kInf;
-  double attractive = 0.0, value = 0.0;
-  Eigen::Vector3d attractive_gradient, total_gradient;
-
  private:
+  bool rows_;
   bp::tuple keep_;  // the Python objects whose C++ objects this field uses
-  const Model& model_;
-  Data& data_;
-  pinocchio::FrameIndex frame_id_;
-  const coal::DistanceRequest& request_;
-  coal::DistanceResult& result_;
+  const coal::DistanceRequest* request_ = nullptr;
+  coal::DistanceResult* result_ = nullptr;
   coal::Transform3s point_tf_;
   std::vector<coal::ComputeDistance> pairs_;
   std::vector<const coal::Transform3s*> transforms_;
   std::vector<double> sign_, influence_;
   std::vector<Eigen::Vector3d> centers_;
-  Eigen::Vector3d goal_;
-  int power_;
-  double weight_;
-  int task_dim_;
-  pinocchio::Data::Matrix6x jacobian6_;
-  std::vector<double> distance_;
   std::vector<Eigen::Vector3d> gradient_;
 };
 
-// The path arrays of planners.descent.descend, written row by row.
+// Every collision body against every obstacle: the rows of a robots.BodyScene, the joint-space
+// repulsion of planners.potentials.barrier_potential, rows active inside their influence.
+class BodyField : public Field {
+ public:
+  // spec: a planners.compiled.FieldSpec with scene (a robots.BodyScene) and influence.
+  explicit BodyField(const bp::object& spec) : Field(spec), rows_(spec.attr("scene")) {
+    const auto n = static_cast<Py_ssize_t>(rows_.n_rows());
+    Array eta(spec.attr("influence"), "influence", 'd', n, false);
+    influence_.assign(eta.f(), eta.f() + n);
+    p1_.resize(3 * n);
+    p2_.resize(3 * n);
+    normal_.resize(3 * n);
+    repulsion_.resize(nv());
+  }
+
+  std::size_t n_rows() const override { return rows_.n_rows(); }
+
+  bool evaluate(const Eigen::Ref<const Eigen::VectorXd>& q, Point& pt) override {
+    if (!kinematics_.compute(q, pt)) return false;
+    const std::size_t n = rows_.n_rows();
+    rows_.compute(pt.distance.data(), p1_.data(), p2_.data(), normal_.data(), pt.barrier.data());
+    pt.minimum = kInf;
+    for (std::size_t i = 0; i < n; ++i) {
+      const double d = pt.distance[static_cast<Py_ssize_t>(i)];
+      if (!(std::isfinite(d) && d > 0.0)) return false;
+      pt.minimum = std::min(pt.minimum, d);
+    }
+    double rep_value = 0.0;
+    repulsion_.setZero();
+    for (std::size_t i = 0; i < n; ++i) {
+      const auto r = static_cast<Py_ssize_t>(i);
+      const double d = pt.distance[r];
+      pt.active[i] = d < influence_[i];
+      if (!pt.active[i]) continue;
+      const double gap = 1.0 / d - 1.0 / influence_[i];
+      rep_value += gap * gap;
+      repulsion_.noalias() -= (gap / (d * d)) * pt.barrier.row(r).transpose();
+    }
+    pt.value = pt.attractive + weight_ * (0.5 * rep_value);
+    pt.gradient.noalias() = pt.jacobian.transpose() * pt.attractive_gradient;
+    pt.gradient += weight_ * repulsion_;
+    return true;
+  }
+
+ private:
+  BodyRows rows_;
+  std::vector<double> influence_, p1_, p2_, normal_;
+  Eigen::VectorXd repulsion_;
+};
+
+std::unique_ptr<Field> make_field(const bp::object& spec, bool rows) {
+  const std::string kind = get<std::string>(spec, "kind");
+  if (kind == "tool") return std::make_unique<ToolField>(spec, rows);
+  if (kind == "body") return std::make_unique<BodyField>(spec);
+  raise(PyExc_ValueError, "spec.kind must be 'tool' or 'body', got '" + kind + "'");
+}
+
+// The path arrays of a planners.compiled.PathBuffer, written row by row.
 struct PathArrays {
-  PathArrays(const bp::object& q, const bp::object& path, const bp::object& tool,
-             const bp::object& values, const bp::object& clearance, const bp::object& slack,
-             Py_ssize_t nq, int task_dim, int nb_steps)
+  PathArrays(const bp::object& q, const bp::object& buffer, Py_ssize_t nq, int task_dim,
+             int nb_steps)
       : q(q, "q", 'd', nq, true),
-        path(path, "path", 'd', -1, true),
-        tool(tool, "tool_path", 'd', -1, true),
-        values(values, "values", 'd', -1, true),
-        clearance(clearance, "clearance", 'd', -1, true),
-        slack(slack, "slack", 'd', -1, true) {
+        path(buffer.attr("path"), "path", 'd', -1, true),
+        tool(buffer.attr("tool_path"), "tool_path", 'd', -1, true),
+        values(buffer.attr("potential"), "potential", 'd', -1, true),
+        clearance(buffer.attr("clearance"), "clearance", 'd', -1, true),
+        slack(buffer.attr("slack"), "slack", 'd', -1, true) {
     if (nb_steps > this->values.size() || nb_steps > this->clearance.size() ||
         nb_steps > this->slack.size() || this->path.size() < nb_steps * nq ||
         this->tool.size() < nb_steps * task_dim)
@@ -217,277 +347,297 @@ struct PathArrays {
   Array q, path, tool, values, clearance, slack;
 };
 
-// The descent loop of planners/descent.py over a ToolField: steps from point k while no
-// stopping rule can apply. control(v, slack) computes the velocity at the field's last
-// evaluation, or returns false to stop. Returns (k, velocity, slack): the first point left to
-// the Python loop and, when a stopping rule on the control itself stopped the loop, the
-// control computed there (else None).
+// Where a loop stopped: the first point left to the Python loop and, when a stopping rule on
+// the control itself stopped the loop, the control computed there.
+struct Advance {
+  int step = 0;
+  bp::object velocity;  // None, or the velocity as a list
+  bp::object slack;     // None, or the CLF slack
+};
+
+// The step rule of planners.descent.descend: q + epsilon v, clipped to the joint limits when
+// clip_lower / clip_upper are given (the gradient planner on spatial arms).
+struct StepRule {
+  explicit StepRule(const bp::object& spec, Py_ssize_t nv)
+      : epsilon(get<double>(spec, "epsilon")), tolerance(get<double>(spec, "tolerance")) {
+    const bp::object lo = spec.attr("clip_lower"), up = spec.attr("clip_upper");
+    if (lo.is_none() != up.is_none())
+      raise(PyExc_ValueError, "clip_lower and clip_upper go together");
+    clip = !lo.is_none();
+    if (clip) {
+      Array l(lo, "clip_lower", 'd', nv, false), u(up, "clip_upper", 'd', nv, false);
+      lower = Eigen::Map<const Eigen::VectorXd>(l.f(), nv);
+      upper = Eigen::Map<const Eigen::VectorXd>(u.f(), nv);
+    }
+  }
+  double epsilon, tolerance;
+  bool clip = false;
+  Eigen::VectorXd lower, upper;
+};
+
+// The descent loop of planners/descent.py over a field: steps from point k while no stopping
+// rule can apply. control(pt, q, v, slack) computes the velocity at pt, or returns false to
+// stop (the Python loop then computes it and says why).
 template <class ControlFn>
-bp::tuple descend(ToolField& field, ControlFn&& control, double epsilon, double tolerance,
-                  int k, int nb_steps, double seconds_left, PathArrays& out) {
+Advance descend(Field& field, Point& pt, ControlFn&& control, const StepRule& rule, int k,
+                int nb_steps, const bp::object& seconds, PathArrays& out) {
   const Py_ssize_t nq = field.nv();
   const int dim = field.task_dim();
   if (k < 0) raise(PyExc_ValueError, "k must be >= 0");
-  const Clock::time_point deadline = deadline_after(seconds_left);
+  const Clock::time_point deadline = deadline_after(seconds);
   Eigen::Map<Eigen::VectorXd> q(out.q.f(), nq);
-  Eigen::VectorXd v(nq);
+  Eigen::VectorXd v(nq), next(nq);
   bool computed = false;
   double slack = kNaN;
   {
     NoGil released;
     for (; k < nb_steps; ++k) {
-      if (!field.evaluate(q)) break;
+      if (!field.evaluate(q, pt)) break;
       if (Clock::now() > deadline) break;
       slack = kNaN;
-      if (!control(v, slack)) break;
-      const double squared = v.squaredNorm();
+      if (!control(pt, q, v, slack)) break;
       computed = true;
-      if (!std::isfinite(squared) || std::sqrt(squared) < tolerance || k == nb_steps - 1) break;
+      double squared = v.squaredNorm();
+      if (!std::isfinite(squared)) break;
+      next = q + rule.epsilon * v;
+      if (rule.clip) {
+        next = next.cwiseMax(rule.lower).cwiseMin(rule.upper);
+        squared = ((next - q) / rule.epsilon).squaredNorm();
+      }
+      if (std::sqrt(squared) < rule.tolerance || k == nb_steps - 1) break;
       computed = false;
       double* row = out.path.f() + static_cast<Py_ssize_t>(k) * nq;
       for (Py_ssize_t j = 0; j < nq; ++j) row[j] = q[j];
-      for (int j = 0; j < dim; ++j) out.tool.f()[k * dim + j] = field.position[j];
-      out.values.f()[k] = field.value;
-      out.clearance.f()[k] = field.minimum;
+      for (int j = 0; j < dim; ++j) out.tool.f()[k * dim + j] = pt.position[j];
+      out.values.f()[k] = pt.value;
+      out.clearance.f()[k] = pt.minimum;
       out.slack.f()[k] = slack;
-      q += epsilon * v;
+      q = next;
     }
   }
-  if (!computed) return bp::make_tuple(k, bp::object(), kNaN);
-  bp::list velocity;
-  for (Py_ssize_t j = 0; j < nq; ++j) velocity.append(v[j]);
-  return bp::make_tuple(k, velocity, slack);
+  Advance stop;
+  stop.step = k;
+  if (computed) {
+    bp::list velocity;
+    for (Py_ssize_t j = 0; j < nq; ++j) velocity.append(v[j]);
+    stop.velocity = velocity;
+    if (!std::isnan(slack)) stop.slack = bp::object(slack);
+  }
+  return stop;
 }
 
-ToolField& field_of(const bp::object& obj) { return extract_ref<ToolField>(obj, "field"); }
-
-// The gradient planner's steps: v = -J^T (grad U_attr + alpha grad U_rep).
-class ToolDescent {
+// The gradient planner's steps: v = -dU/dq.
+class GradientLoop {
  public:
-  ToolDescent(bp::object field, double epsilon, double tolerance)
-      : keep_(field), field_(field_of(field)), epsilon_(epsilon), tolerance_(tolerance) {}
+  GradientLoop(const bp::object& field, const bp::object& rule)
+      : field_(make_field(field, false)), rule_(rule, field_->nv()), pt_(field_->point()) {}
 
-  bp::tuple advance(bp::object q, int k, int nb_steps, double seconds_left, bp::object path,
-                    bp::object tool, bp::object values, bp::object clearance,
-                    bp::object slack) {
-    PathArrays out(q, path, tool, values, clearance, slack, field_.nv(), field_.task_dim(),
-                   nb_steps);
-    auto control = [this](Eigen::VectorXd& v, double&) {
-      v.noalias() = -field_.jacobian.transpose() * field_.total_gradient;
+  Advance advance(const bp::object& q, int k, int nb_steps, const bp::object& seconds,
+                  const bp::object& buffer) {
+    PathArrays out(q, buffer, field_->nv(), field_->task_dim(), nb_steps);
+    auto control = [](const Point& pt, const Eigen::Ref<const Eigen::VectorXd>&,
+                      Eigen::VectorXd& v, double&) {
+      v = -pt.gradient;
       return true;
     };
-    return descend(field_, control, epsilon_, tolerance_, k, nb_steps, seconds_left, out);
+    return descend(*field_, pt_, control, rule_, k, nb_steps, seconds, out);
   }
 
  private:
-  bp::object keep_;
-  ToolField& field_;
-  double epsilon_, tolerance_;
+  std::unique_ptr<Field> field_;
+  StepRule rule_;
+  Point pt_;
 };
 
-// OSQP's C API, taken from the library the osqp Python package has loaded.
-struct OsqpApi {
-  using Setup = OSQPInt (*)(OSQPSolver**, const OSQPCscMatrix*, const OSQPFloat*,
-                            const OSQPCscMatrix*, const OSQPFloat*, const OSQPFloat*, OSQPInt,
-                            OSQPInt, const OSQPSettings*);
-  using Solve = OSQPInt (*)(OSQPSolver*);
-  using Cleanup = OSQPInt (*)(OSQPSolver*);
-  using UpdateVec = OSQPInt (*)(OSQPSolver*, const OSQPFloat*, const OSQPFloat*,
-                                const OSQPFloat*);
-  using UpdateMat = OSQPInt (*)(OSQPSolver*, const OSQPFloat*, const OSQPInt*, OSQPInt,
-                                const OSQPFloat*, const OSQPInt*, OSQPInt);
-  using Defaults = void (*)(OSQPSettings*);
-  using UpdateSettings = OSQPInt (*)(OSQPSolver*, const OSQPSettings*);
-  using Version = const char* (*)();
-
-  explicit OsqpApi(const std::string& library) {
-    void* handle = dlopen(library.c_str(), RTLD_NOW | RTLD_NOLOAD);
-    if (handle == nullptr)
-      raise(PyExc_RuntimeError, "OSQP's library " + library + " is not loaded (import osqp)");
-    setup = symbol<Setup>(handle, "osqp_setup");
-    solve = symbol<Solve>(handle, "osqp_solve");
-    cleanup = symbol<Cleanup>(handle, "osqp_cleanup");
-    update_vec = symbol<UpdateVec>(handle, "osqp_update_data_vec");
-    update_mat = symbol<UpdateMat>(handle, "osqp_update_data_mat");
-    defaults = symbol<Defaults>(handle, "osqp_set_default_settings");
-    update_settings = symbol<UpdateSettings>(handle, "osqp_update_settings");
-    const std::string version = symbol<Version>(handle, "osqp_version")();
-    dlclose(handle);  // the osqp package keeps the library loaded
-    if (version.rfind("1.", 0) != 0)
-      raise(PyExc_RuntimeError, "the compiled CLF-CBF loop reads OSQP 1.x, found " + version);
-  }
-
-  template <class F>
-  static F symbol(void* handle, const char* name) {
-    void* found = dlsym(handle, name);
-    if (found == nullptr) raise(PyExc_RuntimeError, std::string("OSQP has no ") + name);
-    return reinterpret_cast<F>(found);
-  }
-
-  Setup setup;
-  Solve solve;
-  Cleanup cleanup;
-  UpdateVec update_vec;
-  UpdateMat update_mat;
-  Defaults defaults;
-  UpdateSettings update_settings;
+// One block of the QP's rows, as a planners.qp.QpBlock describes it.
+struct Block {
+  enum Kind { kClf, kBarrier, kJointLimits, kVelocity } kind;
+  std::size_t offset, count;
+  double rate = 0.0;
+  Eigen::VectorXd lower, upper;  // joint limits, or -bound and bound
 };
 
-// The CLF-CBF planner's steps (planners/clfcbf.py) for a tool point without limit rows:
-// z = (u, delta), min ||u||^2 + m delta^2 s.t. the CLF row and one CBF row per obstacle, set
-// up once and updated at every step, each step solved loosely and polished, and the polished
-// point kept only when exact; otherwise warm retries, then a fresh tight problem.
-class ClfCbfToolLoop {
+// The CLF-CBF planner's steps: the QP of a planners.qp.QpLayout filled at each point and
+// solved with the plan's one OSQP problem.
+class ClfCbfLoop {
  public:
-  // Args (Python): field, epsilon, tolerance, c_v, c_h, slack_weight, osqp_library (path of
-  // the loaded OSQP module), infinity (OSQP's), fast_eps, check_termination, retry_eps
-  // (float64 array), tight_eps, max_iter, exact_residual.
-  ClfCbfToolLoop(bp::object field, double epsilon, double tolerance, double c_v, double c_h,
-                 double slack_weight, std::string osqp_library, double infinity,
-                 double fast_eps, int check_termination, bp::object retry_eps,
-                 double tight_eps, int max_iter, double exact_residual)
-      : keep_(field),
-        field_(field_of(field)),
-        api_(osqp_library),
-        epsilon_(epsilon),
-        tolerance_(tolerance),
-        c_v_(c_v),
-        c_h_(c_h),
-        infinity_(infinity),
-        exact_residual_(exact_residual),
-        nv_(static_cast<OSQPInt>(field_.nv())),
-        rows_(static_cast<OSQPInt>(1 + field_.obstacles())),
-        row_(field_.nv()) {
-    const OSQPInt cols = nv_ + 1;
-    cost_.assign(cols, 2.0);
-    cost_[nv_] = 2.0 * slack_weight;
-    linear_.assign(cols, 0.0);
-    for (OSQPInt j = 0; j <= cols; ++j) p_pointers_.push_back(j);
-    for (OSQPInt j = 0; j < cols; ++j) p_indices_.push_back(j);
-    for (OSQPInt j = 0; j <= cols; ++j) a_pointers_.push_back(j * rows_);
-    for (OSQPInt j = 0; j < cols; ++j)
-      for (OSQPInt i = 0; i < rows_; ++i) a_indices_.push_back(i);
-    a_.assign(static_cast<std::size_t>(rows_ * cols), 0.0);
-    a_[static_cast<std::size_t>(nv_ * rows_)] = -1.0;  // the slack's -1 in the CLF row
-    lower_.assign(rows_, -infinity_);
-    upper_.assign(rows_, infinity_);
-    auto settings = [&](double eps, bool loose) {
-      OSQPSettings s;
-      api_.defaults(&s);
-      s.verbose = 0;
-      s.eps_abs = eps;
-      s.eps_rel = eps;
-      s.polishing = 1;
-      s.warm_starting = 1;
-      s.max_iter = max_iter;
-      if (loose) s.check_termination = check_termination;
-      return s;
-    };
-    fast_ = settings(fast_eps, true);
-    Array retry(retry_eps, "retry_eps", 'd', -1, false);
-    for (Py_ssize_t i = 0; i < retry.size(); ++i) retries_.push_back(settings(retry.f()[i], true));
-    tight_ = settings(tight_eps, false);
+  // field, rule: as GradientLoop's; layout: a planners.qp.QpLayout; pattern: its QpPattern;
+  // scheme: a planners.osqp_backend.SolveScheme.
+  ClfCbfLoop(const bp::object& field, const bp::object& rule, const bp::object& layout,
+             const bp::object& pattern, const bp::object& scheme)
+      : field_(make_field(field, true)),
+        rule_(rule, field_->nv()),
+        pt_(field_->point()),
+        qp_(pattern, scheme) {
+    const Py_ssize_t nv = field_->nv();
+    if (get<Py_ssize_t>(layout, "nv") != nv || qp_.cols() != nv + 1)
+      raise(PyExc_ValueError, "the layout's nv is not the robot's");
+    rows_ = static_cast<std::size_t>(qp_.rows());
+    position_.assign(rows_ * static_cast<std::size_t>(nv + 1), -1);
+    for (std::size_t r = 0; r < rows_; ++r)
+      for (Py_ssize_t c = 0; c <= nv; ++c)
+        position_[static_cast<std::size_t>(c) * rows_ + r] =
+            qp_.position(static_cast<OSQPInt>(r), static_cast<OSQPInt>(c));
+    const bp::object blocks = layout.attr("blocks"), offsets = layout.attr("offsets");
+    for (Py_ssize_t b = 0; b < bp::len(blocks); ++b) {
+      const bp::object obj = blocks[b];
+      const std::string kind = get<std::string>(obj, "kind");
+      Block block{};
+      block.offset = bp::extract<std::size_t>(offsets[b])();
+      block.count = bp::extract<std::size_t>(offsets[b + 1])() - block.offset;
+      if (kind == "clf") {
+        block.kind = Block::kClf;
+        block.rate = get<double>(obj, "rate");
+      } else if (kind == "barrier") {
+        block.kind = Block::kBarrier;
+        block.rate = get<double>(obj, "rate");
+        if (block.count != field_->n_rows())
+          raise(PyExc_ValueError, "the barrier block's rows are not the field's");
+      } else if (kind == "joint_limits" || kind == "velocity") {
+        const bool limits = kind == "joint_limits";
+        block.kind = limits ? Block::kJointLimits : Block::kVelocity;
+        Array a(obj.attr(limits ? "lower" : "bound"), limits ? "lower" : "bound", 'd', nv, false);
+        block.lower = Eigen::Map<const Eigen::VectorXd>(a.f(), nv);
+        if (limits) {
+          Array u(obj.attr("upper"), "upper", 'd', nv, false);
+          block.upper = Eigen::Map<const Eigen::VectorXd>(u.f(), nv);
+          block.rate = get<double>(obj, "rate");
+        } else {
+          block.upper = block.lower;
+          block.lower = -block.upper;
+        }
+      } else {
+        raise(PyExc_ValueError, "the compiled loop has no block '" + kind + "'");
+      }
+      blocks_.push_back(block);
+    }
+    if (blocks_.empty() || blocks_.back().offset + blocks_.back().count != rows_)
+      raise(PyExc_ValueError, "the layout's blocks do not cover the QP's rows");
+    a_.assign(qp_.nnz(), 0.0);
+    lower_.assign(rows_, 0.0);
+    upper_.assign(rows_, 0.0);
+    try {
+      for (const Block& block : blocks_) constant(block);
+      Point probe = field_->point();
+      probe.jacobian.setZero();
+      probe.attractive_gradient.setZero();
+      probe.barrier.setZero();
+      probe.distance.setOnes();
+      clf_.resize(nv);
+      fill(probe, Eigen::VectorXd::Zero(nv));  // every entry a step writes lies in the pattern
+    } catch (const std::out_of_range&) {
+      raise(PyExc_ValueError, "the layout's pattern lacks entries its blocks write");
+    }
   }
-  ClfCbfToolLoop(const ClfCbfToolLoop&) = delete;
-  ClfCbfToolLoop& operator=(const ClfCbfToolLoop&) = delete;
-  ~ClfCbfToolLoop() { reset(); }
 
-  bp::tuple advance(bp::object q, int k, int nb_steps, double seconds_left, bp::object path,
-                    bp::object tool, bp::object values, bp::object clearance,
-                    bp::object slack) {
-    PathArrays out(q, path, tool, values, clearance, slack, field_.nv(), field_.task_dim(),
-                   nb_steps);
-    auto control = [this](Eigen::VectorXd& v, double& delta) { return step(v, delta); };
-    return descend(field_, control, epsilon_, tolerance_, k, nb_steps, seconds_left, out);
+  Advance advance(const bp::object& q, int k, int nb_steps, const bp::object& seconds,
+                  const bp::object& buffer) {
+    PathArrays out(q, buffer, field_->nv(), field_->task_dim(), nb_steps);
+    auto control = [this](const Point& pt, const Eigen::Ref<const Eigen::VectorXd>& qk,
+                          Eigen::VectorXd& v, double& delta) { return step(pt, qk, v, delta); };
+    return descend(*field_, pt_, control, rule_, k, nb_steps, seconds, out);
   }
 
  private:
-  // Fills the QP at the field's last evaluation and solves it; false when no exact solution
-  // came out (the Python loop then solves that point and reports why).
-  bool step(Eigen::VectorXd& v, double& delta) {
-    const std::size_t rows = static_cast<std::size_t>(rows_);
-    row_.noalias() = field_.jacobian.transpose() * field_.attractive_gradient;
-    for (OSQPInt j = 0; j < nv_; ++j) a_[j * rows] = row_[j];
-    for (std::size_t i = 0; i + 1 < rows; ++i) {
-      row_.noalias() = field_.jacobian.transpose() * field_.distance_gradient(i);
-      for (OSQPInt j = 0; j < nv_; ++j) a_[j * rows + 1 + i] = row_[j];
-      lower_[1 + i] = std::max(-c_h_ * field_.distance(i), -infinity_);
+  // Entry (row, col) of A among the pattern's stored entries (planners.qp: each block's
+  // structure); refused when the pattern lacks it.
+  double& entry(std::size_t row, Py_ssize_t col) {
+    const std::ptrdiff_t k = position_[static_cast<std::size_t>(col) * rows_ + row];
+    if (k < 0) throw std::out_of_range("entry outside the QP's pattern");
+    return a_[static_cast<std::size_t>(k)];
+  }
+
+  // The entries that never change (planners.qp: each block's compute_constant).
+  void constant(const Block& block) {
+    const Py_ssize_t nv = field_->nv();
+    switch (block.kind) {
+      case Block::kClf:
+        entry(block.offset, nv) = -1.0;
+        lower_[block.offset] = -kInf;
+        break;
+      case Block::kBarrier:
+        for (std::size_t i = 0; i < block.count; ++i) upper_[block.offset + i] = kInf;
+        break;
+      case Block::kVelocity:
+        for (Py_ssize_t j = 0; j < nv; ++j) {
+          lower_[block.offset + j] = block.lower[j];
+          upper_[block.offset + j] = block.upper[j];
+        }
+        [[fallthrough]];
+      case Block::kJointLimits:
+        for (Py_ssize_t j = 0; j < nv; ++j) entry(block.offset + j, j) = 1.0;
+        break;
     }
-    upper_[0] = std::min(-c_v_ * field_.attractive, infinity_);
-    for (const double a : a_)
-      if (!std::isfinite(a)) return false;
-    for (std::size_t i = 0; i < rows; ++i)
-      if (!(lower_[i] <= upper_[i])) return false;
-    if (solver_ == nullptr) {
-      if (!fresh(fast_)) return false;
-    } else if (api_.update_vec(solver_, nullptr, lower_.data(), upper_.data()) != 0 ||
-               api_.update_mat(solver_, nullptr, nullptr, 0, a_.data(), nullptr,
-                               static_cast<OSQPInt>(a_.size())) != 0) {
-      reset();
-      return false;
-    }
-    api_.solve(solver_);
-    if (!exact()) {
-      bool found = false;
-      for (const OSQPSettings& s : retries_) {
-        api_.update_settings(solver_, &s);
-        api_.solve(solver_);
-        if ((found = exact())) break;
-      }
-      if (!found) {
-        if (!fresh(tight_)) return false;
-        api_.solve(solver_);
-      }
-      api_.update_settings(solver_, &fast_);
-      if (solver_->info->status_val != OSQP_SOLVED) return false;
-    }
-    const OSQPFloat* x = solver_->solution->x;
-    for (OSQPInt j = 0; j < nv_; ++j) v[j] = x[j];
-    delta = x[nv_];
+  }
+
+  // This step's QP, then the solve.
+  bool step(const Point& pt, const Eigen::Ref<const Eigen::VectorXd>& q, Eigen::VectorXd& v,
+            double& delta) {
+    fill(pt, q);
+    const QpOutcome outcome = qp_.solve(a_.data(), lower_.data(), upper_.data());
+    if (!outcome.found) return false;
+    const double* x = qp_.x();
+    const Py_ssize_t nv = field_->nv();
+    for (Py_ssize_t j = 0; j < nv; ++j) v[j] = x[j];
+    delta = x[nv];
     return true;
   }
 
-  bool exact() const {
-    const OSQPInfo* info = solver_->info;
-    return info->status_val == OSQP_SOLVED && info->status_polish == 1 &&
-           info->prim_res <= exact_residual_ && info->dual_res <= exact_residual_;
-  }
-
-  bool fresh(const OSQPSettings& settings) {
-    reset();
-    const OSQPInt cols = nv_ + 1;
-    OSQPCscMatrix p{cols, cols, p_pointers_.data(), p_indices_.data(), cost_.data(),
-                    cols, -1, 0};
-    OSQPCscMatrix a{rows_, cols, a_pointers_.data(), a_indices_.data(), a_.data(),
-                    static_cast<OSQPInt>(a_.size()), -1, 0};
-    if (api_.setup(&solver_, &p, linear_.data(), &a, lower_.data(), upper_.data(), rows_, cols,
-                   &settings) != 0) {
-      reset();
-      return false;
+  // This step's entries and bounds (planners.qp: each block's compute_rows).
+  void fill(const Point& pt, const Eigen::Ref<const Eigen::VectorXd>& q) {
+    const Py_ssize_t nv = field_->nv();
+    for (const Block& block : blocks_) {
+      const std::size_t o = block.offset;
+      switch (block.kind) {
+        case Block::kClf:
+          clf_.noalias() = pt.jacobian.transpose() * pt.attractive_gradient;
+          for (Py_ssize_t j = 0; j < nv; ++j) entry(o, j) = clf_[j];
+          upper_[o] = -block.rate * pt.attractive;
+          break;
+        case Block::kBarrier:
+          for (std::size_t i = 0; i < block.count; ++i) {
+            const auto r = static_cast<Py_ssize_t>(i);
+            for (Py_ssize_t j = 0; j < nv; ++j) entry(o + i, j) = pt.barrier(r, j);
+            lower_[o + i] = pt.active[i] ? pt.distance[r] * -block.rate : -kInf;
+          }
+          break;
+        case Block::kJointLimits:
+          for (Py_ssize_t j = 0; j < nv; ++j) {
+            lower_[o + j] = (q[j] - block.lower[j]) * -block.rate;
+            upper_[o + j] = (block.upper[j] - q[j]) * block.rate;
+          }
+          break;
+        case Block::kVelocity:
+          break;
+      }
     }
-    return true;
   }
 
-  void reset() {
-    if (solver_ != nullptr) api_.cleanup(solver_);
-    solver_ = nullptr;
-  }
-
-  bp::object keep_;
-  ToolField& field_;
-  OsqpApi api_;
-  double epsilon_, tolerance_, c_v_, c_h_, infinity_, exact_residual_;
-  OSQPInt nv_, rows_;
-  Eigen::VectorXd row_;  // one row of A, (nv,)
-  std::vector<OSQPFloat> cost_, linear_, a_, lower_, upper_;
-  std::vector<OSQPInt> p_pointers_, p_indices_, a_pointers_, a_indices_;
-  OSQPSettings fast_{}, tight_{};
-  std::vector<OSQPSettings> retries_;
-  OSQPSolver* solver_ = nullptr;
+  std::unique_ptr<Field> field_;
+  StepRule rule_;
+  Point pt_;
+  OsqpQp qp_;
+  std::size_t rows_ = 0;
+  std::vector<Block> blocks_;
+  std::vector<double> a_, lower_, upper_;
+  std::vector<std::ptrdiff_t> position_;  // (row, col) -> stored entry, column-major
+  Eigen::VectorXd clf_;
 };
 
-// Status codes of sweep_point_spheres, in the order the loop checks them.
-enum Code : long long {
+// OsqpQp for the Python loop: solve(a, lower, upper, x) writes the solution into x when found.
+QpOutcome solve_qp(OsqpQp& qp, const bp::object& a_obj, const bp::object& lower_obj,
+                   const bp::object& upper_obj, const bp::object& x_obj) {
+  const auto rows = static_cast<Py_ssize_t>(qp.rows());
+  Array a(a_obj, "a_data", 'd', static_cast<Py_ssize_t>(qp.nnz()), false);
+  Array lower(lower_obj, "lower", 'd', rows, false), upper(upper_obj, "upper", 'd', rows, false);
+  Array x(x_obj, "x", 'd', qp.cols(), true);
+  QpOutcome out = qp.solve(a.f(), lower.f(), upper.f());
+  if (out.found) std::copy(qp.x(), qp.x() + qp.cols(), x.f());
+  return out;
+}
+
+// How each cell of sweep_point_spheres stopped, in the order the loop checks its rules.
+enum Stop : long long {
   kRunning = 0,
   kNonFinitePoint = 1,
   kCollision = 2,
@@ -498,26 +648,29 @@ enum Code : long long {
   kTimedOut = 7,
 };
 
-// Every cell of a point-robot sweep among spheres at once (see planners/sweep.py). Writes each
-// cell's code, steps, smallest clearance and final point; x holds the starts and ends with the
-// final points.
-void sweep_point_spheres(bp::object centers_obj, bp::object radius_obj, bp::object sign_obj,
-                         bp::object eta_obj, bp::object x_obj, bp::object goal_obj,
-                         bp::object alpha_obj, bp::object eps_obj, bp::object conic_obj,
-                         int nb_steps, double tolerance, double goal_tolerance,
-                         double seconds_left, bp::object code_obj, bp::object steps_obj,
-                         bp::object clear_obj) {
-  Array radius(radius_obj, "radius", 'd', -1, false);
+// Every cell of a point-robot sweep among spheres at once (see planners/sweep.py). spheres:
+// centers (s, 2), radius, sign, influence (s,); cells: x (m, 2, overwritten with the final
+// points), goal (m, 2), alpha, epsilon, conic (m,); rule: nb_steps, tolerance,
+// goal_tolerance; out: stop (m, int64, a Stop), steps (m, int64), min_clearance (m,).
+void sweep_point_spheres(const bp::object& spheres, const bp::object& cells,
+                         const bp::object& rule, const bp::object& seconds,
+                         const bp::object& out) {
+  Array radius(spheres.attr("radius"), "radius", 'd', -1, false);
   const Py_ssize_t ns = radius.size();
-  Array centers(centers_obj, "centers", 'd', 2 * ns, false);
-  Array sign(sign_obj, "sign", 'd', ns, false), eta(eta_obj, "influence", 'd', ns, false);
-  Array alpha(alpha_obj, "alpha", 'd', -1, false);
+  Array centers(spheres.attr("centers"), "centers", 'd', 2 * ns, false);
+  Array sign(spheres.attr("sign"), "sign", 'd', ns, false);
+  Array eta(spheres.attr("influence"), "influence", 'd', ns, false);
+  Array alpha(cells.attr("alpha"), "alpha", 'd', -1, false);
   const Py_ssize_t m = alpha.size();
-  Array x(x_obj, "x", 'd', 2 * m, true), goal(goal_obj, "goal", 'd', 2 * m, false);
-  Array eps(eps_obj, "epsilon", 'd', m, false), conic(conic_obj, "conic", 'd', m, false);
-  Array code(code_obj, "code", 'i', m, true), steps(steps_obj, "steps", 'i', m, true);
-  Array clear(clear_obj, "min_clearance", 'd', m, true);
-  const Clock::time_point deadline = deadline_after(seconds_left);
+  Array x(cells.attr("x"), "x", 'd', 2 * m, true), goal(cells.attr("goal"), "goal", 'd', 2 * m, false);
+  Array eps(cells.attr("epsilon"), "epsilon", 'd', m, false);
+  Array conic(cells.attr("conic"), "conic", 'd', m, false);
+  Array code(out.attr("stop"), "stop", 'i', m, true), steps(out.attr("steps"), "steps", 'i', m, true);
+  Array clear(out.attr("min_clearance"), "min_clearance", 'd', m, true);
+  const int nb_steps = get<int>(rule, "nb_steps");
+  const double tolerance = get<double>(rule, "tolerance");
+  const double goal_tolerance = get<double>(rule, "goal_tolerance");
+  const Clock::time_point deadline = deadline_after(seconds);
   NoGil released;
   std::vector<Py_ssize_t> live(m);
   for (Py_ssize_t i = 0; i < m; ++i) live[i] = i;
@@ -572,7 +725,7 @@ void sweep_point_spheres(bp::object centers_obj, bp::object radius_obj, bp::obje
       const double vx = -(ax + alpha.f()[i] * rx), vy = -(ay + alpha.f()[i] * ry);
       const double vnorm = std::sqrt(vx * vx + vy * vy);
       const bool small = vnorm < tolerance;
-      Code found = kRunning;
+      Stop found = kRunning;
       if (!(std::isfinite(xi[0]) && std::isfinite(xi[1])))
         found = kNonFinitePoint;
       else if (clr < 0.0)
@@ -602,21 +755,44 @@ void sweep_point_spheres(bp::object centers_obj, bp::object radius_obj, bp::obje
 }  // namespace
 
 BOOST_PYTHON_MODULE(_native) {
-  bp::class_<ToolField, boost::noncopyable>(
-      "ToolField", "Kinematics, distances and potentials of a tool point among obstacles.",
-      bp::init<bp::object, bp::object, int, bp::object, bp::list, bp::list, bp::object,
-               bp::object, bp::object, bp::object, bp::object, bp::object, int, double, int>());
-  bp::class_<ToolDescent, boost::noncopyable>(
-      "ToolDescent", "The gradient planner's steps over a ToolField.",
-      bp::init<bp::object, double, double>())
-      .def("advance", &ToolDescent::advance,
-           "Step while no stopping rule can apply; returns the first point left.");
-  bp::class_<ClfCbfToolLoop, boost::noncopyable>(
-      "ClfCbfToolLoop", "The CLF-CBF planner's steps over a ToolField, one OSQP problem.",
-      bp::init<bp::object, double, double, double, double, double, std::string, double, double,
-               int, bp::object, double, int, double>())
-      .def("advance", &ClfCbfToolLoop::advance,
-           "Step while no stopping rule can apply; returns the first point left.");
+  bp::class_<Advance>("Advance", "Where a compiled loop stopped.", bp::no_init)
+      .def_readonly("step", &Advance::step)
+      .def_readonly("velocity", &Advance::velocity)
+      .def_readonly("slack", &Advance::slack);
+  bp::class_<GradientLoop, boost::noncopyable>(
+      "GradientLoop", "The gradient planner's steps over a field.",
+      bp::init<bp::object, bp::object>(bp::args("self", "field", "rule")))
+      .def("advance", &GradientLoop::advance,
+           bp::args("self", "q", "k", "nb_steps", "seconds", "buffer"),
+           "Step while no stopping rule can apply; returns where it stopped.");
+  bp::class_<ClfCbfLoop, boost::noncopyable>(
+      "ClfCbfLoop", "The CLF-CBF planner's steps over a field, one OSQP problem.",
+      bp::init<bp::object, bp::object, bp::object, bp::object, bp::object>(
+          bp::args("self", "field", "rule", "layout", "pattern", "scheme")))
+      .def("advance", &ClfCbfLoop::advance,
+           bp::args("self", "q", "k", "nb_steps", "seconds", "buffer"),
+           "Step while no stopping rule can apply; returns where it stopped.");
+  bp::class_<QpOutcome>("QpOutcome", "How one QP solve ended.", bp::no_init)
+      .def_readonly("found", &QpOutcome::found)
+      .def_readonly("exact", &QpOutcome::exact)
+      .def_readonly("invalid", &QpOutcome::invalid)
+      .def_readonly("iterations", &QpOutcome::iterations)
+      .add_property("status", +[](const QpOutcome& out) { return out.status; });
+  bp::class_<OsqpQp, boost::noncopyable>(
+      "OsqpQp", "One OSQP problem of a fixed pattern, solved with the solve scheme.",
+      bp::init<bp::object, bp::object>(bp::args("self", "pattern", "scheme")))
+      .def("solve", &solve_qp, bp::args("self", "a_data", "lower", "upper", "x"),
+           "Solve with these entries and bounds; the solution goes into x when found.");
+  bp::enum_<Stop>("Stop", "How a sweep cell stopped, in the order the rules are checked.")
+      .value("running", kRunning)
+      .value("non_finite_point", kNonFinitePoint)
+      .value("collision", kCollision)
+      .value("non_finite_control", kNonFiniteControl)
+      .value("converged", kConverged)
+      .value("stalled", kStalled)
+      .value("max_steps", kMaxSteps)
+      .value("timed_out", kTimedOut);
   bp::def("sweep_point_spheres", &sweep_point_spheres,
+          bp::args("spheres", "cells", "rule", "seconds", "out"),
           "Every cell of a point-robot sweep among spheres at once.");
 }

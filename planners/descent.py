@@ -10,13 +10,13 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from planners.compiled import ToolLoop, seconds_left
+from planners.compiled import CompiledLoop, PathBuffer, seconds_left
 from planners.params import DescentParams
 from planners.potentials import PotentialValue, Total, barrier_potential, pull_back
 from planners.problem import Problem
 from planners.protection import Barrier
 from planners.result import PlanResult, Status
-from robots import ToolKinematics
+from robots import KinematicState
 
 FloatArray = NDArray[np.float64]
 
@@ -27,7 +27,7 @@ class StepState:
 
     Attributes:
         q: Configuration, shape (nq,).
-        tool: Tool position and Jacobian.
+        tool: The robot's kinematics (tool position and Jacobian) at ``q``.
         attractive: Attractive potential at the tool (task space).
         barrier: The protected rows (tool or whole body) in joint space; with tool
             protection, ``barrier.tool`` holds the tool's distances to every obstacle.
@@ -36,7 +36,7 @@ class StepState:
     """
 
     q: FloatArray
-    tool: ToolKinematics
+    tool: KinematicState
     attractive: PotentialValue
     barrier: Barrier
     joint_total: PotentialValue
@@ -47,12 +47,12 @@ class Control:
     """A controller's output at one point.
 
     Attributes:
-        velocity: Joint velocity, shape (nv,); meaningless when ``failure`` is set.
+        velocity: Joint velocity, shape (nv,); ``None`` when ``failure`` is set.
         failure: Why no control could be computed (e.g. an infeasible QP), else ``None``.
         slack: CLF slack ``δ`` of a CLF-CBF step, else ``None``.
     """
 
-    velocity: FloatArray
+    velocity: FloatArray | None
     failure: str | None = None
     slack: float | None = None
 
@@ -70,7 +70,7 @@ class Controller(ABC):
     def compute_control(self, state: StepState) -> Control:
         """The control at ``state``."""
 
-    def compiled_loop(self, problem: Problem, params: DescentParams) -> ToolLoop | None:
+    def compiled_loop(self, problem: Problem, params: DescentParams) -> CompiledLoop | None:
         """A compiled loop that takes this controller's steps on ``problem``, if it has one.
 
         The loop runs the steps at which no stopping rule applies; :func:`descend` evaluates
@@ -139,9 +139,9 @@ def _verdict(
     limits: str = "",
 ) -> tuple[Status, str] | None:
     """Why the loop stops at point ``k`` after computing its control, or ``None`` to go on."""
-    if control.failure is not None:
-        return Status.INFEASIBLE, f"no control at step {k}: {control.failure}"
     v = control.velocity
+    if v is None:
+        return Status.INFEASIBLE, f"no control at step {k}: {control.failure}"
     squared = float(v @ v)
     if not math.isfinite(squared) and not np.all(np.isfinite(v)):
         return (
@@ -189,11 +189,14 @@ def descend(problem: Problem, controller: Controller, params: DescentParams) -> 
     """
     potential = problem.total_potential()
     n, dim = params.nb_steps, problem.robot.task_dim
-    path = np.empty((n, problem.robot.nq))
-    tool_path = np.empty((n, dim))
-    values = np.empty(n)
-    clearance = np.empty(n)
-    slack = np.full(n, np.nan)
+    buffer = PathBuffer.create(n, problem.robot.nq, dim)
+    path, tool_path, values, clearance, slack = (
+        buffer.path,
+        buffer.tool_path,
+        buffer.potential,
+        buffer.clearance,
+        buffer.slack,
+    )
     q = problem.start.copy()
     failed: int | None = None
     deadline = math.inf if params.time_limit is None else time.perf_counter() + params.time_limit
@@ -203,8 +206,7 @@ def descend(problem: Problem, controller: Controller, params: DescentParams) -> 
         while True:
             given: Control | None = None
             if loop is not None:
-                left = seconds_left(deadline, time.perf_counter())
-                ran = loop.advance(q, k, n, left, path, tool_path, values, clearance, slack)
+                ran = loop.advance(q, k, n, seconds_left(deadline, time.perf_counter()), buffer)
                 k, loop = ran.step, None
                 if ran.velocity is not None:
                     given = Control(ran.velocity, slack=ran.slack)
@@ -231,14 +233,15 @@ def descend(problem: Problem, controller: Controller, params: DescentParams) -> 
             control = given if given is not None else controller.compute_control(state)
             if control.slack is not None:
                 slack[k] = control.slack
-            q_next = q + params.epsilon * control.velocity
             limits = ""
-            if controller.clamps_to_limits and control.failure is None:
-                clamped = problem.robot.clamp(q_next)
-                blocked = [int(i) for i in np.flatnonzero(clamped != q_next)]
-                limits = _limit_note(problem, blocked, clamped)
-                control = Control((clamped - q) / params.epsilon, None, control.slack)
-                q_next = clamped
+            if control.velocity is not None:
+                q_next = q + params.epsilon * control.velocity
+                if controller.clamps_to_limits:
+                    clamped = problem.robot.clamp(q_next)
+                    blocked = [int(i) for i in np.flatnonzero(clamped != q_next)]
+                    limits = _limit_note(problem, blocked, clamped)
+                    control = Control((clamped - q) / params.epsilon, None, control.slack)
+                    q_next = clamped
             verdict = _verdict(problem, params, state, control, k, limits)
             if verdict is not None:
                 status, reason = verdict

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-from planners.compiled import ToolLoop
+from planners.compiled import CompiledLoop, StepRule
 from planners.descent import Control, Controller, StepState, descend
-from planners.params import GRADIENT_DEFAULTS, DescentParams
+from planners.params import GRADIENT_DEFAULTS, ClfCbfParams, DescentParams
 from planners.problem import Problem
 from planners.result import PlanResult
+from robots import Robot
 
 
 class GradientController(Controller):
@@ -26,11 +27,13 @@ class GradientController(Controller):
         """Minus the total potential's joint-space gradient."""
         return Control(-state.joint_total.gradient)
 
-    def compiled_loop(self, problem: Problem, params: DescentParams) -> ToolLoop | None:
-        """The compiled steps when only the tool is protected and no step is clipped."""
-        if self.clamps_to_limits or not ToolLoop.applies(problem):
+    def compiled_loop(self, problem: Problem, params: DescentParams) -> CompiledLoop | None:
+        """The compiled steps, clipped to the joint limits like the Python loop's."""
+        if not CompiledLoop.applies(problem):
             return None
-        return ToolLoop.gradient(problem, params.epsilon, params.tolerance)
+        robot = problem.robot
+        clip = (robot.lower_limits, robot.upper_limits) if self.clamps_to_limits else (None, None)
+        return CompiledLoop.gradient(problem, StepRule(params.epsilon, params.tolerance, *clip))
 
 
 class GradientPlanner:
@@ -50,9 +53,21 @@ class GradientPlanner:
         self.params = params
         self.joint_limits = joint_limits
 
+    @classmethod
+    def configured(
+        cls, descent: DescentParams, clfcbf: ClfCbfParams | None = None
+    ) -> GradientPlanner:
+        """The planner of a request: its loop parameters (the QP weights are not its own)."""
+        return cls(descent)
+
+    @staticmethod
+    def default_descent(robot: Robot) -> DescentParams:
+        """:data:`GRADIENT_DEFAULTS`, the classic report's, on every robot."""
+        return GRADIENT_DEFAULTS
+
     def plan(self, problem: Problem) -> PlanResult:
         """Plan from ``problem.start`` toward ``problem.goal``."""
         clamp = self.joint_limits
         if clamp is None:
-            clamp = problem.robot.task_dim == 3
+            clamp = problem.robot.spatial
         return descend(problem, GradientController(clamp), self.params)

@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 
 from planners.exceptions import UnknownChoiceError
 from planners.world import Clearance, World
-from robots import BodyScene, Enclosure, ObstacleGeometry, Robot, ToolKinematics
+from robots import BodyScene, Enclosure, KinematicState, ObstacleGeometry, Robot
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -74,9 +74,14 @@ class Protection(ABC):
     def n_rows(self) -> int:
         """Number of rows; fixed for the problem."""
 
+    @property
     @abstractmethod
-    def barrier(self, tool: ToolKinematics) -> Barrier:
-        """The rows at the configuration of the robot's last ``kinematics`` call."""
+    def influence(self) -> FloatArray:
+        """Influence distance per row, (n,) [m]."""
+
+    @abstractmethod
+    def barrier(self, state: KinematicState) -> Barrier:
+        """The rows at ``state``."""
 
     @abstractmethod
     def label(self, row: int) -> str:
@@ -96,11 +101,16 @@ class ToolProtection(Protection):
         """One row per obstacle."""
         return int(self._influence.size)
 
-    def barrier(self, tool: ToolKinematics) -> Barrier:
+    @property
+    def influence(self) -> FloatArray:
+        """The world's influence distances."""
+        return self._influence
+
+    def barrier(self, state: KinematicState) -> Barrier:
         """Tool distances, pulled back through the tool Jacobian."""
-        clr = self.world.clearance(tool.position)
+        clr = self.world.clearance(state.position)
         return Barrier(
-            clr.distance, clr.gradient @ tool.jacobian, self._influence, self._active, clr
+            clr.distance, clr.gradient @ state.jacobian, self._influence, self._active, clr
         )
 
     def label(self, row: int) -> str:
@@ -142,9 +152,14 @@ class BodyProtection(Protection):
         """One row per (body, obstacle) pair."""
         return self.scene.n_pairs
 
-    def barrier(self, tool: ToolKinematics) -> Barrier:
+    @property
+    def influence(self) -> FloatArray:
+        """Each pair's obstacle's influence distance."""
+        return self._influence
+
+    def barrier(self, state: KinematicState) -> Barrier:
         """Whole-body distances; the rows inside their influence distance are active."""
-        res = self.scene.distances()
+        res = self.scene.distances(state)
         return Barrier(res.distance, res.gradient, self._influence, res.distance < self._influence)
 
     def label(self, row: int) -> str:

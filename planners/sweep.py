@@ -20,21 +20,24 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from planners.clfcbf import ClfCbfPlanner
-from planners.compiled import seconds_left, sweep_point_spheres
+from planners.compiled import (
+    SphereArrays,
+    SweepCells,
+    SweepRule,
+    seconds_left,
+    sweep_point_spheres,
+)
 from planners.exceptions import InvalidParameterError, UnknownChoiceError
 from planners.gradient import GradientPlanner
 from planners.params import DescentParams, PotentialParams
 from planners.potentials import Shape
 from planners.problem import Problem
+from planners.registry import PLANNER_NAMES, PLANNERS
 from planners.result import Status
 from planners.world import World
 from robots import Robot
 
 FloatArray = NDArray[np.float64]
-
-PLANNERS = (GradientPlanner.name, ClfCbfPlanner.name)
-"""Planner names a sweep accepts."""
 
 
 @dataclass(frozen=True)
@@ -67,7 +70,7 @@ class SweepGrid:
         object.__setattr__(self, "shapes", tuple(Shape.parse(s) for s in self.shapes))
         for name in self.planners:
             if name not in PLANNERS:
-                raise UnknownChoiceError("planner", name, list(PLANNERS))
+                raise UnknownChoiceError("planner", name, list(PLANNER_NAMES))
         for alpha in self.repulsive_weights:
             PotentialParams(Shape.QUADRATIC, alpha)
         for eps in self.epsilons:
@@ -160,19 +163,6 @@ class SweepResult:
     batched: int
 
 
-_CODES = (
-    Status.DIVERGED,
-    Status.COLLISION,
-    Status.DIVERGED,
-    Status.CONVERGED,
-    Status.STALLED,
-    Status.MAX_STEPS,
-    Status.TIMED_OUT,
-)
-"""The descent loop's stopping rules, in the order it checks them, then the deadline: the
-codes 1 to 7 of :func:`planners.compiled.sweep_point_spheres`."""
-
-
 def _starts(robot: Robot, world: World) -> FloatArray:
     """The world's starts for ``robot``: joint angles for the two-link arm, else points."""
     return world.theta_starts if robot.name == "two_link" else world.starts[:, :2]
@@ -257,10 +247,7 @@ def plan_cell(
     if math.isfinite(deadline):
         left = max(deadline - time.perf_counter(), 1e-9)
         descent = dataclasses.replace(descent, time_limit=left)
-    planner: GradientPlanner | ClfCbfPlanner = (
-        ClfCbfPlanner(descent) if case.planner == ClfCbfPlanner.name else GradientPlanner(descent)
-    )
-    r = planner.plan(problem)
+    r = PLANNERS[case.planner](descent).plan(problem)
     return SweepCell(
         case.planner,
         case.shape,
@@ -288,24 +275,26 @@ def _batch(
     spheres = world.spheres
     x = np.array([world.starts[c.start, :2] for c in cases], dtype=np.float64).reshape(m, 2)
     goal = np.array([world.goals[c.goal, :2] for c in cases], dtype=np.float64).reshape(m, 2)
-    codes, steps, min_clear = sweep_point_spheres(
-        np.array([s.center[:2] for s in spheres], dtype=np.float64).reshape(-1, 2),
-        np.array([abs(s.radius) for s in spheres], dtype=np.float64),
-        np.array([-1.0 if s.hollow else 1.0 for s in spheres]),
-        world.influence,
-        x,
-        goal,
-        np.array([c.repulsive_weight for c in cases], dtype=np.float64),
-        np.array([c.epsilon for c in cases], dtype=np.float64),
-        np.array([1.0 if c.shape is Shape.CONIC else 0.0 for c in cases]),
-        grid.nb_steps,
-        grid.tolerance,
-        grid.goal_tolerance,
+    stops = sweep_point_spheres(
+        SphereArrays(
+            np.array([s.center[:2] for s in spheres], dtype=np.float64).reshape(-1, 2),
+            np.array([abs(s.radius) for s in spheres], dtype=np.float64),
+            np.array([-1.0 if s.hollow else 1.0 for s in spheres]),
+            np.ascontiguousarray(world.influence, dtype=np.float64),
+        ),
+        SweepCells(
+            x,
+            goal,
+            np.array([c.repulsive_weight for c in cases], dtype=np.float64),
+            np.array([c.epsilon for c in cases], dtype=np.float64),
+            np.array([1.0 if c.shape is Shape.CONIC else 0.0 for c in cases]),
+        ),
+        SweepRule(grid.nb_steps, grid.tolerance, grid.goal_tolerance),
         seconds_left(deadline, time.perf_counter()),
     )
     e = x - goal
     distance = np.sqrt(e[:, 0] * e[:, 0] + e[:, 1] * e[:, 1]).tolist()
-    finals, clear = x.tolist(), min_clear.tolist()
+    finals, clear = x.tolist(), stops.min_clearance.tolist()
     out = [
         SweepCell(
             c.planner,
@@ -314,13 +303,15 @@ def _batch(
             c.epsilon,
             c.start,
             c.goal,
-            _CODES[code - 1],
+            status,
             n,
             clear[i],
             distance[i],
             tuple(finals[i]),
         )
-        for i, (c, code, n) in enumerate(zip(cases, codes.tolist(), steps.tolist(), strict=True))
+        for i, (c, status, n) in enumerate(
+            zip(cases, stops.statuses(), stops.steps.tolist(), strict=True)
+        )
     ]
     return out
 

@@ -1,4 +1,9 @@
-"""Robots as URDF loaded into Pinocchio, by name."""
+"""Robots as URDF loaded into Pinocchio, by name or file.
+
+A robot owns its model, data and geometry; its kinematics come back as a read-only state, and
+the whole body's signed distances to obstacles come from coal. The lowest layer: it imports no
+other package of the project.
+"""
 
 from __future__ import annotations
 
@@ -14,11 +19,12 @@ from robots.exceptions import (
     OutOfLimitsError,
     RobotDataError,
     RobotError,
+    StaleStateError,
     UnknownFrameError,
     UnknownRobotError,
     WrongDimensionError,
 )
-from robots.robot import Robot, RobotInfo, ToolKinematics
+from robots.robot import KinematicState, Robot, RobotInfo
 from robots.scene import BodyDistances, BodyScene, Enclosure, ObstacleGeometry
 
 URDF_DIR = Path(__file__).parent / "urdf"
@@ -156,6 +162,7 @@ __all__ = [
     "BodyScene",
     "ConfigurationError",
     "Enclosure",
+    "KinematicState",
     "NonFiniteError",
     "ObstacleGeometry",
     "OutOfLimitsError",
@@ -164,7 +171,7 @@ __all__ = [
     "RobotError",
     "RobotInfo",
     "RobotSpec",
-    "ToolKinematics",
+    "StaleStateError",
     "UnknownFrameError",
     "UnknownRobotError",
     "WrongDimensionError",

@@ -82,3 +82,15 @@ class UnknownFrameError(RobotError):
         self.known = tuple(known)
         shown = ", ".join(list(known)[:12]) + (", …" if len(known) > 12 else "")
         super().__init__(f"{field} = {value!r} is not in the model; choose one of: {shown}")
+
+
+class StaleStateError(RobotError):
+    """A kinematic state used after the robot's data moved to another configuration."""
+
+    def __init__(self, robot: str, stamp: int, current: int) -> None:
+        super().__init__(
+            f"robot {robot!r}: this kinematic state (update {stamp}) is no longer the robot's "
+            f"data (update {current}); compute it again with Robot.kinematics(q)"
+        )
+        self.stamp = stamp
+        self.current = current

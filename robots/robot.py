@@ -13,6 +13,7 @@ from numpy.typing import ArrayLike, NDArray
 from robots.exceptions import (
     NonFiniteError,
     OutOfLimitsError,
+    StaleStateError,
     UnknownFrameError,
     WrongDimensionError,
 )
@@ -21,16 +22,25 @@ FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True)
-class ToolKinematics:
-    """Tool position and translational Jacobian at one configuration.
+class KinematicState:
+    """A robot's kinematics at one configuration, as :meth:`Robot.kinematics` computed it.
+
+    A read-only value: functions that need the kinematics take it as an argument. What it
+    does not copy (joint placements and Jacobians, read by the whole-body distances) stays in
+    the robot's Pinocchio data, and :meth:`Robot.require_current` refuses a state whose data
+    has since moved to another configuration.
 
     Attributes:
-        position: Tool position in the world frame, shape (3,) [m].
-        jacobian: d position / d q, shape (3, nv), world-aligned [m/rad] or [m/m].
+        q: Configuration, shape (nq,) (read-only).
+        position: Tool position in the world frame, shape (3,) [m] (read-only).
+        jacobian: d position / d q, shape (3, nv), world-aligned [m/rad] or [m/m] (read-only).
+        stamp: Which update of the robot's data this state is.
     """
 
+    q: FloatArray
     position: FloatArray
     jacobian: FloatArray
+    stamp: int
 
 
 @dataclass(frozen=True)
@@ -143,13 +153,19 @@ class Robot:
         self.tool_frame = tool_frame
         self.tool_frame_id = self.model.getFrameId(tool_frame)
         self.task_dim = task_dim
-        self.default_protect = "tool" if task_dim == 2 else "body"
+        self.default_protect = "body" if self.spatial else "tool"
         self._convex_geometries: list[object] | None = None
         # What the model says of its joints, read once: checks run on every request.
         self._joint_names = tuple(str(n) for n in list(self.model.names)[1:])
         self._lower = _frozen(self.model.lowerPositionLimit)
         self._upper = _frozen(self.model.upperPositionLimit)
         self._velocity = _frozen(self.model.velocityLimit)
+        self._stamp = 0
+
+    @property
+    def spatial(self) -> bool:
+        """Whether the robot is a spatial arm (3-D goals), not a planar robot (z = 0)."""
+        return self.task_dim == 3
 
     @property
     def nq(self) -> int:
@@ -208,35 +224,57 @@ class Robot:
             ]
         return self._convex_geometries
 
-    def kinematics(self, q: FloatArray) -> ToolKinematics:
-        """Update the kinematics at ``q`` and return the tool's position and Jacobian.
+    def kinematics(self, q: FloatArray) -> KinematicState:
+        """Update the kinematics at ``q`` and return them as a state.
 
-        This is the one place where the robot's data is updated: joint placements, every
-        joint's Jacobian (read back with :meth:`joint_jacobians`) and frame placements.
+        This is the one place where the robot's data is updated from Python: joint
+        placements, every joint's Jacobian (read back with :meth:`joint_jacobians`) and frame
+        placements.
 
         Args:
             q: Configuration, shape (nq,).
 
         Returns:
-            The tool position [m] and its translational Jacobian, world-aligned.
+            The configuration, the tool position [m] and its translational Jacobian
+            (world-aligned), stamped with this update.
         """
         pin.computeJointJacobians(self.model, self.data, q)
         pin.updateFramePlacements(self.model, self.data)
         jac = pin.getFrameJacobian(
             self.model, self.data, self.tool_frame_id, pin.LOCAL_WORLD_ALIGNED
         )
-        return ToolKinematics(
-            position=self.data.oMf[self.tool_frame_id].translation.copy(),
-            jacobian=jac[:3].copy(),
+        self._stamp += 1
+        return KinematicState(
+            q=_frozen(q),
+            position=_frozen(self.data.oMf[self.tool_frame_id].translation),
+            jacobian=_frozen(jac[:3]),
+            stamp=self._stamp,
         )
 
-    def joint_jacobians(self) -> tuple[FloatArray, FloatArray]:
-        """Joint origins and Jacobians at the configuration of the last :meth:`kinematics`.
+    def data_changed(self) -> None:
+        """Note that compiled code moved the data: every earlier state becomes stale."""
+        self._stamp += 1
+
+    def require_current(self, state: KinematicState) -> None:
+        """Check that the robot's data is still at ``state``'s configuration.
+
+        Raises:
+            StaleStateError: The data was updated after ``state`` was computed.
+        """
+        if state.stamp != self._stamp:
+            raise StaleStateError(self.name, state.stamp, self._stamp)
+
+    def joint_jacobians(self, state: KinematicState) -> tuple[FloatArray, FloatArray]:
+        """Joint origins and Jacobians at ``state``.
 
         Returns:
             The origin of every joint (universe first), (njoints, 3) [m], and its Jacobian in
             ``LOCAL_WORLD_ALIGNED`` (linear rows first), (njoints, 6, nv).
+
+        Raises:
+            StaleStateError: The data was updated after ``state`` was computed.
         """
+        self.require_current(state)
         model, data = self.model, self.data
         origins = np.array([m.translation for m in data.oMi])
         jacs = np.zeros((model.njoints, 6, model.nv))

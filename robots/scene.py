@@ -16,9 +16,10 @@ The gradient of a pair's distance with respect to the configuration is
 ``−nᵀ (J_v − [p₁ − o_joint]× J_ω)``: ``n`` the unit normal from the body to the obstacle, ``p₁``
 the witness point on the body and ``J`` the body joint's Jacobian in ``LOCAL_WORLD_ALIGNED``.
 
-Each step's placements, coal distances, reading of the results and gradients run in compiled
-code (``robots/_scene.cpp``) on these same Pinocchio and coal objects; the enclosure rows stay
-here.
+Each step's rows (placements, coal distances, the results read into arrays, the enclosure rows
+and the gradients) run in compiled code (``include/armplan/body_rows.hpp``, through
+``robots/_scene.cpp``) on these same Pinocchio and coal objects; the compiled whole-body loops
+of :mod:`planners.compiled` run the same code on the same objects.
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ from numpy.typing import NDArray
 
 from robots import _scene  # type: ignore[attr-defined]
 from robots.exceptions import ConfigurationError
-from robots.robot import Robot
+from robots.robot import KinematicState, Robot
 
 FloatArray = NDArray[np.float64]
 
@@ -117,6 +118,26 @@ def _farthest_core(geometry: object) -> tuple[FloatArray, float]:
     return np.asarray(shape.aabb_center, dtype=float).reshape(1, 3), float(shape.aabb_radius)
 
 
+@dataclass(frozen=True)
+class SceneRows:
+    """What the compiled rows read of a scene besides its Pinocchio objects.
+
+    Attributes:
+        row_joint: The body joint of every row, (n,) int64 (0: fixed to the universe).
+        enclosure_center: Enclosure centers, (e, 3) [m].
+        enclosure_radius: Enclosure radii, (e,) [m].
+        core_points: Per body, the points whose swept hull encloses it, in its joint's frame,
+            (k, 3) [m].
+        core_radius: Per body, the swept radius of those points, (nb,) [m].
+    """
+
+    row_joint: NDArray[np.int64]
+    enclosure_center: FloatArray
+    enclosure_radius: FloatArray
+    core_points: tuple[FloatArray, ...]
+    core_radius: FloatArray
+
+
 class BodyScene:
     """A robot's collision bodies and a set of obstacles, built once and queried per step.
 
@@ -158,84 +179,55 @@ class BodyScene:
             request.enable_signed_distance = True
             request.gjk_tolerance = GJK_TOLERANCE
             request.epa_tolerance = GJK_TOLERANCE
-        self._body_joint = np.array([int(b.parentJoint) for b in bodies], dtype=np.int64)
-        self._pair_joint = np.tile(self._body_joint, nf + len(enclosures))
-        self._n_filled = nf * nb
         for e in enclosures:
             if not (math.isfinite(e.radius) and e.radius > 0.0):
                 raise ConfigurationError(
                     f"enclosure {e.name!r}: radius = {e.radius!r}; it must be a finite number > 0",
                     "radius",
                 )
-        self._enclosures = tuple(enclosures)
+        body_joint = np.array([int(b.parentJoint) for b in bodies], dtype=np.int64)
         cores = [_farthest_core(s) for s in shapes]
-        local = [
-            np.asarray(b.placement.rotation) @ pts.T + np.asarray(b.placement.translation)[:, None]
-            for b, (pts, _) in zip(bodies, cores, strict=True)
-        ]
-        self._core_local = local
-        self._core_radius = np.array([r for _, r in cores])
+        self.rows = SceneRows(
+            row_joint=np.tile(body_joint, nf + len(enclosures)),
+            enclosure_center=np.array([e.center for e in enclosures], dtype=float).reshape(-1, 3),
+            enclosure_radius=np.array([e.radius for e in enclosures], dtype=float),
+            core_points=tuple(
+                np.ascontiguousarray(
+                    (np.asarray(b.placement.rotation) @ pts.T).T
+                    + np.asarray(b.placement.translation)
+                )
+                for b, (pts, _) in zip(bodies, cores, strict=True)
+            ),
+            core_radius=np.array([r for _, r in cores], dtype=float),
+        )
+        self._compiled = _scene.BodyRows(self)
 
     @property
     def n_pairs(self) -> int:
         """Number of (body, obstacle) rows."""
-        return int(self._pair_joint.size)
+        return int(self.rows.row_joint.size)
 
     def pair_name(self, row: int) -> str:
         """``body / obstacle`` of a row."""
         j, i = divmod(row, self.n_bodies)
         return f"{self.body_names[i]} / {self.obstacle_names[j]}"
 
-    def distances(self) -> BodyDistances:
-        """Every pair's distance at the configuration of the robot's last ``kinematics`` call."""
-        robot = self.robot
+    def distances(self, state: KinematicState) -> BodyDistances:
+        """Every pair's distance at ``state``.
+
+        Raises:
+            robots.StaleStateError: The robot's data was updated after ``state``.
+        """
+        self.robot.require_current(state)
         n = self.n_pairs
         dist = np.empty(n)
         p1 = np.empty((n, 3))
         p2 = np.empty((n, 3))
         normal = np.empty((n, 3))
-        if self._n_filled:
-            _scene.filled_rows(
-                robot.model,
-                robot.data,
-                self.geometry_model,
-                self.geometry_data,
-                dist,
-                p1,
-                p2,
-                normal,
-            )
-        if self._enclosures:
-            self._enclosure_distances(dist, p1, p2, normal)
-        gradient = np.empty((n, robot.nv))
-        _scene.pair_gradients(robot.model, robot.data, self._pair_joint, p1, normal, gradient)
+        gradient = np.empty((n, self.robot.nv))
+        self._compiled.compute(dist, p1, p2, normal, gradient)
         return BodyDistances(dist, gradient, p1, p2, normal)
 
     def at(self, q: FloatArray) -> BodyDistances:
-        """Update the robot's kinematics at ``q``, then :meth:`distances`."""
-        self.robot.kinematics(q)
-        return self.distances()
-
-    def _enclosure_distances(
-        self, dist: FloatArray, p1: FloatArray, p2: FloatArray, normal: FloatArray
-    ) -> None:
-        """Fill the enclosure rows: the clearance to each body's farthest point."""
-        data = self.robot.data
-        nb = self.n_bodies
-        cores = []
-        for joint, pts in zip(self._body_joint, self._core_local, strict=True):
-            placement = data.oMi[int(joint)]
-            rot, pos = np.asarray(placement.rotation), np.asarray(placement.translation)
-            cores.append(rot @ pts + pos[:, None])
-        for e_index, enc in enumerate(self._enclosures):
-            base = self._n_filled + e_index * nb
-            for i, world in enumerate(cores):
-                offset = world - enc.center[:, None]
-                norms = np.linalg.norm(offset, axis=0)
-                k = int(np.argmax(norms))
-                u = offset[:, k] / norms[k] if norms[k] > 0.0 else np.array([1.0, 0.0, 0.0])
-                row = base + i
-                dist[row] = enc.radius - norms[k] - self._core_radius[i]
-                p1[row] = world[:, k] + self._core_radius[i] * u
-                p2[row] = enc.center + enc.radius * u
-                normal[row] = u
+        """Every pair's distance at configuration ``q``."""
+        return self.distances(self.robot.kinematics(q))

@@ -1,1 +1,1 @@
-"""The armplan service: command line, demo and (over zenoh) the planning service."""
+"""The armplan planning service over zenoh: protocol, keys, sessions, workers and router."""

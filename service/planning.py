@@ -343,12 +343,9 @@ class PlanExecutor:
         """
         request = parse_request(payload)
         problem = self.problem(request)
-        descent = request.descent_params(spatial=problem.robot.task_dim == 3)
-        planner: planners.GradientPlanner | planners.ClfCbfPlanner
-        if request.planner == planners.ClfCbfPlanner.name:
-            planner = planners.ClfCbfPlanner(descent, request.clfcbf_params())
-        else:
-            planner = planners.GradientPlanner(descent)
+        kind = planners.PLANNERS[request.planner]
+        descent = request.descent_params(kind.default_descent(problem.robot))
+        planner = kind.configured(descent, request.clfcbf_params())
         began = time.perf_counter()
         result = planner.plan(problem)
         elapsed = time.perf_counter() - began

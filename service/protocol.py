@@ -512,18 +512,12 @@ class PlanRequest(Message):
         """The robot's name in the reply: its name, or ``urdf:<stem>`` for a URDF robot."""
         return self.robot if isinstance(self.robot, str) else self.robot.name
 
-    def descent_params(self, spatial: bool) -> planners.DescentParams:
+    def descent_params(self, defaults: planners.DescentParams) -> planners.DescentParams:
         """Loop parameters, with the planner's defaults where the request has none.
 
         Args:
-            spatial: Whether the robot is a spatial arm (its goals have 3 coordinates).
+            defaults: The planner's defaults for the robot (``default_descent``).
         """
-        if self.planner == planners.GradientPlanner.name:
-            defaults = planners.GRADIENT_DEFAULTS
-        elif spatial:
-            defaults = planners.SPATIAL_CLFCBF_DEFAULTS
-        else:
-            defaults = planners.CLFCBF_DEFAULTS
         return planners.DescentParams(
             epsilon=self.epsilon if self.epsilon is not None else defaults.epsilon,
             nb_steps=self.nb_steps if self.nb_steps is not None else defaults.nb_steps,

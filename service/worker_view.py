@@ -1,7 +1,7 @@
 """One worker's meshcat scene: started on first use, drawn one plan at a time, closed with it.
 
 A plan request with ``visualize`` is drawn into the answering worker's scene. The meshcat
-server (:class:`service.meshcat_server.MeshcatServer`, loopback only, free ports) starts on the
+server (:class:`viewer.meshcat_server.MeshcatServer`, loopback only, free ports) starts on the
 first such request and stops when the worker stops; its child process also exits when the
 worker's process dies. The scene shows the last plan drawn.
 """
@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from typing import Final
 
 from planners import PlanResult, Problem
-from service.meshcat_server import START_TIMEOUT, MeshcatServer
+from viewer.meshcat_server import START_TIMEOUT, MeshcatServer
 
 LOG = logging.getLogger(__name__)
 
@@ -73,7 +73,7 @@ class WorkerView:
             if self._closed:
                 return ViewOutcome(None, "the worker is stopping; its meshcat scene is closed")
             try:
-                from service.viewer import draw_plan, finite_prefix
+                from viewer.scene import draw_plan, finite_prefix
 
                 server = self._running_server()
                 path, tool_path = finite_prefix(result.path, result.tool_path)

@@ -22,7 +22,7 @@ import umsgpack
 from numpy.typing import NDArray
 from PIL import Image
 
-from service.meshcat_server import MeshcatServer
+from viewer.meshcat_server import MeshcatServer
 
 CHROMIUM_FLAGS = (
     "--headless=new",

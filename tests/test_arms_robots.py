@@ -102,7 +102,9 @@ def test_pair_gradients_match_finite_differences(robot: robots.Robot) -> None:
     assert penetrating > 0  # the check covered pairs in penetration too
 
 
-def python_rows(scene: BodyScene, got: robots.BodyDistances) -> robots.BodyDistances:
+def python_rows(
+    scene: BodyScene, state: robots.KinematicState, got: robots.BodyDistances
+) -> robots.BodyDistances:
     """``got``'s rows read from coal's results one by one, and the gradient by numpy.
 
     The filled rows come from the results of the computation that gave ``got`` (a new one may
@@ -120,7 +122,7 @@ def python_rows(scene: BodyScene, got: robots.BodyDistances) -> robots.BodyDista
     p1 = stack([r.getNearestPoint1() for r in filled], got.body_point)
     p2 = stack([r.getNearestPoint2() for r in filled], got.obstacle_point)
     normal = stack([r.normal for r in filled], got.normal)
-    origins, jacs = robot.joint_jacobians()
+    origins, jacs = robot.joint_jacobians(state)
     bodies = [int(g.parentJoint) for g in robot.collision_model.geometryObjects]
     joints = np.tile(bodies, scene.n_pairs // len(bodies))
     lever = p1 - origins[joints]
@@ -135,9 +137,9 @@ def test_compiled_rows_equal_the_rows_read_one_by_one(robot: robots.Robot) -> No
     scene = scene_for(robot)
     fixed = 0
     for q in configurations(robot, 11, 8):
-        robot.kinematics(q)
-        got = scene.distances()
-        want = python_rows(scene, got)
+        state = robot.kinematics(q)
+        got = scene.distances(state)
+        want = python_rows(scene, state, got)
         for name in ("distance", "body_point", "obstacle_point", "normal", "gradient"):
             np.testing.assert_allclose(
                 getattr(got, name), getattr(want, name), rtol=0, atol=1e-12, err_msg=name
@@ -154,37 +156,45 @@ def test_compiled_rows_name_a_wrong_array() -> None:
     scene = scene_for(PANDA)
     PANDA.kinematics(np.zeros(PANDA.nq))
     n, nv = scene.n_pairs, PANDA.nv
-    pairs = 4 * scene.n_bodies  # the filled obstacles' rows
-    model, data, gm, gd = PANDA.model, PANDA.data, scene.geometry_model, scene.geometry_data
+    rows = _scene.BodyRows(scene)
+    assert rows.n_rows == n
 
-    def rows(dist: np.ndarray, p1: np.ndarray) -> None:
-        _scene.filled_rows(model, data, gm, gd, dist, p1, np.empty_like(p1), np.empty_like(p1))
+    def compute(dist: np.ndarray, p1: np.ndarray, gradient: np.ndarray) -> None:
+        rows.compute(dist, p1, np.empty_like(p1), np.empty_like(p1), gradient)
 
-    def gradients(joints: np.ndarray, p1: np.ndarray, gradient: np.ndarray) -> None:
-        _scene.pair_gradients(model, data, joints, p1, np.zeros_like(p1), gradient)
-
+    good = (np.empty(n), np.empty((n, 3)), np.empty((n, nv)))
+    compute(*good)
     with pytest.raises(TypeError, match=r"^dist must be a C-contiguous float64 array$"):
-        rows(np.empty(n, dtype=np.float32), np.empty((n, 3)))
+        compute(np.empty(n, dtype=np.float32), *good[1:])
+    with pytest.raises(ValueError, match=rf"^dist must have {n} values, got 5$"):
+        compute(np.empty(5), *good[1:])
     with pytest.raises(ValueError, match=rf"^p1 must have {3 * n} values, got {3 * n - 3}$"):
-        rows(np.empty(n), np.empty((n - 1, 3)))
+        compute(good[0], np.empty((n - 1, 3)), good[2])
     with pytest.raises(ValueError, match=rf"^p1 must have shape \(n, 3\), got \(3, {n}\)$"):
-        rows(np.empty(n), np.empty((3, n)))
-    with pytest.raises(ValueError, match=rf"^dist must have at least {pairs} rows, got 5$"):
-        rows(np.empty(5), np.empty((5, 3)))
-    with pytest.raises(TypeError, match=r"^geometry_data has the wrong type$"):
-        _scene.filled_rows(model, data, gm, data, np.empty(n), *np.empty((3, n, 3)))
-    other = BodyScene(PANDA, [ObstacleGeometry("ball", coal.Sphere(0.1), pin.SE3.Identity())])
-    with pytest.raises(ValueError, match=r"^geometry_data does not belong to geometry_model$"):
-        _scene.filled_rows(model, data, gm, other.geometry_data, np.empty(n), *np.empty((3, n, 3)))
-    joints = np.zeros(n, dtype=np.int64)
-    for bad in (99, -1):
-        joints[3] = bad
-        with pytest.raises(ValueError, match=f"^joint {bad} is not a joint of the model$"):
-            gradients(joints, np.zeros((n, 3)), np.empty((n, nv)))
-    joints[3] = 1
+        compute(good[0], np.empty((3, n)), good[2])
     with pytest.raises(
         ValueError, match=rf"^gradient must have shape \(n, {nv}\), got \({nv}, {n}\)$"
     ):
-        gradients(joints, np.zeros((n, 3)), np.empty((nv, n)))
-    with pytest.raises(TypeError, match=r"^joint must be a C-contiguous int64 array$"):
-        gradients(joints.astype(np.int32), np.zeros((n, 3)), np.empty((n, nv)))
+        compute(*good[:2], np.empty((nv, n)))
+
+
+def test_a_scene_refuses_a_stale_state_and_a_robot_model_of_the_wrong_type() -> None:
+    scene = scene_for(PANDA)
+    old = PANDA.kinematics(np.zeros(PANDA.nq))
+    PANDA.kinematics(np.full(PANDA.nq, 0.1))
+    with pytest.raises(robots.StaleStateError, match=r"update \d+\) is no longer"):
+        scene.distances(old)
+    with pytest.raises(robots.StaleStateError):
+        PANDA.joint_jacobians(old)
+
+    class Fake:
+        robot = scene.robot
+        geometry_model = scene.geometry_model
+        geometry_data = PANDA.data  # not a GeometryData
+        rows = scene.rows
+        n_bodies = scene.n_bodies
+
+    from robots import _scene  # type: ignore[attr-defined]
+
+    with pytest.raises(TypeError, match=r"^scene.geometry_data has the wrong type$"):
+        _scene.BodyRows(Fake())

@@ -19,14 +19,17 @@ from planners import (
     QpData,
     QpSolver,
     Shape,
+    SolveScheme,
     Sphere,
     World,
     build_qp,
-    clfcbf,
+    clfcbf_layout,
+    invalid_data,
     load_world,
 )
-from planners.clfcbf import ClfCbfController, QpBuilder, invalid_data
+from planners.clfcbf import ClfCbfController
 from planners.descent import StepState, evaluate
+from planners.qp import QpBuilder, QpInputs
 
 WORLD = load_world("sphereworld")
 
@@ -91,7 +94,9 @@ def test_rows_equal_the_formulas_for_the_two_link_arm() -> None:
         assert data.upper[1 + i] == np.inf
     np.testing.assert_array_equal(data.P.toarray(), np.diag([2.0, 2.0, 5.0]))
     np.testing.assert_array_equal(data.q, 0.0)
-    assert data.A.nnz == A.size  # dense pattern, so that updates never change the structure
+    # The pattern is the blocks' structure, fixed for the plan: the CLF row over (u, δ), the
+    # barrier rows over u only; the slack's entries of the barrier rows are not stored.
+    assert data.A.nnz == 3 + 2 * len(WORLD.spheres) == data.pattern.nnz
 
 
 def test_clf_only_solution_equals_the_closed_form() -> None:
@@ -102,6 +107,7 @@ def test_clf_only_solution_equals_the_closed_form() -> None:
         m, c = float(rng.uniform(0.1, 10.0)), float(rng.uniform(0.1, 3.0))
         data = build_qp(g, value, np.zeros((0, 2)), np.zeros(0), ClfCbfParams(c_v=c), m)
         sol = QpSolver(data).solve(data)
+        assert sol.velocity is not None and sol.slack is not None
         assert sol.found and sol.status == "solved"
         np.testing.assert_allclose(sol.velocity, -c * value * g / (g @ g + 1.0 / m), atol=1e-6)
         assert sol.slack == pytest.approx(c * value / (m * (g @ g) + 1.0), abs=1e-6)
@@ -113,6 +119,7 @@ def test_solution_with_an_active_barrier_equals_an_independent_solve() -> None:
     state = state_at(point, WORLD, [6.9, 0.0], [-1.0, 0.0])
     data = ClfCbfController(ClfCbfParams(), 1.0).build(state)
     sol = QpSolver(data).solve(data)
+    assert sol.velocity is not None and sol.slack is not None
     assert sol.found
     exact = active_set_solve(data)
     np.testing.assert_allclose(sol.velocity, exact[:2], atol=1e-6)
@@ -152,6 +159,7 @@ def test_updated_solver_equals_an_active_set_enumeration_along_a_plan(
         data = controller.build(evaluate(problem, potential, q))
         reused = reused or QpSolver(data)
         sol = reused.solve(data)
+        assert sol.velocity is not None and sol.slack is not None
         assert sol.found
         exact = active_set_solve(data)
         np.testing.assert_allclose(sol.velocity, exact[:2], rtol=0, atol=1e-9)
@@ -168,7 +176,7 @@ def test_rejected_polished_points_fall_back_to_tight_and_fresh_solves(
 ) -> None:
     # With no polished point accepted, every step goes through the warm-started retries and
     # then a fresh tight problem; the answers stay the exact ones.
-    monkeypatch.setattr(clfcbf, "EXACT_RESIDUAL", -1.0)
+    never_exact = SolveScheme(exact_residual=-1.0)
     point = robots.load("point")
     problem = Problem.create(
         point, WORLD, WORLD.starts[1, :2], WORLD.goals[0, :2], PotentialParams(Shape.QUADRATIC, 1.0)
@@ -179,8 +187,9 @@ def test_rejected_polished_points_fall_back_to_tight_and_fresh_solves(
     q = problem.start
     for _ in range(8):
         data = controller.build(evaluate(problem, potential, q))
-        solver = solver or QpSolver(data)
+        solver = solver or QpSolver(data, never_exact)
         sol = solver.solve(data)
+        assert sol.velocity is not None and sol.slack is not None
         assert sol.found and not sol.exact
         np.testing.assert_allclose(sol.velocity, active_set_solve(data)[:2], rtol=0, atol=1e-9)
         q = q + 0.5 * sol.velocity
@@ -191,6 +200,7 @@ def test_accepted_solves_are_polished_and_exact() -> None:
     state = state_at(point, WORLD, [6.9, 0.0], [-1.0, 0.0])
     data = ClfCbfController(ClfCbfParams(), 1.0).build(state)
     sol = QpSolver(data).solve(data)
+    assert sol.velocity is not None and sol.slack is not None
     assert sol.found and sol.exact
     np.testing.assert_allclose(sol.velocity, active_set_solve(data)[:2], rtol=0, atol=1e-9)
 
@@ -213,6 +223,7 @@ def test_two_link_body_plan_equals_fresh_tight_solves_at_every_step() -> None:
         data = controller.build(evaluate(problem, potential, q))
         solver = solver or QpSolver(data)
         sol = solver.solve(data)
+        assert sol.velocity is not None and sol.slack is not None
         np.testing.assert_allclose(sol.velocity, fresh_tight_solve(data)[:2], rtol=0, atol=1e-9)
         np.testing.assert_allclose((result.path[k + 1] - q) / 0.1, sol.velocity, rtol=0, atol=1e-9)
 
@@ -255,20 +266,36 @@ def test_data_osqp_would_reject_is_reported_before_solving(
         bad.A_data[row] = entry
     assert invalid_data(bad) == reason
     sol = solver.solve(bad)
-    assert not sol.found and sol.status == reason and np.all(np.isnan(sol.velocity))
+    assert not sol.found and sol.status == reason
+    assert sol.velocity is None and sol.slack is None
     after = solver.solve(good)  # the solver is still usable
+    assert after.velocity is not None and after.slack is not None
     assert after.found
     np.testing.assert_allclose(after.velocity, active_set_solve(good)[:2], rtol=0, atol=1e-9)
 
 
-def test_limit_rows_need_the_configuration_and_bound_each_joint() -> None:
-    params = ClfCbfParams()
-    builder = QpBuilder(2, 1, params, 1.0, limits=(np.array([-1.0, -1.0]), np.ones(2)))
-    with pytest.raises(ValueError, match="configuration q"):
-        builder.fill(np.ones(2), 1.0, np.ones((1, 2)), np.ones(1))
-    builder.fill(np.ones(2), 1.0, np.ones((1, 2)), np.ones(1), q=np.zeros(2))
-    np.testing.assert_array_equal(builder.lower[2:], -1.0)
-    np.testing.assert_array_equal(builder.upper[2:], 1.0)
+def test_limit_rows_bound_each_joint_at_the_configuration() -> None:
+    layout = clfcbf_layout(2, 1, 1.0, 2.0, 1.0, limits=(np.array([-1.0, -1.0]), np.ones(2)))
+    builder = QpBuilder(layout)
+    q = np.array([0.5, -0.25])
+    builder.fill(QpInputs(q, np.ones(2), 1.0, np.ones((1, 2)), np.ones(1), np.ones(1, bool)))
+    np.testing.assert_array_equal(builder.lower[2:], -2.0 * (q + 1.0))
+    np.testing.assert_array_equal(builder.upper[2:], 2.0 * (1.0 - q))
+    dense = builder.data().A.toarray()
+    np.testing.assert_array_equal(dense[2:, :2], np.eye(2))
+    np.testing.assert_array_equal(dense[2:, 2], 0.0)
+
+
+def test_velocity_rows_bound_each_joint_by_its_own_bound() -> None:
+    layout = clfcbf_layout(3, 0, 1.0, 1.0, 1.0, velocity_bound=[0.5, 1.0, 2.0])
+    assert [b.kind for b in layout.blocks] == ["clf", "barrier", "velocity"]
+    assert layout.offsets == (0, 1, 1, 4)
+    builder = QpBuilder(layout)
+    builder.fill(
+        QpInputs(np.zeros(3), np.ones(3), 1.0, np.zeros((0, 3)), np.zeros(0), np.ones(0, bool))
+    )
+    np.testing.assert_array_equal(builder.upper[1:], [0.5, 1.0, 2.0])
+    np.testing.assert_array_equal(builder.lower[1:], [-0.5, -1.0, -2.0])
 
 
 def test_infeasible_qp_reports_infeasible_without_a_solution() -> None:
@@ -286,7 +313,7 @@ def test_infeasible_qp_reports_infeasible_without_a_solution() -> None:
     sol = QpSolver(data).solve(data)
     assert not sol.found
     assert sol.status == "primal infeasible"
-    assert np.all(np.isnan(sol.velocity))
+    assert sol.velocity is None and sol.slack is None
     control = controller.compute_control(state)
     assert control.failure == "QP not solved: primal infeasible"
 

@@ -3,7 +3,8 @@ input checks."""
 
 from __future__ import annotations
 
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, ClassVar
 
 import numpy as np
 import pytest
@@ -23,11 +24,13 @@ from planners import (
     load_world,
 )
 from planners.clfcbf import ClfCbfController
-from planners.compiled import ToolLoop, seconds_left
+from planners.compiled import CompiledLoop, FieldSpec, PathBuffer, StepRule, seconds_left
 from planners.descent import descend
 from planners.gradient import GradientController
+from planners.osqp_backend import DEFAULT_SCHEME, QpPattern
 from planners.params import ClfCbfParams
 from planners.params import DescentParams as Params
+from planners.qp import BarrierRows, ClfRow, QpLayout, clfcbf_layout
 from planners.result import PlanResult, Status
 
 WORLD = load_world("sphereworld")
@@ -38,14 +41,14 @@ ARM = robots.load("two_link")
 class PythonGradient(GradientController):
     """The gradient controller with every step taken by the Python loop."""
 
-    def compiled_loop(self, problem: Problem, params: Params) -> ToolLoop | None:
+    def compiled_loop(self, problem: Problem, params: Params) -> CompiledLoop | None:
         return None
 
 
 class PythonClfCbf(ClfCbfController):
     """The CLF-CBF controller with every step taken by the Python loop."""
 
-    def compiled_loop(self, problem: Problem, params: Params) -> ToolLoop | None:
+    def compiled_loop(self, problem: Problem, params: Params) -> CompiledLoop | None:
         return None
 
 
@@ -55,7 +58,7 @@ def both(problem: Problem, params: DescentParams) -> tuple[PlanResult, PlanResul
     return compiled, python
 
 
-def assert_same(compiled: PlanResult, python: PlanResult) -> None:
+def assert_same(compiled: PlanResult, python: PlanResult, potential_rtol: float = 1e-9) -> None:
     assert (compiled.status, compiled.steps, compiled.reason) == (
         python.status,
         python.steps,
@@ -63,7 +66,9 @@ def assert_same(compiled: PlanResult, python: PlanResult) -> None:
     )
     np.testing.assert_allclose(compiled.path, python.path, rtol=0, atol=1e-9)
     np.testing.assert_allclose(compiled.tool_path, python.tool_path, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(compiled.potential, python.potential, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(
+        compiled.potential, python.potential, rtol=potential_rtol, atol=1e-12
+    )
     np.testing.assert_allclose(compiled.clearance, python.clearance, rtol=0, atol=1e-9)
     if python.slack is None:
         assert compiled.slack is None
@@ -130,58 +135,129 @@ def test_the_cases_cover_every_status_a_gradient_plan_ends_on() -> None:
     }
 
 
-def test_compiled_loop_is_used_only_where_it_applies() -> None:
+def test_compiled_loop_takes_every_protection_limit_and_bound() -> None:
     point = Problem.create(POINT, WORLD, WORLD.starts[0, :2], WORLD.goals[0, :2])
     body = Problem.create(ARM, WORLD, [-2.951, 1.3], WORLD.goals[1, :2], protect="body")
     params = DescentParams()
-    assert isinstance(GradientController().compiled_loop(point, params), ToolLoop)
-    assert GradientController(clamps_to_limits=True).compiled_loop(point, params) is None
-    assert GradientController().compiled_loop(body, params) is None
-    qp = ClfCbfParams()
-    assert isinstance(ClfCbfController(qp, 1.0).compiled_loop(point, params), ToolLoop)
-    assert ClfCbfController(qp, 1.0).compiled_loop(body, params) is None
     limits = (ARM.lower_limits, ARM.upper_limits)
-    assert ClfCbfController(qp, 1.0, limits).compiled_loop(point, params) is None
-    bounded = ClfCbfParams(velocity_bound=1.0)
-    assert ClfCbfController(bounded, 1.0).compiled_loop(point, params) is None
+    qp, bounded = ClfCbfParams(), ClfCbfParams(velocity_bound=1.0)
+    for problem in (point, body):
+        for controller in (
+            GradientController(),
+            GradientController(clamps_to_limits=True),
+            ClfCbfController(qp, 1.0),
+            ClfCbfController(qp, 1.0, limits),
+            ClfCbfController(bounded, 1.0, limits),
+        ):
+            assert isinstance(controller.compiled_loop(problem, params), CompiledLoop)
 
 
 def test_compiled_loop_rejects_arrays_it_cannot_read() -> None:
     problem = Problem.create(POINT, WORLD, WORLD.starts[0, :2], WORLD.goals[0, :2])
-    loop = ToolLoop.gradient(problem, 0.01, 1e-3)
+    loop = CompiledLoop.gradient(problem, StepRule(0.01, 1e-3))
     n = 10
-    path, tool, values, clear = np.empty((n, 2)), np.empty((n, 2)), np.empty(n), np.empty(n)
-    slack = np.empty(n)
+    buffer = PathBuffer.create(n, 2, 2)
     with pytest.raises(TypeError, match="q must be a C-contiguous float64 array"):
-        loop.advance(np.zeros(2, dtype=np.float32), 0, n, 1.0, path, tool, values, clear, slack)
+        loop.advance(np.zeros(2, dtype=np.float32), 0, n, 1.0, buffer)
     with pytest.raises(ValueError, match="q must have 2 values, got 3"):
-        loop.advance(np.zeros(3), 0, n, 1.0, path, tool, values, clear, slack)
+        loop.advance(np.zeros(3), 0, n, 1.0, buffer)
     with pytest.raises(ValueError, match="the path arrays must hold nb_steps points"):
-        loop.advance(np.zeros(2), 0, n + 1, 1.0, path, tool, values, clear, slack)
+        loop.advance(np.zeros(2), 0, n + 1, 1.0, buffer)
     frozen = np.zeros(2)
     frozen.setflags(write=False)
     with pytest.raises(ValueError, match="read-only"):
-        loop.advance(frozen, 0, n, 1.0, path, tool, values, clear, slack)
+        loop.advance(frozen, 0, n, 1.0, buffer)
+    with pytest.raises(ValueError, match="clip_lower and clip_upper go together"):
+        CompiledLoop.gradient(problem, StepRule(0.01, 1e-3, np.zeros(2), None))
+    with pytest.raises(ValueError, match="clip_lower must have 2 values, got 3"):
+        CompiledLoop.gradient(problem, StepRule(0.01, 1e-3, np.zeros(3), np.ones(3)))
 
 
 def test_compiled_loop_stops_at_its_deadline_and_leaves_the_point_to_python() -> None:
     problem = Problem.create(
         POINT, WORLD, WORLD.starts[0, :2], WORLD.goals[0, :2], PotentialParams(Shape.CONIC, 0.1)
     )
-    loop = ToolLoop.gradient(problem, 0.01, 1e-3)
+    loop = CompiledLoop.gradient(problem, StepRule(0.01, 1e-3))
     n = 1000
-    path, tool, values, clear = np.empty((n, 2)), np.empty((n, 2)), np.empty(n), np.empty(n)
-    slack = np.empty(n)
+    buffer = PathBuffer.create(n, 2, 2)
     q = problem.start.copy()
-    stopped = loop.advance(q, 0, n, -1.0, path, tool, values, clear, slack)
+    stopped = loop.advance(q, 0, n, -1.0, buffer)
     assert (stopped.step, stopped.velocity, stopped.slack) == (0, None, None)
     np.testing.assert_array_equal(q, problem.start)
-    assert (
-        loop.advance(
-            q, 0, n, seconds_left(float("inf"), 0.0), path, tool, values, clear, slack
-        ).step
-        > 0
-    )
+    assert seconds_left(float("inf"), 0.0) is None
+    assert loop.advance(q, 0, n, None, buffer).step > 0
+
+
+def test_a_state_from_before_a_compiled_loop_is_refused() -> None:
+    problem = Problem.create(ARM, WORLD, [-2.951, 1.3], WORLD.goals[1, :2], protect="body")
+    state = ARM.kinematics(problem.start)
+    problem.protection.barrier(state)  # current: accepted
+    loop = CompiledLoop.gradient(problem, StepRule(0.001, 1e-3))
+    loop.advance(problem.start.copy(), 0, 5, None, PathBuffer.create(5, 2, 2))
+    with pytest.raises(robots.StaleStateError, match=r"compute it again with Robot\.kinematics"):
+        problem.protection.barrier(state)
+
+
+PANDA = robots.load("panda")
+UR5 = robots.load("ur5")
+Q_START = np.array([-0.9, 0.2, 0.0, -1.8, 0.0, 2.0, 0.8])
+Q_GOAL = np.array([0.9, 0.2, 0.0, -1.8, 0.0, 2.0, 0.8])
+BALL_WORLD = World.from_dict(
+    {
+        "spheres": [],
+        "obstacles": [
+            {"type": "sphere", "radius": 0.08, "position": [0.35, 0.0, 0.6], "influence": 0.1},
+            {
+                "type": "box",
+                "size": [0.3, 0.3, 0.05],
+                "position": [0.4, -0.3, 0.2],
+                "influence": 0.1,
+            },
+        ],
+    }
+)
+ENCLOSED = World.from_dict(
+    {
+        "spheres": [{"center": [0.0, 0.0, 0.3], "radius": -1.2, "influence": 0.3}],
+        "obstacles": [
+            {"type": "sphere", "radius": 0.08, "position": [0.35, 0.0, 0.6], "influence": 0.1}
+        ],
+    }
+)
+
+
+@pytest.mark.parametrize("world", [BALL_WORLD, ENCLOSED], ids=["ball+box", "enclosed"])
+@pytest.mark.parametrize("bound", [None, 0.5])
+def test_panda_whole_body_clfcbf_with_limits_runs_compiled_and_equals_python(
+    world: World, bound: float | None
+) -> None:
+    problem = Problem.create(PANDA, world, Q_START, PANDA.tool_position(Q_GOAL))
+    qp = ClfCbfParams(velocity_bound=bound)
+    limits = (PANDA.lower_limits, PANDA.upper_limits)
+    params = DescentParams(epsilon=0.05, nb_steps=400)
+    controller = ClfCbfController(qp, 1e4, limits)
+    assert isinstance(controller.compiled_loop(problem, params), CompiledLoop)
+    compiled = descend(problem, controller, params)
+    python = descend(problem, PythonClfCbf(qp, 1e4, limits), params)
+    assert compiled.steps > 100  # the compiled loop took the plan's steps
+    assert compiled.min_clearance > 0.0
+    # Riding an obstacle at d ~ 1e-7 m, the repulsion (~1/d²) turns 1e-16 differences of the
+    # configuration into 1e-8 relative ones of the potential; the paths agree to 1e-9.
+    assert_same(compiled, python, potential_rtol=1e-6)
+    assert_same(ClfCbfPlanner(params, qp).plan(problem), compiled)
+
+
+@pytest.mark.parametrize("robot", [PANDA, UR5], ids=["panda", "ur5"])
+def test_whole_body_gradient_clipped_to_limits_runs_compiled_and_equals_python(
+    robot: robots.Robot,
+) -> None:
+    start = Q_START if robot is PANDA else np.array([0.3, -1.2, 1.4, -1.6, -1.5, 0.0])
+    goal = PANDA.tool_position(Q_GOAL) if robot is PANDA else [0.3, 0.4, 0.4]
+    problem = Problem.create(robot, BALL_WORLD, start, goal, PotentialParams(Shape.CONIC, 0.01))
+    params = DescentParams(epsilon=0.01, nb_steps=600)
+    compiled = GradientPlanner(params).plan(problem)
+    python = descend(problem, PythonGradient(clamps_to_limits=True), params)
+    assert_same(compiled, python)
 
 
 SPHERE = st.tuples(
@@ -219,3 +295,30 @@ def test_compiled_steps_equal_the_python_loop_on_random_worlds(
         compiled, python = both(problem, params)
     event(f"{'clfcbf' if clfcbf else 'potential'} {python.status.value}")
     assert_same(compiled, python)
+
+
+@dataclass(frozen=True)
+class OddRows(BarrierRows):
+    """A block the compiled loop does not know."""
+
+    kind: ClassVar[str] = "odd"
+
+
+def test_compiled_clfcbf_refuses_a_layout_it_cannot_fill() -> None:
+    from planners import _native  # type: ignore[attr-defined]
+
+    problem = Problem.create(POINT, WORLD, WORLD.starts[0, :2], WORLD.goals[0, :2])
+    rule = StepRule(0.5, 1e-3)
+    n = problem.protection.n_rows
+    odd = QpLayout(2, (ClfRow(1.0), OddRows(n, 1.0)), 1.0)
+    with pytest.raises(ValueError, match=r"^the compiled loop has no block 'odd'$"):
+        CompiledLoop.clfcbf(problem, rule, odd)
+    short = QpLayout(2, (ClfRow(1.0), BarrierRows(n - 1, 1.0)), 1.0)
+    with pytest.raises(ValueError, match=r"^the barrier block's rows are not the field's$"):
+        CompiledLoop.clfcbf(problem, rule, short)
+    layout = clfcbf_layout(2, n, 1.0, 1.0, 1.0)
+    structure = np.ones((layout.n_rows, 3), dtype=bool)
+    structure[2, 1] = False  # an entry of a barrier row
+    lacking = QpPattern.create(structure, 1.0)
+    with pytest.raises(ValueError, match=r"^the layout.s pattern lacks entries its blocks write$"):
+        _native.ClfCbfLoop(FieldSpec.of(problem), rule, layout, lacking, DEFAULT_SCHEME)

@@ -1,7 +1,7 @@
 """``armplan figures``: all 18 files, and the data behind each equals the planners' output.
 
 The expected parameters of each figure are written out here from the classic report, apart
-from :mod:`service.figures`, so that a figure drawn with the wrong parameters fails.
+from :mod:`figures.drawing`, so that a figure drawn with the wrong parameters fails.
 """
 
 from __future__ import annotations
@@ -14,6 +14,9 @@ import pytest
 from PIL import Image
 
 import robots
+from cli.main import main
+from figures import data as fd
+from figures.drawing import FIGURES, Inputs, Resolution
 from planners import (
     Attractive,
     ClfCbfParams,
@@ -30,9 +33,6 @@ from planners import (
     load_world,
 )
 from planners.sweep import SweepGrid, sweep
-from service import figure_data as fd
-from service.cli import main
-from service.figures import FIGURES, Inputs, Resolution
 
 WORLD = load_world("sphereworld")
 POINT = robots.load("point")

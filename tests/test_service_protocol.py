@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass, replace
-from typing import Any, cast
+from typing import Any, cast, get_args
 
 import numpy as np
 import pytest
@@ -26,6 +26,7 @@ from service.protocol import (
     MAX_SWEEP_CELLS,
     MAX_TIME_LIMIT_S,
     ErrorCode,
+    PlannerName,
     PlanRequest,
     PlanResponse,
     SweepRequest,
@@ -332,13 +333,16 @@ def test_defaults_are_the_planners_classic_ones(
     robot: str, planner: str, expected: planners.DescentParams
 ) -> None:
     request = PlanRequest.model_validate({**BASE, "robot": robot, "planner": planner})
+    defaults = planners.PLANNERS[planner].default_descent(robots.load(robot))
     # The service's compute deadline applies unless a request sets a shorter one.
-    assert request.descent_params(spatial=robot == "ur5") == replace(
-        expected, time_limit=MAX_TIME_LIMIT_S
-    )
+    assert request.descent_params(defaults) == replace(expected, time_limit=MAX_TIME_LIMIT_S)
     assert request.potential.params() == planners.PotentialParams()
     assert request.clfcbf_params() == planners.ClfCbfParams()
     assert request.world == "sphereworld"
+
+
+def test_the_request_names_the_planners_of_the_registry() -> None:
+    assert set(get_args(PlannerName)) == set(planners.PLANNER_NAMES)
 
 
 def test_schemas_describe_the_messages() -> None:

@@ -36,9 +36,9 @@ from service.planning import PlanExecutor
 from service.ports import free_port, tcp_endpoint
 from service.protocol import PlanResponse, schemas
 from service.session import SessionSettings
-from service.viewer import finite_prefix
 from service.worker import Worker, new_worker_id
 from service.worker_view import WorkerView
+from viewer.scene import finite_prefix
 
 WORLD = planners.load_world("sphereworld")
 ARM_REQUEST: dict[str, Any] = {
@@ -102,7 +102,7 @@ def endpoint(proc: RunningProcess) -> str:
 
 def meshcat_children(worker_pid: int) -> list[int]:
     """The meshcat servers that a worker process has started."""
-    return [pid for pid in children_of(worker_pid) if "service.meshcat_server" in command_line(pid)]
+    return [pid for pid in children_of(worker_pid) if "viewer.meshcat_server" in command_line(pid)]
 
 
 def assert_shows_the_arm(pixels: RobotPixels) -> None:
@@ -211,7 +211,7 @@ def test_plan_command_serves_the_plan_until_sigterm(
         line = _wait_for_line(proc, "meshcat: ")
         url = line.split()[1]
         assert urlsplit(url).hostname == "127.0.0.1"
-        servers = [p for p in children_of(proc.pid) if "service.meshcat_server" in command_line(p)]
+        servers = [p for p in children_of(proc.pid) if "viewer.meshcat_server" in command_line(p)]
         assert len(servers) == 1
         assert_shows_the_arm(RobotPixels.of(screenshot(url, tmp_path / "view.png")))
         proc.signal(signal.SIGTERM)

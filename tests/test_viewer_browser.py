@@ -17,8 +17,8 @@ from browser_fixtures import (
 import robots
 from planners import GradientPlanner, PlanResult, Problem, load_world
 from planners.classic import ARM_GRADIENT
-from service.meshcat_server import MeshcatServer
-from service.viewer import ROOT, draw_plan, export_html
+from viewer.meshcat_server import MeshcatServer
+from viewer.scene import ROOT, draw_plan, export_html
 
 __all__ = ["meshcat_server"]
 

@@ -12,13 +12,13 @@ import pytest
 from browser_fixtures import meshcat_server, scene_commands
 
 import robots
+from cli.main import main
+from cli.view import ViewRequest, run_view
 from planners import GradientPlanner, PlanResult, Problem, load_world
 from planners.classic import ARM_GRADIENT, POINT_GRADIENT
-from service.cli import main
-from service.meshcat_server import MeshcatServer
-from service.sampling import arclength_indices, frame_indices
-from service.view_command import ViewRequest, run_view
-from service.viewer import PlanArrays, draw_plan, export_html
+from planners.sampling import arclength_indices, frame_indices
+from viewer.meshcat_server import MeshcatServer
+from viewer.scene import PlanArrays, draw_plan, export_html
 
 __all__ = ["meshcat_server"]
 

@@ -23,7 +23,7 @@ from typing import IO
 import pytest
 from browser_fixtures import meshcat_server
 
-from service.meshcat_server import MeshcatServer
+from viewer.meshcat_server import MeshcatServer
 
 __all__ = ["meshcat_server"]
 
@@ -133,7 +133,7 @@ def test_host() -> Iterator[NetnsHost]:
 IN_NAMESPACE = {
     "armplan": (
         "import sys, time\n"
-        "from service.meshcat_server import MeshcatServer\n"
+        "from viewer.meshcat_server import MeshcatServer\n"
         "server = MeshcatServer()\n"
         "print(server.url.split(':')[2].split('/')[0], flush=True)\n"
         "sys.stdin.read()\n"
@@ -273,7 +273,7 @@ def test_two_servers_get_different_ports() -> None:
 
 OWNER = """
 import sys, time
-from service.meshcat_server import MeshcatServer
+from viewer.meshcat_server import MeshcatServer
 server = MeshcatServer()
 print(server.pid, flush=True)
 time.sleep(120)

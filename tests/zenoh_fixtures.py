@@ -158,12 +158,12 @@ def router_command(port: int) -> list[str]:
 
 def serve_command(*args: str) -> list[str]:
     """``armplan serve`` with ``args``."""
-    return [sys.executable, "-m", "service.cli", "serve", *args]
+    return [sys.executable, "-m", "cli.main", "serve", *args]
 
 
 def cli_command(command: str, *args: str) -> list[str]:
     """``armplan <command>`` with ``args``."""
-    return [sys.executable, "-m", "service.cli", command, *args]
+    return [sys.executable, "-m", "cli.main", command, *args]
 
 
 def plan_command(*args: str) -> list[str]:

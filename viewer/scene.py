@@ -25,10 +25,10 @@ from numpy.typing import ArrayLike, NDArray
 from pinocchio.visualize import MeshcatVisualizer
 
 from planners.result import PlanResult
+from planners.sampling import arclength_indices
 from planners.world import World
 from robots import Robot
-from service.meshcat_server import MeshcatServer
-from service.sampling import arclength_indices
+from viewer.meshcat_server import MeshcatServer
 
 FloatArray = NDArray[np.float64]
 
@@ -345,7 +345,7 @@ def draw_plan(
     scene = PlanScene(visualizer, robot, root)
     extent = scene_extent(world, arrays.tool_path)
     scale = extent / SPHERE_WORLD_EXTENT
-    if robot.task_dim == 3:
+    if robot.spatial:
         scene.set_view(extent * np.asarray(SPATIAL_CAMERA))
     else:
         scene.set_view(scale * np.asarray(CAMERA_POSITION))

@@ -1,6 +1,6 @@
 """The data behind the classic report's figures, computed with the planners.
 
-It is kept apart from the drawing (:mod:`service.figures`) so that it can be checked against
+It is kept apart from the drawing (:mod:`figures.drawing`) so that it can be checked against
 the planners. Besides the parameter sets of :mod:`planners.classic`, this module holds the
 report's other sets as data (:data:`CONIC_FINE`, :data:`CONIC_COARSE`, :data:`QUADRATIC_STRONG`,
 :data:`QUADRATIC_STRONG_COARSE`).
@@ -16,16 +16,17 @@ from numpy.typing import NDArray
 
 import robots
 from planners.classic import ARM_GRADIENT, POINT_CLFCBF, POINT_GRADIENT, Scenario
-from planners.clfcbf import ClfCbfController, QpSolver
+from planners.clfcbf import ClfCbfController
 from planners.descent import evaluate
+from planners.osqp_backend import QpSolver
 from planners.params import ClfCbfParams, DescentParams, PotentialParams
 from planners.potentials import Potential, Shape
 from planners.problem import Problem
 from planners.result import PlanResult
+from planners.sampling import arclength_indices
 from planners.sweep import SweepGrid, SweepResult, sweep
 from planners.world import Sphere, World
 from robots.outlines import link1_outline, link2_outline
-from service.sampling import arclength_indices
 
 FloatArray = NDArray[np.float64]
 
@@ -352,8 +353,9 @@ def control_field(
             continue
         problem = Problem.create(robot, world, p[:2], goal2, pot)
         state = evaluate(problem, problem.total_potential(), problem.start)
-        sol = QpSolver(controller.build(state)).solve()
-        if sol.found:
+        data = controller.build(state)
+        sol = QpSolver(data).solve(data)
+        if sol.velocity is not None:
             vel[i] = sol.velocity
             slack[i] = sol.slack
     ny, nx = grid.shape

@@ -1,4 +1,4 @@
-"""The report's figures 1–18, drawn with matplotlib (Agg) from :mod:`service.figure_data`.
+"""The report's figures 1–18, drawn with matplotlib (Agg) from :mod:`figures.data`.
 
 Each figure is a :class:`FigureSpec`: a number, a file name, a title with its parameters, the
 function that computes its data and the drawing helper of its kind (one helper per kind:
@@ -30,10 +30,10 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 import robots
+from figures import data as fd
 from planners.potentials import Attractive, Potential, Repulsive, Shape, Total
 from planners.result import Status
 from planners.world import World, load_world
-from service import figure_data as fd
 
 T = TypeVar("T")
 FloatArray = NDArray[np.float64]

@@ -11,10 +11,10 @@ from typing import Final
 from rich.console import Console
 
 import robots
+from cli.demo import print_table
 from clients import PlanClient
 from planners import ClfCbfParams, World, load_world
 from planners.classic import Scenario, demo_scenarios
-from service.demo import print_table
 from service.ports import free_port, port_is_free, tcp_endpoint
 from service.protocol import PlanRequest, PlanResponse, PotentialSpec
 from service.server import Service, ServiceOptions

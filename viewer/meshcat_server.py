@@ -2,7 +2,7 @@
 
 The stock ``meshcat-server`` binds its web server to every interface and outlives the process
 that spawned it until that process exits. :class:`MeshcatServer` instead runs meshcat's
-ZMQ-to-WebSocket bridge in a child process (``python -m service.meshcat_server``) whose web
+ZMQ-to-WebSocket bridge in a child process (``python -m viewer.meshcat_server``) whose web
 and ZMQ sockets are bound to ``127.0.0.1`` on ports the kernel picks. The child exits when its
 standard input closes, so it also goes away when the owning process dies.
 """
@@ -66,7 +66,7 @@ class MeshcatServer:
         env = dict(os.environ)
         env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH", "")) if p)
         self._proc = subprocess.Popen(
-            [sys.executable, "-u", "-m", "service.meshcat_server"],
+            [sys.executable, "-u", "-m", "viewer.meshcat_server"],
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
             stderr=self._log,

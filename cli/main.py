@@ -7,8 +7,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from clients.cli import add_client_arguments, add_plan_arguments, run_plan, run_sweep
-from service.serve_command import add_serve_arguments, run_serve
+from cli.plan import add_client_arguments, add_plan_arguments, run_plan, run_sweep
+from cli.serve import add_serve_arguments, run_serve
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -44,7 +44,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     view.add_argument("--view", action="store_true", help="serve it in meshcat until Ctrl-C")
     args = parser.parse_args(argv)
     if args.command == "demo":
-        from service.demo_service import run_service_demo
+        from cli.demo_service import run_service_demo
 
         run_service_demo()
         return 0
@@ -55,12 +55,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command == "sweep":
         return run_sweep(args)
     if args.command == "figures":
-        from service.figures import Resolution, write_figures
+        from figures.drawing import Resolution, write_figures
 
         write_figures(args.out, Resolution(args.grid, args.control_grid), args.only)
         return 0
     if args.command == "view":
-        from service.view_command import run_view_command
+        from cli.view import run_view_command
 
         return run_view_command(args, sys.stdout)
     parser.error(f"unknown command {args.command!r}")

@@ -17,10 +17,10 @@ from numpy.typing import NDArray
 
 import planners
 import robots
-from service.meshcat_server import MeshcatServer, wait_for_interrupt
 from service.planning import build_world, parse_request
 from service.protocol import PlanResponse, UrdfRobotSpec
-from service.viewer import draw_plan, export_html, finite_prefix
+from viewer.meshcat_server import MeshcatServer, wait_for_interrupt
+from viewer.scene import draw_plan, export_html, finite_prefix
 
 FloatArray = NDArray[np.float64]
 
@@ -90,7 +90,7 @@ def show_reply(view: ReplyView, html: Path | None, live: bool, out: TextIO) -> N
         out: Where the written file and the URL are reported.
 
     Raises:
-        service.meshcat_server.MeshcatServerError: The meshcat server did not start or answer.
+        viewer.meshcat_server.MeshcatServerError: The meshcat server did not start or answer.
         OSError: The page could not be written.
     """
     drawn = (view.robot, view.world, view.goal, view.path, view.tool_path)

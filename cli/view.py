@@ -18,8 +18,8 @@ from planners.potentials import Shape
 from planners.problem import Problem
 from planners.result import PlanResult
 from planners.world import World, load_world
-from service.meshcat_server import MeshcatServer, MeshcatServerError, wait_for_interrupt
-from service.viewer import draw_plan, export_html
+from viewer.meshcat_server import MeshcatServer, MeshcatServerError, wait_for_interrupt
+from viewer.scene import draw_plan, export_html
 
 DEFAULTS: dict[tuple[str, str], tuple[PotentialParams, DescentParams]] = {
     ("point", GradientPlanner.name): POINT_GRADIENT,

@@ -116,11 +116,11 @@ def _read_request(source: str, stdin: TextIO) -> bytes:
 
 def _show(payload: bytes, reply: PlanResponse, args: argparse.Namespace, out: TextIO) -> int:
     """Show the plan as ``--view`` and ``--html`` ask; the exit code."""
-    from clients.plan_view import ReplyView, show_reply
+    from cli.plan_view import ReplyView, show_reply
     from planners import PlannerError
     from robots import RobotError
     from service.errors import ServiceError
-    from service.meshcat_server import MeshcatServerError
+    from viewer.meshcat_server import MeshcatServerError
 
     try:
         show_reply(ReplyView.create(payload, reply), args.html, args.view, out)

@@ -1,0 +1,237 @@
+// The CLF-CBF QP's one OSQP solve scheme (described by planners/osqp_backend.py: SolveScheme
+// and QpPattern), used by the Python loop (planners._native.OsqpQp) and the compiled loops.
+//
+// A problem is set up once per plan and updated at every step. Each step is solved loosely
+// (scheme.fast_eps) and polished; the polished point is kept only when OSQP reports the polish
+// successful with primal and dual residuals <= scheme.exact_residual. Otherwise the step is
+// solved again, warm started, with each of scheme.retry_eps, and if none is exact by a fresh
+// problem with scheme.tight_eps. OSQP's C API is read from the library the osqp Python package
+// has loaded.
+#pragma once
+
+#include <dlfcn.h>
+
+#include <boost/python.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <string>
+#include <vector>
+
+#include "armplan/support.hpp"
+#include "osqp_api_types.h"
+
+namespace armplan_native {
+
+// OSQP's C API, taken from the library the osqp Python package has loaded.
+struct OsqpApi {
+  using Setup = OSQPInt (*)(OSQPSolver**, const OSQPCscMatrix*, const OSQPFloat*,
+                            const OSQPCscMatrix*, const OSQPFloat*, const OSQPFloat*, OSQPInt,
+                            OSQPInt, const OSQPSettings*);
+  using Solve = OSQPInt (*)(OSQPSolver*);
+  using Cleanup = OSQPInt (*)(OSQPSolver*);
+  using UpdateVec = OSQPInt (*)(OSQPSolver*, const OSQPFloat*, const OSQPFloat*,
+                                const OSQPFloat*);
+  using UpdateMat = OSQPInt (*)(OSQPSolver*, const OSQPFloat*, const OSQPInt*, OSQPInt,
+                                const OSQPFloat*, const OSQPInt*, OSQPInt);
+  using Defaults = void (*)(OSQPSettings*);
+  using UpdateSettings = OSQPInt (*)(OSQPSolver*, const OSQPSettings*);
+  using Version = const char* (*)();
+
+  explicit OsqpApi(const std::string& library) {
+    void* handle = dlopen(library.c_str(), RTLD_NOW | RTLD_NOLOAD);
+    if (handle == nullptr)
+      raise(PyExc_RuntimeError, "OSQP's library " + library + " is not loaded (import osqp)");
+    setup = symbol<Setup>(handle, "osqp_setup");
+    solve = symbol<Solve>(handle, "osqp_solve");
+    cleanup = symbol<Cleanup>(handle, "osqp_cleanup");
+    update_vec = symbol<UpdateVec>(handle, "osqp_update_data_vec");
+    update_mat = symbol<UpdateMat>(handle, "osqp_update_data_mat");
+    defaults = symbol<Defaults>(handle, "osqp_set_default_settings");
+    update_settings = symbol<UpdateSettings>(handle, "osqp_update_settings");
+    const std::string version = symbol<Version>(handle, "osqp_version")();
+    dlclose(handle);  // the osqp package keeps the library loaded
+    if (version.rfind("1.", 0) != 0)
+      raise(PyExc_RuntimeError, "the compiled QP solver reads OSQP 1.x, found " + version);
+  }
+
+  template <class F>
+  static F symbol(void* handle, const char* name) {
+    void* found = dlsym(handle, name);
+    if (found == nullptr) raise(PyExc_RuntimeError, std::string("OSQP has no ") + name);
+    return reinterpret_cast<F>(found);
+  }
+
+  Setup setup;
+  Solve solve;
+  Cleanup cleanup;
+  UpdateVec update_vec;
+  UpdateMat update_mat;
+  Defaults defaults;
+  UpdateSettings update_settings;
+};
+
+// How one solve ended.
+struct QpOutcome {
+  bool found = false;     // OSQP reports the problem solved
+  bool exact = false;     // the first, loose solve's polished point was accepted
+  bool invalid = false;   // data OSQP would reject (non-finite, l > u): not passed on
+  int iterations = 0;     // ADMM iterations of every solve of the step
+  std::string status;     // OSQP's status text, or why the data or OSQP failed
+};
+
+// One OSQP problem of a fixed pattern, updated in place at every step, with the solve scheme.
+class OsqpQp {
+ public:
+  // pattern: a planners.osqp_backend.QpPattern (cost, indices, indptr, shape); scheme: a
+  // planners.osqp_backend.SolveScheme; osqp: its library path and OSQP_INFTY.
+  OsqpQp(const bp::object& pattern, const bp::object& scheme)
+      : api_(bp::extract<std::string>(scheme.attr("library"))()),
+        infinity_(bp::extract<double>(scheme.attr("infinity"))()),
+        exact_residual_(bp::extract<double>(scheme.attr("exact_residual"))()) {
+    const bp::object shape = pattern.attr("shape");
+    rows_ = bp::extract<OSQPInt>(shape[0])();
+    cols_ = bp::extract<OSQPInt>(shape[1])();
+    Array cost(pattern.attr("cost"), "pattern.cost", 'd', cols_, false);
+    cost_.assign(cost.f(), cost.f() + cols_);
+    linear_.assign(cols_, 0.0);
+    for (OSQPInt j = 0; j <= cols_; ++j) p_pointers_.push_back(j);
+    for (OSQPInt j = 0; j < cols_; ++j) p_indices_.push_back(j);
+    Array indices(pattern.attr("indices"), "pattern.indices", 'i', -1, false);
+    Array indptr(pattern.attr("indptr"), "pattern.indptr", 'i', cols_ + 1, false);
+    a_indices_.assign(indices.i(), indices.i() + indices.size());
+    a_pointers_.assign(indptr.i(), indptr.i() + cols_ + 1);
+    if (a_pointers_.front() != 0 || a_pointers_.back() != static_cast<OSQPInt>(a_indices_.size()))
+      raise(PyExc_ValueError, "pattern.indptr does not match pattern.indices");
+    for (const OSQPInt i : a_indices_)
+      if (i < 0 || i >= rows_) raise(PyExc_ValueError, "pattern.indices has a row out of range");
+    lower_.assign(rows_, 0.0);
+    upper_.assign(rows_, 0.0);
+    const int max_iter = bp::extract<int>(scheme.attr("max_iter"))();
+    const int check = bp::extract<int>(scheme.attr("check_termination"))();
+    const int scaling = bp::extract<int>(scheme.attr("scaling"))();
+    auto settings = [&](double eps, bool loose) {
+      OSQPSettings s;
+      api_.defaults(&s);
+      s.verbose = 0;
+      s.eps_abs = eps;
+      s.eps_rel = eps;
+      s.polishing = 1;
+      s.warm_starting = 1;
+      s.max_iter = max_iter;
+      s.scaling = scaling;
+      if (loose) s.check_termination = check;
+      return s;
+    };
+    fast_ = settings(bp::extract<double>(scheme.attr("fast_eps"))(), true);
+    const bp::object retry = scheme.attr("retry_eps");
+    for (Py_ssize_t i = 0; i < bp::len(retry); ++i)
+      retries_.push_back(settings(bp::extract<double>(retry[i])(), true));
+    tight_ = settings(bp::extract<double>(scheme.attr("tight_eps"))(), false);
+  }
+  OsqpQp(const OsqpQp&) = delete;
+  OsqpQp& operator=(const OsqpQp&) = delete;
+  ~OsqpQp() { reset(); }
+
+  OSQPInt rows() const { return rows_; }
+  OSQPInt cols() const { return cols_; }
+  std::size_t nnz() const { return a_indices_.size(); }
+
+  // Position of entry (row, col) among the stored entries, or -1 when the pattern has none.
+  std::ptrdiff_t position(OSQPInt row, OSQPInt col) const {
+    for (OSQPInt k = a_pointers_[col]; k < a_pointers_[col + 1]; ++k)
+      if (a_indices_[k] == row) return k;
+    return -1;
+  }
+
+  // Solves the QP with entries a (nnz, column by column) and bounds lower, upper (rows,),
+  // clipped to OSQP's infinity; the solution is x() when found.
+  QpOutcome solve(const double* a, const double* lower, const double* upper) {
+    QpOutcome out;
+    for (OSQPInt i = 0; i < rows_; ++i) {
+      lower_[i] = std::max(lower[i], -infinity_);
+      upper_[i] = std::min(upper[i], infinity_);
+      if (!(lower_[i] <= upper_[i])) out.invalid = true;
+    }
+    for (std::size_t k = 0; k < a_indices_.size(); ++k)
+      if (!std::isfinite(a[k])) out.invalid = true;
+    if (out.invalid) {
+      out.status = "invalid data";
+      return out;
+    }
+    if (solver_ == nullptr) {
+      if (!fresh(a, fast_)) return failed(out, "OSQP error: setup failed");
+    } else if (api_.update_vec(solver_, nullptr, lower_.data(), upper_.data()) != 0 ||
+               api_.update_mat(solver_, nullptr, nullptr, 0, a, nullptr,
+                               static_cast<OSQPInt>(a_indices_.size())) != 0) {
+      reset();
+      return failed(out, "OSQP error: OSQP rejected the updated data");
+    }
+    api_.solve(solver_);
+    out.iterations = solver_->info->iter;
+    out.exact = exact();
+    if (!out.exact) {
+      bool found = false;
+      for (const OSQPSettings& s : retries_) {
+        api_.update_settings(solver_, &s);
+        api_.solve(solver_);
+        out.iterations += solver_->info->iter;
+        if ((found = exact())) break;
+      }
+      if (!found) {
+        // a cold solve of a fresh problem, which also replaces the warm-start state
+        if (!fresh(a, tight_)) return failed(out, "OSQP error: setup failed");
+        api_.solve(solver_);
+        out.iterations += solver_->info->iter;
+      }
+      api_.update_settings(solver_, &fast_);
+    }
+    out.status = solver_->info->status;
+    out.found = solver_->info->status_val == OSQP_SOLVED;
+    return out;
+  }
+
+  const double* x() const { return solver_->solution->x; }
+
+ private:
+  static QpOutcome failed(QpOutcome out, const char* why) {
+    out.status = why;
+    return out;
+  }
+
+  bool exact() const {
+    const OSQPInfo* info = solver_->info;
+    return info->status_val == OSQP_SOLVED && info->status_polish == 1 &&
+           info->prim_res <= exact_residual_ && info->dual_res <= exact_residual_;
+  }
+
+  bool fresh(const double* a, const OSQPSettings& settings) {
+    reset();
+    OSQPCscMatrix p{cols_, cols_, p_pointers_.data(), p_indices_.data(), cost_.data(),
+                    cols_, -1, 0};
+    OSQPCscMatrix am{rows_, cols_, a_pointers_.data(), a_indices_.data(),
+                     const_cast<double*>(a), static_cast<OSQPInt>(a_indices_.size()), -1, 0};
+    if (api_.setup(&solver_, &p, linear_.data(), &am, lower_.data(), upper_.data(), rows_,
+                   cols_, &settings) != 0) {
+      reset();
+      return false;
+    }
+    return true;
+  }
+
+  void reset() {
+    if (solver_ != nullptr) api_.cleanup(solver_);
+    solver_ = nullptr;
+  }
+
+  OsqpApi api_;
+  double infinity_, exact_residual_;
+  OSQPInt rows_ = 0, cols_ = 0;
+  std::vector<OSQPFloat> cost_, linear_, lower_, upper_;
+  std::vector<OSQPInt> p_pointers_, p_indices_, a_pointers_, a_indices_;
+  OSQPSettings fast_{}, tight_{};
+  std::vector<OSQPSettings> retries_;
+  OSQPSolver* solver_ = nullptr;
+};
+
+}  // namespace armplan_native
