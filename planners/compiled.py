@@ -32,7 +32,7 @@ from numpy.typing import NDArray
 from planners import _native  # type: ignore[attr-defined]
 from planners.osqp_backend import DEFAULT_SCHEME, SolveScheme
 from planners.problem import Problem
-from planners.protection import BodyProtection, Protect
+from planners.protection import BodyProtection
 from planners.qp import QpLayout
 from planners.result import Status
 from planners.world import CoalQuery
@@ -201,9 +201,11 @@ class CompiledLoop:
 
     @staticmethod
     def applies(problem: Problem) -> bool:
-        """Whether a compiled loop can take ``problem``'s steps (nq == nv, either protection)."""
-        robot = problem.robot
-        return robot.nq == robot.nv and problem.protect in (Protect.TOOL, Protect.BODY)
+        """Whether a compiled loop can take ``problem``'s steps.
+
+        It can where ``nq == nv`` (no free-flyer or continuous joints), either protection.
+        """
+        return problem.robot.nq == problem.robot.nv
 
     @classmethod
     def gradient(cls, problem: Problem, rule: StepRule) -> CompiledLoop:
@@ -219,7 +221,7 @@ class CompiledLoop:
         scheme: SolveScheme = DEFAULT_SCHEME,
     ) -> CompiledLoop:
         """The CLF-CBF planner's steps: the QP of ``layout``, solved by ``scheme``."""
-        native = _native.ClfCbfLoop(FieldSpec.of(problem), rule, layout, layout.pattern(), scheme)
+        native = _native.ClfCbfLoop(FieldSpec.of(problem), rule, layout, layout.pattern, scheme)
         return cls(native, problem)
 
     def advance(

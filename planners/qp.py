@@ -18,6 +18,7 @@ compiled loops read the same blocks (their ``kind`` and numbers) and fill the sa
 
 from __future__ import annotations
 
+import functools
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -264,6 +265,7 @@ class QpLayout:
         """Rows of the stacked QP."""
         return self.offsets[-1]
 
+    @functools.cached_property
     def pattern(self) -> QpPattern:
         """The plan's fixed sizes, cost and sparsity pattern: the blocks' stored entries."""
         rows = [block.structure(self.nv) for block in self.blocks]
@@ -282,7 +284,7 @@ class QpBuilder:
 
     def __init__(self, layout: QpLayout) -> None:
         self.layout = layout
-        self.pattern = layout.pattern()
+        self.pattern = layout.pattern
         rows, cols = self.pattern.shape
         self._dense = np.zeros(rows * cols)
         self.A_data = np.zeros(self.pattern.nnz)
@@ -334,9 +336,34 @@ def clfcbf_layout(
         velocity_bound: ``|u_i| ≤ velocity_bound`` [rad/s] (one value or one per joint), or
             ``None``.
     """
+    return _clfcbf_layout(
+        nv,
+        n_barriers,
+        float(c_v),
+        float(c_h),
+        float(slack_weight),
+        None if limits is None else (tuple(limits[0].tolist()), tuple(limits[1].tolist())),
+        None if velocity_bound is None else tuple(np.broadcast_to(velocity_bound, (nv,)).tolist()),
+    )
+
+
+@functools.lru_cache(maxsize=64)
+def _clfcbf_layout(
+    nv: int,
+    n_barriers: int,
+    c_v: float,
+    c_h: float,
+    slack_weight: float,
+    limits: tuple[tuple[float, ...], tuple[float, ...]] | None,
+    velocity_bound: tuple[float, ...] | None,
+) -> QpLayout:
+    """:func:`clfcbf_layout` of hashable values, kept (with its pattern) for the next plans."""
     blocks: list[QpBlock] = [ClfRow(c_v), BarrierRows(n_barriers, c_h)]
     if limits is not None:
-        blocks.append(JointLimitRows(limits[0], limits[1], c_h))
+        lower, upper = (np.array(side, dtype=float) for side in limits)
+        lower.setflags(write=False)
+        upper.setflags(write=False)
+        blocks.append(JointLimitRows(lower, upper, c_h))
     if velocity_bound is not None:
         blocks.append(VelocityRows.create(velocity_bound, nv))
     return QpLayout(nv, tuple(blocks), slack_weight)

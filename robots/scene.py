@@ -142,7 +142,7 @@ class BodyScene:
     """A robot's collision bodies and a set of obstacles, built once and queried per step.
 
     Args:
-        robot: The robot; its kinematics are read from ``robot.data``.
+        robot: The robot; each query reads its data at a :class:`KinematicState` of it.
         obstacles: Filled obstacles.
         enclosures: Hollow spheres.
 

@@ -15,6 +15,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -55,6 +56,14 @@ struct OsqpApi {
       raise(PyExc_RuntimeError, "the compiled QP solver reads OSQP 1.x, found " + version);
   }
 
+  // The API of the library at `library`, read once per library.
+  static const OsqpApi& of(const std::string& library) {
+    static std::map<std::string, OsqpApi> loaded;
+    auto found = loaded.find(library);
+    if (found == loaded.end()) found = loaded.emplace(library, OsqpApi(library)).first;
+    return found->second;
+  }
+
   template <class F>
   static F symbol(void* handle, const char* name) {
     void* found = dlsym(handle, name);
@@ -86,7 +95,7 @@ class OsqpQp {
   // pattern: a planners.osqp_backend.QpPattern (cost, indices, indptr, shape); scheme: a
   // planners.osqp_backend.SolveScheme; osqp: its library path and OSQP_INFTY.
   OsqpQp(const bp::object& pattern, const bp::object& scheme)
-      : api_(bp::extract<std::string>(scheme.attr("library"))()),
+      : api_(OsqpApi::of(bp::extract<std::string>(scheme.attr("library"))())),
         infinity_(bp::extract<double>(scheme.attr("infinity"))()),
         exact_residual_(bp::extract<double>(scheme.attr("exact_residual"))()) {
     const bp::object shape = pattern.attr("shape");
@@ -224,7 +233,7 @@ class OsqpQp {
     solver_ = nullptr;
   }
 
-  OsqpApi api_;
+  const OsqpApi& api_;
   double infinity_, exact_residual_;
   OSQPInt rows_ = 0, cols_ = 0;
   std::vector<OSQPFloat> cost_, linear_, lower_, upper_;
