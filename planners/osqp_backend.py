@@ -53,7 +53,7 @@ class SolveScheme:
     """
 
     fast_eps: float = 1e-1
-    check_termination: int = 5
+    check_termination: int = 3
     retry_eps: tuple[float, ...] = (1e-3, 1e-5, 1e-9)
     tight_eps: float = 1e-9
     max_iter: int = 20000
