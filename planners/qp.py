@@ -161,8 +161,24 @@ class BarrierRows(QpBlock):
             np.copyto(rows.lower, -np.inf, where=~inputs.active)
 
 
+class JointRows(QpBlock):
+    """A block of one row per joint over the identity on ``u`` (bounds on each velocity)."""
+
+    def n_rows(self, nv: int) -> int:
+        """One row per joint."""
+        return nv
+
+    def structure(self, nv: int) -> BoolArray:
+        """The identity on ``u``."""
+        return np.eye(nv, nv + 1, dtype=bool)
+
+    def compute_constant(self, rows: Rows) -> None:
+        """The identity on ``u``."""
+        rows.matrix[:, :-1] = np.eye(rows.matrix.shape[0])
+
+
 @dataclass(frozen=True)
-class JointLimitRows(QpBlock):
+class JointLimitRows(JointRows):
     """A CBF on each joint's position limits, ``−c_h (q − q_min) ≤ u ≤ c_h (q_max − q)``.
 
     Safe for ``ε · c_h ≤ 1``.
@@ -178,18 +194,6 @@ class JointLimitRows(QpBlock):
     rate: float
     kind: ClassVar[str] = "joint_limits"
 
-    def n_rows(self, nv: int) -> int:
-        """One row per joint."""
-        return nv
-
-    def structure(self, nv: int) -> BoolArray:
-        """The identity on ``u``."""
-        return _identity(nv)
-
-    def compute_constant(self, rows: Rows) -> None:
-        """The identity on ``u``."""
-        rows.matrix[:, :-1] = np.eye(rows.matrix.shape[0])
-
     def compute_rows(self, inputs: QpInputs, rows: Rows) -> None:
         """The bounds at ``q``."""
         np.subtract(inputs.q, self.lower, out=rows.lower)
@@ -199,7 +203,7 @@ class JointLimitRows(QpBlock):
 
 
 @dataclass(frozen=True)
-class VelocityRows(QpBlock):
+class VelocityRows(JointRows):
     """A bound on each joint velocity, ``|u_i| ≤ v_max,i``.
 
     Attributes:
@@ -216,27 +220,14 @@ class VelocityRows(QpBlock):
         values.setflags(write=False)
         return cls(values)
 
-    def n_rows(self, nv: int) -> int:
-        """One row per joint."""
-        return nv
-
-    def structure(self, nv: int) -> BoolArray:
-        """The identity on ``u``."""
-        return _identity(nv)
-
     def compute_constant(self, rows: Rows) -> None:
         """The identity on ``u`` and the bounds."""
-        rows.matrix[:, :-1] = np.eye(rows.matrix.shape[0])
+        super().compute_constant(rows)
         rows.lower[:] = -self.bound
         rows.upper[:] = self.bound
 
     def compute_rows(self, inputs: QpInputs, rows: Rows) -> None:
         """Nothing changes from step to step."""
-
-
-def _identity(nv: int) -> BoolArray:
-    """The stored entries of an identity block on ``u``, (nv, nv+1)."""
-    return np.eye(nv, nv + 1, dtype=bool)
 
 
 @dataclass(frozen=True)
