@@ -9,9 +9,12 @@ BIN := $(VENV)/bin
 # network-namespace test host.
 system:
 	@command -v chromium >/dev/null && command -v ip >/dev/null || \
-	  { apt-get update -qq && apt-get install -y -qq chromium iproute2 >/dev/null; }
+	  { echo "==> installing chromium and iproute2 (apt-get) for the page and network tests"; \
+	    apt-get update -qq && apt-get install -y -qq chromium iproute2 >/dev/null; }
 
+# Each step that takes a while says what it does first: a fresh `make demo` takes about 3 min.
 $(BIN)/python:
+	@echo "==> creating the environment $(VENV) ($(PYTHON) -m venv) and upgrading pip"
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 
@@ -20,29 +23,38 @@ $(BIN)/python:
 toolchain:
 	@command -v g++ >/dev/null && $(PYTHON) -c 'import sysconfig, os, sys; \
 	  sys.exit(not os.path.exists(os.path.join(sysconfig.get_paths()["include"], "Python.h")))' || \
-	  { apt-get update -qq && apt-get install -y -qq g++ python3-dev >/dev/null; }
+	  { echo "==> installing g++ and python3-dev (apt-get) to compile the extensions"; \
+	    apt-get update -qq && apt-get install -y -qq g++ python3-dev >/dev/null; }
 
 NATIVE := setup.py planners/_native.cpp robots/_scene.cpp $(wildcard include/*.h include/armplan/*.hpp)
 
 $(VENV)/.runtime: pyproject.toml $(NATIVE) | toolchain $(BIN)/python
+	@echo "==> installing armplan and its dependencies into $(VENV) (pip install -e .) and"
+	@echo "    compiling the extensions planners/_native.cpp and robots/_scene.cpp (a few minutes)"
 	$(BIN)/python -m pip install -q -e .
 	touch $@
 
 $(VENV)/.test: pyproject.toml $(NATIVE) | toolchain $(BIN)/python
+	@echo "==> installing armplan, its dependencies and the test tools into $(VENV)"
+	@echo "    (pip install -e '.[test]') and compiling the extensions planners/_native.cpp and"
+	@echo "    robots/_scene.cpp (a few minutes)"
 	$(BIN)/python -m pip install -q -e '.[test]'
 	touch $@
 
 setup: $(VENV)/.test
 
 demo: $(VENV)/.runtime
+	@echo "==> running the classic scenarios through the service (armplan demo)"
 	$(BIN)/armplan demo
 
 lint: $(VENV)/.test
+	@echo "==> linting (ruff) and type checking (mypy)"
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
 
 # pytest exits 5 when it collects no test: that is a failure here, not a pass.
 test: lint system
+	@echo "==> running the test suite (pytest)"
 	$(BIN)/python -m pytest; rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "pytest collected no tests" >&2; exit 1; fi; exit $$rc

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import io
 import sys
 from collections import Counter
 from collections.abc import Callable
@@ -13,8 +14,13 @@ from rich import box
 from rich.console import Console
 from rich.table import Table
 
-from clients.errors import ClientError, PlanError, ServiceUnavailableError
-from clients.plan_client import DEFAULT_ATTEMPTS, DEFAULT_TIMEOUT_S, PlanClient
+from clients.errors import ClientError, ConfigFileError, PlanError, ServiceUnavailableError
+from clients.plan_client import (
+    DEFAULT_ATTEMPTS,
+    DEFAULT_TIMEOUT_S,
+    DISCOVERY_TIMEOUT_S,
+    PlanClient,
+)
 from service.keys import DEFAULT_PREFIX
 from service.protocol import ErrorReply, PlanResponse, SweepResponse
 from service.session import DEFAULT_ENDPOINT
@@ -24,30 +30,43 @@ EXIT_OK: Final = 0
 EXIT_ERROR_REPLY: Final = 1
 """The service answered with an error reply."""
 EXIT_USAGE: Final = 2
-"""Bad command line, or the request file cannot be read."""
+"""Bad command line, or the request file or the ``--config`` file cannot be read."""
 EXIT_UNAVAILABLE: Final = 3
 """No worker answered, or the client could not reach the service."""
 EXIT_VIEW_FAILED: Final = 4
 """The plan was received (and printed) but could not be shown or written as a page."""
+EXIT_INTERRUPTED: Final = 130
+"""Interrupted (Ctrl-C) while waiting for the reply: 128 + SIGINT, as a shell reports it; the
+request is cancelled on its worker."""
 
 
-def add_client_arguments(parser: argparse.ArgumentParser) -> None:
-    """The options of ``armplan sweep``, which ``armplan plan`` shares."""
+def add_client_arguments(
+    parser: argparse.ArgumentParser,
+    json_help: str = "print the reply JSON (messages of --view and --html then go to standard "
+    "error)",
+) -> None:
+    """The options of ``armplan sweep``, which ``armplan plan`` shares.
+
+    Args:
+        parser: The subcommand's parser.
+        json_help: The help of ``--json``.
+    """
     parser.add_argument(
         "--connect",
         action="append",
         metavar="ENDPOINT",
-        help=f"router or service endpoint, repeatable (default {DEFAULT_ENDPOINT})",
+        help=f"router or service endpoint, repeatable (default: {DEFAULT_ENDPOINT}, or the "
+        "config file's)",
     )
-    parser.add_argument("--config", metavar="FILE.json5", help="zenoh config file of the client")
+    parser.add_argument(
+        "--config",
+        metavar="FILE.json5",
+        help="zenoh config file of the client (credentials, TLS; default: none)",
+    )
     parser.add_argument(
         "--request", required=True, metavar="FILE|-", help="request JSON file, or - for stdin"
     )
-    parser.add_argument(
-        "--json",
-        action="store_true",
-        help="print the reply JSON (messages of --view and --html then go to standard error)",
-    )
+    parser.add_argument("--json", action="store_true", help=json_help)
     parser.add_argument("--prefix", default=DEFAULT_PREFIX, help="key prefix of the service")
     parser.add_argument(
         "--timeout",
@@ -58,6 +77,13 @@ def add_client_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--attempts", type=int, default=DEFAULT_ATTEMPTS, help="most workers to ask"
+    )
+    parser.add_argument(
+        "--discovery-timeout",
+        type=float,
+        default=DISCOVERY_TIMEOUT_S,
+        metavar="S",
+        help="seconds to wait for a worker to register before saying that none is",
     )
 
 
@@ -85,7 +111,7 @@ def _fmt(value: float | None, unit: str) -> str:
 
 
 def format_summary(reply: PlanResponse) -> str:
-    """A few lines on a plan: status, reason, numbers and the worker that planned it."""
+    """A few lines on a plan: status, reason, numbers, worker, and one line per warning."""
     first, last = reply.tool_path[0], reply.tool_path[-1]
     point = ", ".join
     return "\n".join(
@@ -98,8 +124,19 @@ def format_summary(reply: PlanResponse) -> str:
             f"goal reached {'yes' if reply.goal_reached else 'no'}",
             f"  tool ({point(f'{v:.4g}' for v in first if v is not None)}) -> "
             f"({point(f'{v:.4g}' for v in last if v is not None)}) [m]",
+            *_viewer_lines(reply),
+            *(f"  warning: {warning}" for warning in reply.warnings),
         ]
     )
+
+
+def _viewer_lines(reply: PlanResponse) -> list[str]:
+    """The line on the worker's viewer of a ``"visualize": true`` request, if it was asked."""
+    if reply.viewer_url is not None:
+        return [f"  viewer: {reply.viewer_url}  (the answering worker's meshcat scene)"]
+    if reply.viewer_error is not None:
+        return [f"  viewer: not drawn: {reply.viewer_error}"]
+    return []
 
 
 def format_error(error: PlanError) -> str:
@@ -133,6 +170,9 @@ def _show(payload: bytes, reply: PlanResponse, args: argparse.Namespace, out: Te
 def format_sweep(reply: SweepResponse, out: TextIO) -> None:
     """Write a sweep as a table, one row per cell, with a line of status counts.
 
+    Starts and goals are numbered from 1 (start 1-5, g1/g2), as in the demo table and the
+    figures; the reply's ``start`` and ``goal`` indices count from 0.
+
     Args:
         reply: The sweep.
         out: Where to write.
@@ -153,8 +193,8 @@ def format_sweep(reply: SweepResponse, out: TextIO) -> None:
             c.shape,
             f"{c.repulsive_weight:g}",
             f"{c.epsilon:g}",
-            str(c.start),
-            str(c.goal),
+            str(c.start + 1),
+            f"g{c.goal + 1}",
             c.status.value,
             str(c.steps),
             _fmt(c.final_distance, ""),
@@ -163,12 +203,17 @@ def format_sweep(reply: SweepResponse, out: TextIO) -> None:
         )
     counts = Counter(c.status.value for c in reply.cells)
     reached = sum(c.goal_reached for c in reply.cells)
-    console = Console(file=out, width=120, no_color=True, soft_wrap=True)
+    # Rendered to text first: rich answers a closed pipe with SystemExit(1) of its own, where
+    # armplan's main ends quietly with 141 on the BrokenPipeError of a plain write.
+    buffer = io.StringIO()
+    console = Console(file=buffer, width=120, no_color=True, soft_wrap=True)
     console.print(table)
     console.print(
         ", ".join(f"{n} {status}" for status, n in sorted(counts.items()))
         + f"; goal reached in {reached} of {len(reply.cells)}"
     )
+    out.write(buffer.getvalue())
+    out.flush()
 
 
 R = TypeVar("R", PlanResponse, SweepResponse)
@@ -198,6 +243,7 @@ def _request_reply(
         prefix=args.prefix,
         timeout=args.timeout,
         attempts=args.attempts,
+        discovery_timeout=args.discovery_timeout,
     )
     try:
         with client:
@@ -211,9 +257,15 @@ def _request_reply(
     except ServiceUnavailableError as exc:
         print(f"{command}: {exc}", file=sys.stderr)
         return EXIT_UNAVAILABLE
+    except ConfigFileError as exc:
+        print(f"{command}: {exc}", file=sys.stderr)
+        return EXIT_USAGE
     except ClientError as exc:
         print(f"{command}: {exc}", file=sys.stderr)
         return EXIT_ERROR_REPLY
+    except KeyboardInterrupt:
+        print(f"{command}: interrupted; the worker was told to cancel the request", file=sys.stderr)
+        return EXIT_INTERRUPTED
 
 
 def run_sweep(

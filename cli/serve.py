@@ -16,26 +16,30 @@ def add_serve_arguments(parser: argparse.ArgumentParser) -> None:
         "--listen",
         action="append",
         metavar="ENDPOINT",
-        help=f"endpoint to listen on, repeatable (default {DEFAULT_ENDPOINT} for a peer)",
+        help=f"endpoint to listen on, repeatable (default: {DEFAULT_ENDPOINT} for a peer; "
+        "taken by another service? choose another port, e.g. tcp/127.0.0.1:7448)",
     )
     parser.add_argument(
-        "--connect", action="append", metavar="ENDPOINT", help="router to connect to, repeatable"
+        "--connect",
+        action="append",
+        metavar="ENDPOINT",
+        help="router to connect to, repeatable (default: none)",
     )
     parser.add_argument(
         "--mode",
         choices=["peer", "client", "router"],
-        help="zenoh mode (default peer; client: every worker connects to --connect)",
+        help="zenoh mode (default: peer; client: every worker connects to --connect)",
     )
-    parser.add_argument("--config", metavar="FILE.json5", help="zenoh config file")
-    parser.add_argument("--workers", type=int, default=1, help="planner processes (default 1)")
-    parser.add_argument("--prefix", default=DEFAULT_PREFIX, help="key prefix (default armplan)")
-    parser.add_argument("--log-level", default="INFO", help="logging level (default INFO)")
+    parser.add_argument("--config", metavar="FILE.json5", help="zenoh config file (default: none)")
+    parser.add_argument("--workers", type=int, default=1, help="planner processes")
+    parser.add_argument("--prefix", default=DEFAULT_PREFIX, help="key prefix")
+    parser.add_argument("--log-level", default="INFO", help="logging level")
     parser.add_argument(
         "--allow-urdf",
         action="append",
         metavar="DIR",
         help="let requests load URDF robots from files under DIR, repeatable (paths are "
-        "resolved first: no symlink or .. leads out of DIR); default: robots by name only",
+        "resolved first: no symlink or .. leads out of DIR; default: none, robots by name only)",
     )
 
 

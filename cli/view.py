@@ -13,11 +13,18 @@ from planners.classic import ARM_GRADIENT, POINT_CLFCBF, POINT_GRADIENT
 from planners.clfcbf import ClfCbfPlanner
 from planners.exceptions import PlannerError, UnknownChoiceError
 from planners.gradient import GradientPlanner
-from planners.params import DescentParams, PotentialParams
+from planners.params import (
+    GRADIENT_DEFAULTS,
+    SPATIAL_CLFCBF_DEFAULTS,
+    DescentParams,
+    PotentialParams,
+)
 from planners.potentials import Shape
 from planners.problem import Problem
 from planners.result import PlanResult
 from planners.world import World, load_world
+from service.errors import StartInCollisionError
+from service.planning import check_start, goal_warnings
 from viewer.meshcat_server import MeshcatServer, MeshcatServerError, wait_for_interrupt
 from viewer.scene import draw_plan, export_html
 
@@ -26,8 +33,17 @@ DEFAULTS: dict[tuple[str, str], tuple[PotentialParams, DescentParams]] = {
     ("point", ClfCbfPlanner.name): POINT_CLFCBF,
     ("two_link", GradientPlanner.name): ARM_GRADIENT,
     ("two_link", ClfCbfPlanner.name): POINT_CLFCBF,
+    **{
+        (arm, planner): (PotentialParams(), descent)
+        for arm in ("panda", "ur5")
+        for planner, descent in (
+            (GradientPlanner.name, GRADIENT_DEFAULTS),
+            (ClfCbfPlanner.name, SPATIAL_CLFCBF_DEFAULTS),
+        )
+    },
 }
-"""Classic parameters per (robot, planner) when none are given."""
+"""Parameters per (robot, planner) when none are given: the classic ones for the planar robots,
+the service's defaults for the spatial arms."""
 PLANNER_NAMES = (GradientPlanner.name, ClfCbfPlanner.name)
 """Planners that ``armplan view`` runs."""
 
@@ -84,16 +100,19 @@ class PlannedView:
 
 
 def plan_request(request: ViewRequest) -> PlannedView:
-    """Load the robot and world and plan.
+    """Load the robot and world, check the start as the service does, and plan.
 
     Raises:
         robots.RobotError: Unknown robot, or a start/goal of the wrong size or out of limits.
         planners.PlannerError: Unknown world or planner, or invalid parameters.
+        service.errors.StartInCollisionError: The start touches or is inside an obstacle
+            (:func:`service.planning.check_start`); nothing is planned.
     """
     robot = robots.load(request.robot)
     world = load_world(request.world)
     pot, desc = request.parameters()
     problem = Problem.create(robot, world, request.start, request.goal, pot)
+    check_start(problem)
     planner = (
         ClfCbfPlanner(desc) if request.planner == ClfCbfPlanner.name else GradientPlanner(desc)
     )
@@ -129,18 +148,23 @@ def request_from_args(
 def run_view(
     request: ViewRequest, html: Path | None, serve: bool, out: TextIO, wait: bool = True
 ) -> PlannedView:
-    """Plan, then write the HTML page and/or serve the scene until interrupted.
+    """Plan, print its summary, then write the HTML page and/or serve the scene.
 
     Args:
         request: What to plan.
         html: Where to write a standalone page, or ``None``.
         serve: Start a meshcat server, draw the plan, print its URL and wait for Ctrl-C (or
             ``SIGTERM``); the server is stopped on the way out.
-        out: Where the summary and URL are written.
+        out: Where the summary (with one ``warning:`` line per reason the goal cannot be
+            reached, :func:`service.planning.goal_warnings`) and URL are written.
         wait: Wait for Ctrl-C after serving (``False`` returns at once, stopping the server).
 
     Returns:
         The planned view.
+
+    Raises:
+        service.errors.StartInCollisionError: The start touches or is inside an obstacle;
+            nothing is planned, written or served.
     """
     view = plan_request(request)
     res = view.result
@@ -148,6 +172,8 @@ def run_view(
         f"{request.robot} / {request.planner}: {res.status.value} after {res.steps} steps, "
         f"{res.final_distance:.4g} m from the goal — {res.reason}\n"
     )
+    for warning in goal_warnings(view.problem):
+        out.write(f"  warning: {warning}\n")
     if html is not None:
         written = export_html(html, view.robot, view.world, view.problem.goal, res)
         out.write(f"wrote {written}\n")
@@ -168,11 +194,16 @@ def run_view(
 
 
 def run_view_command(args: argparse.Namespace, out: TextIO) -> int:
-    """``armplan view`` from parsed arguments; serves unless only ``--html`` is given.
+    """``armplan view`` from parsed arguments: plan, then show as ``--html`` and ``--view`` ask.
+
+    With neither option the plan's summary is printed, with a line naming the two options,
+    and the command ends.
 
     Returns:
-        The process exit code: 0, or 2 with a message on standard error when the request is
-        invalid or the page or server could not be made.
+        The process exit code: 0; 1 with the service's ``start_in_collision`` message on
+        standard error when the start touches or is inside an obstacle (nothing is written);
+        2 with a message on standard error when the request is invalid or the page or server
+        could not be made.
     """
     try:
         request = request_from_args(
@@ -186,8 +217,16 @@ def run_view_command(args: argparse.Namespace, out: TextIO) -> int:
             args.epsilon,
             args.steps,
         )
-        run_view(request, args.html, serve=args.view or args.html is None, out=out)
+        run_view(request, args.html, serve=args.view, out=out)
+    except StartInCollisionError as exc:
+        sys.stderr.write(f"armplan view: error {exc.code.value} (field {exc.field}): {exc}\n")
+        return 1
     except (robots.RobotError, PlannerError, MeshcatServerError, OSError) as exc:
         sys.stderr.write(f"armplan view: {exc}\n")
         return 2
+    if args.html is None and not args.view:
+        out.write(
+            "not shown: add --view to serve it in meshcat (until Ctrl-C) or --html FILE to "
+            "write a page\n"
+        )
     return 0

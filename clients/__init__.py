@@ -2,6 +2,8 @@
 
 from clients.errors import (
     ClientError,
+    ConfigFileError,
+    NoWorkerError,
     PlanError,
     ReplyFormatError,
     RequestFormatError,
@@ -11,6 +13,8 @@ from clients.plan_client import PlanClient, Request, encode_request
 
 __all__ = [
     "ClientError",
+    "ConfigFileError",
+    "NoWorkerError",
     "PlanClient",
     "PlanError",
     "ReplyFormatError",

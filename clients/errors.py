@@ -32,6 +32,14 @@ class ServiceUnavailableError(ClientError):
     """No worker of the service answered: none found, unreachable, or every attempt failed."""
 
 
+class ConfigFileError(ClientError):
+    """The client's zenoh config file is missing, unreadable or invalid (the message names it)."""
+
+
+class NoWorkerError(ServiceUnavailableError):
+    """The router or service was reached, but no worker of the service is registered on it."""
+
+
 class RequestFormatError(ClientError):
     """A request that cannot be written as JSON (e.g. it holds an arbitrary object)."""
 

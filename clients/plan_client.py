@@ -24,7 +24,15 @@ import zenoh
 from pydantic import BaseModel, ValidationError
 
 from clients.discovery import InFlight, WorkerRegistry
-from clients.errors import PlanError, ReplyFormatError, RequestFormatError, ServiceUnavailableError
+from clients.errors import (
+    ConfigFileError,
+    NoWorkerError,
+    PlanError,
+    ReplyFormatError,
+    RequestFormatError,
+    ServiceUnavailableError,
+)
+from service.cancel import CancelReply, CancelRequest, new_request_id
 from service.keys import DEFAULT_PREFIX, Endpoint, Keys
 from service.protocol import (
     JSON_ENCODING,
@@ -37,7 +45,7 @@ from service.protocol import (
     SweepRequest,
     SweepResponse,
 )
-from service.session import SessionSettings
+from service.session import SessionOpenError, SessionSettings, open_session
 
 LOG = logging.getLogger(__name__)
 
@@ -49,6 +57,8 @@ DISCOVERY_TIMEOUT_S: Final = 5.0
 """How long the first request waits for a worker's liveliness token [s]."""
 HEALTH_TIMEOUT_S: Final = 5.0
 """How long :meth:`PlanClient.health` waits for the workers' replies [s]."""
+CANCEL_TIMEOUT_S: Final = 1.0
+"""How long a cancel waits for the worker's answer [s] (it is answered at once)."""
 
 Request = PlanRequest | SweepRequest | Mapping[str, Any] | str | bytes
 """A plan or sweep request: a model, a JSON-like mapping, or JSON text sent as it is."""
@@ -93,9 +103,15 @@ def encode_request(request: Request) -> bytes:
 
 @dataclass(frozen=True)
 class _Retry:
-    """An attempt that another worker may answer: why it failed."""
+    """An attempt that another worker may answer: why it failed.
+
+    Attributes:
+        reason: Why.
+        answered: Whether the worker answered (an error reply): the request is over there.
+    """
 
     reason: str
+    answered: bool = False
 
 
 class PlanClient:
@@ -137,6 +153,7 @@ class PlanClient:
         self._subscriber: Any = None
         self._lock = threading.Lock()
         self._retries = 0
+        self._open: dict[str, str] = {}
 
     def __enter__(self) -> PlanClient:
         self.open()
@@ -149,20 +166,27 @@ class PlanClient:
         """Open the zenoh session and start following the workers.
 
         Raises:
-            ServiceUnavailableError: No router or service could be reached.
+            ConfigFileError: The zenoh config file is missing or invalid.
+            ServiceUnavailableError: No router or service could be reached, or the login was
+                refused (the message says which).
         """
         try:
-            session = zenoh.open(self.settings.config())
-        except zenoh.ZError as exc:
-            where = ", ".join(self.settings.connect or ()) or "the configured endpoints"
-            raise ServiceUnavailableError(f"cannot connect to {where}: {exc}") from exc
+            session = open_session(self.settings)
+        except SessionOpenError as exc:
+            if exc.cause == "config_file":
+                raise ConfigFileError(str(exc)) from exc
+            raise ServiceUnavailableError(str(exc)) from exc
         self._session = session
         self._subscriber = session.liveliness().declare_subscriber(
             self.keys.tokens, self.registry.on_sample, history=True
         )
 
     def close(self) -> None:
-        """Close the session; requests in flight end."""
+        """Cancel the requests in flight on their workers, then close the session."""
+        with self._lock:
+            still_open = list(self._open)
+        for request_id in still_open:
+            self._cancel_open(request_id, "the client closed")
         if self._subscriber is not None:
             self._subscriber.undeclare()
             self._subscriber = None
@@ -201,7 +225,8 @@ class PlanClient:
 
         Raises:
             PlanError: The service rejected the request (``.code``, ``.field``).
-            ServiceUnavailableError: No worker answered.
+            ServiceUnavailableError: No worker answered (:class:`NoWorkerError` when none
+                registered within ``discovery_timeout``).
             ReplyFormatError: The reply does not follow protocol v1.
             RequestFormatError: The request cannot be written as JSON.
         """
@@ -219,7 +244,8 @@ class PlanClient:
 
         Raises:
             PlanError: The service rejected the request (``.code``, ``.field``).
-            ServiceUnavailableError: No worker answered.
+            ServiceUnavailableError: No worker answered (:class:`NoWorkerError` when none
+                registered within ``discovery_timeout``).
             ReplyFormatError: The reply does not follow protocol v1.
             RequestFormatError: The request cannot be written as JSON.
         """
@@ -293,6 +319,8 @@ class PlanClient:
             if flight is None and not attempt:
                 self.registry.wait_for(1, self.discovery_timeout)
                 flight = self.registry.reserve(tried)
+                if flight is None:
+                    raise self._no_worker()
             if flight is None:
                 flight = self.registry.in_flight(None)
             worker = flight.worker
@@ -313,6 +341,16 @@ class PlanClient:
             f"attempt(s): {'; '.join(failures)}"
         )
 
+    def _no_worker(self) -> NoWorkerError:
+        """The error of a session that reached the service's network but no worker on it."""
+        where = ", ".join(self.settings.connect_endpoints()) or "the configured endpoints"
+        return NoWorkerError(
+            f"no worker is registered on {where}: it answers, but no worker's liveliness "
+            f"token {self.keys.tokens} appeared within {self.discovery_timeout:g} s; start "
+            f"workers there (armplan serve --mode client --connect <router>), or check the "
+            f"key prefix (--prefix, here {self.keys.prefix!r})"
+        )
+
     def _ask(
         self,
         session: zenoh.Session,
@@ -330,32 +368,116 @@ class PlanClient:
             payload: The request's JSON.
             timeout: How long to wait for the reply [s].
 
+        A request to a worker carries a request id (the query's attachment); if the attempt
+        ends without the worker's answer (the wait timed out, or the caller was interrupted,
+        e.g. by Ctrl-C's ``KeyboardInterrupt``), the worker is told to cancel it (see
+        :meth:`cancel`), so that it does not keep planning for nobody.
+
         Raises:
             PlanError: The worker answered with a non-retryable error reply.
         """
         worker = flight.worker
-        with flight as token:
-            try:
-                replies = session.get(
-                    key,
-                    payload=payload or None,
-                    encoding=_JSON,
-                    timeout=timeout,
-                    cancellation_token=token,
+        request_id = new_request_id()
+        if worker is not None:
+            with self._lock:
+                self._open[request_id] = worker
+        try:
+            with flight as token:
+                try:
+                    replies = session.get(
+                        key,
+                        payload=payload or None,
+                        encoding=_JSON,
+                        timeout=timeout,
+                        cancellation_token=token,
+                        attachment=request_id.encode(),
+                    )
+                except zenoh.ZError:
+                    # The worker vanished between its reservation and the query: zenoh
+                    # refuses to start a query whose token is already cancelled.
+                    if token.is_cancelled:
+                        return _Retry("the worker disappeared", answered=True)
+                    raise
+                outcome: bytes | _Retry | None = None
+                try:
+                    for reply in replies:
+                        if reply.ok is not None:
+                            outcome = reply.ok.payload.to_bytes()
+                        elif reply.err is not None:
+                            outcome = self._error(reply.err.payload.to_bytes(), worker)
+                        if outcome is not None:
+                            break
+                except BaseException:  # KeyboardInterrupt: the caller gives up
+                    self._cancel_open(request_id, "the client was interrupted")
+                    raise
+                if outcome is None:
+                    gone = token.is_cancelled
+                    outcome = _Retry("the worker disappeared" if gone else "no reply", gone)
+            if isinstance(outcome, _Retry) and not outcome.answered:
+                self._cancel_open(
+                    request_id,
+                    f"the client stopped waiting ({outcome.reason}, after {timeout:g} s)",
                 )
-            except zenoh.ZError:
-                # The worker vanished between its reservation and the query: zenoh
-                # refuses to start a query whose token is already cancelled.
-                if token.is_cancelled:
-                    return _Retry("the worker disappeared")
-                raise
-            for reply in replies:
-                if reply.ok is not None:
-                    return reply.ok.payload.to_bytes()
-                if reply.err is not None:
-                    return self._error(reply.err.payload.to_bytes(), worker)
-            cancelled = token.is_cancelled
-        return _Retry("the worker disappeared" if cancelled else "no reply")
+            return outcome
+        finally:
+            with self._lock:
+                self._open.pop(request_id, None)
+
+    def _cancel_open(self, request_id: str, reason: str) -> None:
+        """Tell the worker of an open request to cancel it (best effort, never raises)."""
+        with self._lock:
+            worker = self._open.pop(request_id, None)
+            session = self._session
+        if worker is None or session is None:
+            return
+        try:
+            self.cancel(worker, request_id, reason, session=session)
+        except (zenoh.ZError, ReplyFormatError) as exc:
+            LOG.info("could not cancel request %s on %s: %s", request_id, worker, exc)
+
+    def cancel(
+        self,
+        worker: str,
+        request_id: str,
+        reason: str = "the client cancelled the request",
+        *,
+        session: zenoh.Session | None = None,
+    ) -> bool:
+        """Ask ``worker`` to cancel the request ``request_id`` (its plan ends ``cancelled``).
+
+        Waits at most :data:`CANCEL_TIMEOUT_S` for the worker's answer.
+
+        Args:
+            worker: The worker the request was sent to.
+            request_id: The request's id (its query's attachment).
+            reason: Why, in a few words (the cancelled plan's reason quotes it).
+            session: The session to send it on; the client's own if omitted.
+
+        Returns:
+            Whether the worker had the request queued or planning (``False``: unknown there,
+            already answered, or no answer).
+
+        Raises:
+            ReplyFormatError: The answer does not follow protocol v1.
+        """
+        session = session or self._require_session()
+        message = CancelRequest(request=request_id, reason=reason[:200])
+        replies = session.get(
+            self.keys.worker(worker, Endpoint.CANCEL),
+            payload=message.model_dump_json().encode(),
+            encoding=_JSON,
+            timeout=CANCEL_TIMEOUT_S,
+        )
+        for reply in replies:
+            if reply.ok is None:
+                return False
+            try:
+                return CancelReply.model_validate_json(reply.ok.payload.to_bytes()).cancelled
+            except ValidationError as exc:
+                raise ReplyFormatError(
+                    f"the cancel reply does not follow protocol v1: {exc}"
+                ) from exc
+        return False
 
     @staticmethod
     def _error(body: bytes, worker: str | None) -> _Retry:
@@ -366,5 +488,5 @@ class PlanClient:
             text = body.decode("utf-8", "replace")[:200]
             return _Retry(f"transport error: {text}")
         if error.error.code in RETRYABLE_CODES:
-            return _Retry(f"{error.error.code.value}: {error.error.message}")
+            return _Retry(f"{error.error.code.value}: {error.error.message}", answered=True)
         raise PlanError(error.error, error.worker or worker)

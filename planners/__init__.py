@@ -5,9 +5,11 @@ stack of row blocks solved by OSQP); their steps run in compiled code. Imports o
 :mod:`robots` among the project's packages.
 """
 
+from planners.cancel import CancelFlag
 from planners.clfcbf import ClfCbfPlanner
 from planners.exceptions import (
     InvalidParameterError,
+    NoCollisionBodiesError,
     PlannerError,
     UnknownChoiceError,
     UnknownWorldError,
@@ -71,6 +73,7 @@ __all__ = [
     "Attractive",
     "Barrier",
     "BarrierRows",
+    "CancelFlag",
     "Clearance",
     "ClfCbfParams",
     "ClfCbfPlanner",
@@ -80,6 +83,7 @@ __all__ = [
     "InvalidParameterError",
     "JointLimitRows",
     "JointPotential",
+    "NoCollisionBodiesError",
     "PlanResult",
     "PlannerError",
     "Potential",

@@ -66,6 +66,25 @@ class NoGil {
   PyThreadState* state_;
 };
 
+// cancel: None, or a planners.cancel.CancelFlag's one-value int64 array, set (non-zero) from
+// another thread to stop the plan; the loops read it once per step, as they read the clock.
+class CancelCheck {
+ public:
+  explicit CancelCheck(const bp::object& cancel) {
+    if (!cancel.is_none()) {
+      array_ = std::make_unique<Array>(cancel, "cancel", 'i', 1, false);
+      flag_ = array_->i();
+    }
+  }
+  bool requested() const {
+    return flag_ != nullptr && __atomic_load_n(flag_, __ATOMIC_RELAXED) != 0;
+  }
+
+ private:
+  std::unique_ptr<Array> array_;
+  const long long* flag_ = nullptr;
+};
+
 // seconds: None (no deadline) or the time left [s].
 Clock::time_point deadline_after(const bp::object& seconds) {
   if (seconds.is_none()) return Clock::time_point::max();
@@ -380,11 +399,13 @@ struct StepRule {
 // stop (the Python loop then computes it and says why).
 template <class ControlFn>
 Advance descend(Field& field, Point& pt, ControlFn&& control, const StepRule& rule, int k,
-                int nb_steps, const bp::object& seconds, PathArrays& out) {
+                int nb_steps, const bp::object& seconds, const bp::object& cancel,
+                PathArrays& out) {
   const Py_ssize_t nq = field.nv();
   const int dim = field.task_dim();
   if (k < 0) raise(PyExc_ValueError, "k must be >= 0");
   const Clock::time_point deadline = deadline_after(seconds);
+  const CancelCheck cancelled(cancel);
   Eigen::Map<Eigen::VectorXd> q(out.q.f(), nq);
   Eigen::VectorXd v(nq), next(nq);
   bool computed = false;
@@ -393,7 +414,7 @@ Advance descend(Field& field, Point& pt, ControlFn&& control, const StepRule& ru
     NoGil released;
     for (; k < nb_steps; ++k) {
       if (!field.evaluate(q, pt)) break;
-      if (Clock::now() > deadline) break;
+      if (Clock::now() > deadline || cancelled.requested()) break;
       slack = kNaN;
       if (!control(pt, q, v, slack)) break;
       computed = true;
@@ -433,14 +454,14 @@ class GradientLoop {
       : field_(make_field(field, false)), rule_(rule, field_->nv()), pt_(field_->point()) {}
 
   Advance advance(const bp::object& q, int k, int nb_steps, const bp::object& seconds,
-                  const bp::object& buffer) {
+                  const bp::object& buffer, const bp::object& cancel) {
     PathArrays out(q, buffer, field_->nv(), field_->task_dim(), nb_steps);
     auto control = [](const Point& pt, const Eigen::Ref<const Eigen::VectorXd>&,
                       Eigen::VectorXd& v, double&) {
       v = -pt.gradient;
       return true;
     };
-    return descend(*field_, pt_, control, rule_, k, nb_steps, seconds, out);
+    return descend(*field_, pt_, control, rule_, k, nb_steps, seconds, cancel, out);
   }
 
  private:
@@ -531,11 +552,11 @@ class ClfCbfLoop {
   }
 
   Advance advance(const bp::object& q, int k, int nb_steps, const bp::object& seconds,
-                  const bp::object& buffer) {
+                  const bp::object& buffer, const bp::object& cancel) {
     PathArrays out(q, buffer, field_->nv(), field_->task_dim(), nb_steps);
     auto control = [this](const Point& pt, const Eigen::Ref<const Eigen::VectorXd>& qk,
                           Eigen::VectorXd& v, double& delta) { return step(pt, qk, v, delta); };
-    return descend(*field_, pt_, control, rule_, k, nb_steps, seconds, out);
+    return descend(*field_, pt_, control, rule_, k, nb_steps, seconds, cancel, out);
   }
 
  private:
@@ -763,14 +784,14 @@ BOOST_PYTHON_MODULE(_native) {
       "GradientLoop", "The gradient planner's steps over a field.",
       bp::init<bp::object, bp::object>(bp::args("self", "field", "rule")))
       .def("advance", &GradientLoop::advance,
-           bp::args("self", "q", "k", "nb_steps", "seconds", "buffer"),
+           bp::args("self", "q", "k", "nb_steps", "seconds", "buffer", "cancel"),
            "Step while no stopping rule can apply; returns where it stopped.");
   bp::class_<ClfCbfLoop, boost::noncopyable>(
       "ClfCbfLoop", "The CLF-CBF planner's steps over a field, one OSQP problem.",
       bp::init<bp::object, bp::object, bp::object, bp::object, bp::object>(
           bp::args("self", "field", "rule", "layout", "pattern", "scheme")))
       .def("advance", &ClfCbfLoop::advance,
-           bp::args("self", "q", "k", "nb_steps", "seconds", "buffer"),
+           bp::args("self", "q", "k", "nb_steps", "seconds", "buffer", "cancel"),
            "Step while no stopping rule can apply; returns where it stopped.");
   bp::class_<QpOutcome>("QpOutcome", "How one QP solve ended.", bp::no_init)
       .def_readonly("found", &QpOutcome::found)

@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from planners.cancel import CancelFlag
 from planners.compiled import CompiledLoop, StepRule
 from planners.descent import Control, Controller, StepState, descend
 from planners.osqp_backend import DEFAULT_SCHEME, QpData, QpSolver, SolveScheme
@@ -146,8 +147,13 @@ class ClfCbfPlanner:
         """
         return SPATIAL_CLFCBF_DEFAULTS if robot.spatial else CLFCBF_DEFAULTS
 
-    def plan(self, problem: Problem) -> PlanResult:
-        """Plan from ``problem.start`` toward ``problem.goal``."""
+    def plan(self, problem: Problem, cancel: CancelFlag | None = None) -> PlanResult:
+        """Plan from ``problem.start`` toward ``problem.goal``.
+
+        Args:
+            problem: What to plan.
+            cancel: Ends the plan ``cancelled`` at the step it is read set; ``None`` for none.
+        """
         robot = problem.robot
         params = self._given or self.default_descent(robot)
         m = self.clfcbf.slack_weight(problem.potential.repulsive_weight, robot.spatial)
@@ -155,4 +161,4 @@ class ClfCbfPlanner:
         if use_limits is None:
             use_limits = robot.spatial
         limits = (robot.lower_limits, robot.upper_limits) if use_limits else None
-        return descend(problem, ClfCbfController(self.clfcbf, m, limits), params)
+        return descend(problem, ClfCbfController(self.clfcbf, m, limits), params, cancel)

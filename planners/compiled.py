@@ -30,6 +30,7 @@ import pinocchio  # noqa: F401  (loads libpinocchio and Boost.Python, likewise)
 from numpy.typing import NDArray
 
 from planners import _native  # type: ignore[attr-defined]
+from planners.cancel import CancelFlag
 from planners.osqp_backend import DEFAULT_SCHEME, SolveScheme
 from planners.problem import Problem
 from planners.protection import BodyProtection
@@ -225,7 +226,13 @@ class CompiledLoop:
         return cls(native, problem)
 
     def advance(
-        self, q: FloatArray, k: int, nb_steps: int, seconds: float | None, buffer: PathBuffer
+        self,
+        q: FloatArray,
+        k: int,
+        nb_steps: int,
+        seconds: float | None,
+        buffer: PathBuffer,
+        cancel: CancelFlag | None = None,
     ) -> Advance:
         """Step from point ``k`` while no stopping rule can apply.
 
@@ -235,13 +242,15 @@ class CompiledLoop:
             nb_steps: Largest number of points of the path.
             seconds: Time left before the compute deadline [s], or ``None`` for none.
             buffer: The path's arrays; rows ``k`` to the returned index − 1 are written.
+            cancel: Stops the loop at the first step it reads it set, or ``None``.
 
         Returns:
             The first point the Python loop evaluates, with the control computed there if a
             stopping rule on the control stopped the compiled loop.
         """
         try:
-            stop = self._native.advance(q, k, nb_steps, seconds, buffer)
+            flag = None if cancel is None else cancel.array
+            stop = self._native.advance(q, k, nb_steps, seconds, buffer, flag)
         finally:
             self._robot.data_changed()
         velocity = None if stop.velocity is None else np.array(stop.velocity, dtype=np.float64)

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from planners.cancel import CancelFlag
 from planners.compiled import CompiledLoop, PathBuffer, seconds_left
 from planners.params import DescentParams
 from planners.potentials import PotentialValue, Total, barrier_potential, pull_back
@@ -176,13 +177,20 @@ def _verdict(
     return None
 
 
-def descend(problem: Problem, controller: Controller, params: DescentParams) -> PlanResult:
+def descend(
+    problem: Problem,
+    controller: Controller,
+    params: DescentParams,
+    cancel: CancelFlag | None = None,
+) -> PlanResult:
     """Run the descent loop until the tolerance rule, a failure or ``nb_steps`` points.
 
     Args:
         problem: What to plan.
         controller: Gives the joint velocity at each point.
         params: Step size, step budget and tolerances.
+        cancel: Read at every step, where the compute deadline is: once set, the plan ends
+            ``cancelled`` at that step with its path so far. ``None`` for none.
 
     Returns:
         The path with its status and the reason for it.
@@ -206,7 +214,8 @@ def descend(problem: Problem, controller: Controller, params: DescentParams) -> 
         while True:
             given: Control | None = None
             if loop is not None:
-                ran = loop.advance(q, k, n, seconds_left(deadline, time.perf_counter()), buffer)
+                left = seconds_left(deadline, time.perf_counter())
+                ran = loop.advance(q, k, n, left, buffer, cancel)
                 k, loop = ran.step, None
                 if ran.velocity is not None:
                     given = Control(ran.velocity, slack=ran.slack)
@@ -222,6 +231,10 @@ def descend(problem: Problem, controller: Controller, params: DescentParams) -> 
                 where = "the start is" if k == 0 else f"step {k} is"
                 status = Status.COLLISION
                 reason = f"{where} inside {_nearest(problem, state.barrier)}"
+                break
+            if cancel is not None and cancel.is_set:
+                status = Status.CANCELLED
+                reason = f"cancelled at step {k}: {cancel.reason}; the path so far is returned"
                 break
             if time.perf_counter() > deadline:
                 status = Status.TIMED_OUT
@@ -249,7 +262,13 @@ def descend(problem: Problem, controller: Controller, params: DescentParams) -> 
             q = q_next
             k += 1
         final = _distance(state.tool.position, problem.goal)
-    if status in (Status.DIVERGED, Status.COLLISION, Status.INFEASIBLE, Status.TIMED_OUT):
+    if status in (
+        Status.DIVERGED,
+        Status.COLLISION,
+        Status.INFEASIBLE,
+        Status.TIMED_OUT,
+        Status.CANCELLED,
+    ):
         failed = k
     m = k + 1
     return PlanResult(

@@ -42,6 +42,24 @@ class UnknownChoiceError(PlannerError):
         )
 
 
+class NoCollisionBodiesError(PlannerError):
+    """Whole-body protection asked for a robot that has no collision geometry.
+
+    Attributes:
+        robot: The robot's name.
+        choices: What ``protect`` allows for this robot.
+    """
+
+    def __init__(self, robot: str, choices: Sequence[str]) -> None:
+        self.robot = robot
+        self.choices = tuple(choices)
+        super().__init__(
+            f"protect = 'body' is not allowed: robot {robot!r} has no collision geometry, so "
+            f"nothing would be kept clear; choose one of: {', '.join(self.choices)}",
+            "protect",
+        )
+
+
 class UnknownWorldError(UnknownChoiceError):
     """A world name that is not shipped."""
 

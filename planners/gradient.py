@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from planners.cancel import CancelFlag
 from planners.compiled import CompiledLoop, StepRule
 from planners.descent import Control, Controller, StepState, descend
 from planners.params import GRADIENT_DEFAULTS, ClfCbfParams, DescentParams
@@ -65,9 +66,14 @@ class GradientPlanner:
         """:data:`GRADIENT_DEFAULTS`, the classic report's, on every robot."""
         return GRADIENT_DEFAULTS
 
-    def plan(self, problem: Problem) -> PlanResult:
-        """Plan from ``problem.start`` toward ``problem.goal``."""
+    def plan(self, problem: Problem, cancel: CancelFlag | None = None) -> PlanResult:
+        """Plan from ``problem.start`` toward ``problem.goal``.
+
+        Args:
+            problem: What to plan.
+            cancel: Ends the plan ``cancelled`` at the step it is read set; ``None`` for none.
+        """
         clamp = self.joint_limits
         if clamp is None:
             clamp = problem.robot.spatial
-        return descend(problem, GradientController(clamp), self.params)
+        return descend(problem, GradientController(clamp), self.params, cancel)

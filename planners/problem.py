@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from planners.exceptions import NoCollisionBodiesError
 from planners.params import PotentialParams
 from planners.potentials import Attractive, Repulsive, Total
 from planners.protection import BodyProtection, Protect, Protection, ToolProtection
@@ -28,6 +29,11 @@ class Problem:
         potential: Shape and weights of the total potential.
         protect: ``tool`` keeps the tool point clear (the classic behaviour), ``body`` every
             collision body of the robot.
+
+    Raises:
+        UnknownChoiceError: ``protect`` is not ``tool`` or ``body``.
+        NoCollisionBodiesError: ``protect`` is ``body`` and the robot has no collision
+            geometry (it would keep nothing clear).
     """
 
     robot: Robot
@@ -39,6 +45,8 @@ class Problem:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "protect", Protect.parse(self.protect))
+        if self.protect is Protect.BODY and self.robot.collision_model.ngeoms == 0:
+            raise NoCollisionBodiesError(self.robot.name, [Protect.TOOL.value])
         protection: Protection = (
             BodyProtection(self.robot, self.world)
             if self.protect is Protect.BODY
@@ -71,10 +79,13 @@ class Problem:
             goal: ``robot.task_dim`` values [m].
             potential: Potential parameters; the defaults if omitted.
             protect: ``tool`` or ``body``; the robot's ``default_protect`` if omitted
-                (``tool`` for planar robots, ``body`` for spatial arms).
+                (``tool`` for planar robots and robots without collision geometry, ``body``
+                for spatial arms).
 
         Raises:
             UnknownChoiceError: ``protect`` is not ``tool`` or ``body``.
+            NoCollisionBodiesError: ``protect`` is ``body`` and the robot has no collision
+                geometry.
             robots.ConfigurationError: ``start`` or ``goal`` has the wrong size, a non-finite
                 value, or ``start`` is outside the joint limits.
         """

@@ -28,6 +28,8 @@ class Status(StrEnum):
     """The CLF-CBF QP had no solution (or the solver failed) at ``failed_step``."""
     TIMED_OUT = "timed_out"
     """The compute deadline passed at ``failed_step``; the path so far is returned."""
+    CANCELLED = "cancelled"
+    """Cancelled at ``failed_step`` (its client went away); the path so far is returned."""
 
 
 @dataclass(frozen=True)
@@ -45,8 +47,8 @@ class PlanResult:
         min_clearance: Smallest clearance along the path [m].
         final_distance: Distance from the last tool position to the goal [m].
         goal_reached: Whether ``final_distance <= goal_tolerance``.
-        failed_step: Index of the point where a collision, divergence, QP failure or the
-            compute deadline happened.
+        failed_step: Index of the point where a collision, divergence, QP failure, the
+            compute deadline or a cancellation happened.
         slack: CLF slack ``δ`` per step for CLF-CBF plans, shape (N - 1,) or (N,).
     """
 

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from planners.cancel import CancelFlag
 from planners.compiled import (
     SphereArrays,
     SweepCells,
@@ -225,6 +226,7 @@ def plan_cell(
     grid: SweepGrid,
     case: SweepCase | SweepCell,
     deadline: float = math.inf,
+    cancel: CancelFlag | None = None,
 ) -> SweepCell:
     """One cell planned on its own by its planner (``case`` may be a cell of a sweep).
 
@@ -234,6 +236,7 @@ def plan_cell(
         grid: The sweep's parameters.
         case: The cell's parameters, start and goal.
         deadline: ``time.perf_counter()`` value past which the plan stops ``timed_out``.
+        cancel: Once set, the plan stops ``cancelled`` at its next step; ``None`` for none.
     """
     starts = _starts(robot, world)
     problem = Problem.create(
@@ -247,7 +250,7 @@ def plan_cell(
     if math.isfinite(deadline):
         left = max(deadline - time.perf_counter(), 1e-9)
         descent = dataclasses.replace(descent, time_limit=left)
-    r = PLANNERS[case.planner](descent).plan(problem)
+    r = PLANNERS[case.planner](descent).plan(problem, cancel)
     return SweepCell(
         case.planner,
         case.shape,
@@ -322,6 +325,7 @@ def sweep(
     grid: SweepGrid,
     starts: Sequence[int] | None = None,
     goals: Sequence[int] | None = None,
+    cancel: CancelFlag | None = None,
 ) -> SweepResult:
     """Plan every cell of ``grid`` for every start × goal of ``world``.
 
@@ -332,6 +336,9 @@ def sweep(
         grid: The parameters to cross.
         starts: Indices of the starts to plan from; every start if omitted.
         goals: Indices of the goals to plan to; every goal if omitted.
+        cancel: Once set, the cells planned one at a time stop ``cancelled`` (the one in
+            progress at its next step, the later ones at their first); the point robot's
+            batched cells, which take milliseconds, are not cancelled.
 
     Returns:
         Every cell's status, steps, clearance and final point, in grid order.
@@ -353,7 +360,7 @@ def sweep(
         cells[i] = cell
     for i, c in enumerate(cases):
         if cells[i] is None:
-            cells[i] = plan_cell(robot, world, grid, c, deadline)
+            cells[i] = plan_cell(robot, world, grid, c, deadline, cancel)
     return SweepResult(
         robot.name, world.name, grid, tuple(c for c in cells if c is not None), len(batch)
     )

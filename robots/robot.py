@@ -103,8 +103,9 @@ class Robot:
         tool_frame: Name of the tool frame.
         task_dim: Number of task-space coordinates a goal has (2 for planar robots, else 3).
         description: One line for listings.
-        default_protect: ``tool`` (planar robots) or ``body`` (spatial arms): what a problem
-            keeps clear of obstacles unless told otherwise.
+        default_protect: ``tool`` (planar robots, and robots without collision geometry) or
+            ``body`` (spatial arms): what a problem keeps clear of obstacles unless told
+            otherwise.
 
     Args:
         name: Registry name of the robot.
@@ -153,7 +154,8 @@ class Robot:
         self.tool_frame = tool_frame
         self.tool_frame_id = self.model.getFrameId(tool_frame)
         self.task_dim = task_dim
-        self.default_protect = "body" if self.spatial else "tool"
+        has_bodies = self.collision_model.ngeoms > 0
+        self.default_protect = "body" if self.spatial and has_bodies else "tool"
         self._convex_geometries: list[object] | None = None
         # What the model says of its joints, read once: checks run on every request.
         self._joint_names = tuple(str(n) for n in list(self.model.names)[1:])

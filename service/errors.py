@@ -85,14 +85,21 @@ class SweepTooLargeError(RequestError):
 
 
 class StartInCollisionError(RequestError):
-    """The tool is inside an obstacle at the start configuration."""
+    """A protected point or body touches or is inside an obstacle at the start (d <= 0).
+
+    Attributes:
+        obstacle: The nearest row's name (``sphere 1``, ``tool_0 / sphere 1``).
+        distance: Its signed distance [m], <= 0.
+    """
 
     code = ErrorCode.START_IN_COLLISION
 
     def __init__(self, obstacle: str, distance: float) -> None:
+        self.obstacle = obstacle
+        self.distance = distance + 0.0  # -0.0 reads as 0
         super().__init__(
-            f"start is in collision: {obstacle} (signed distance {distance:.6g} m < 0); "
-            "choose a start in free space",
+            f"start is in collision: {obstacle} (signed distance {self.distance:.6g} m <= 0); "
+            "choose a start in free space (signed distance > 0)",
             "start",
         )
 
@@ -234,6 +241,13 @@ def error_detail(exc: BaseException) -> ErrorDetail:
                 code=ErrorCode.INVALID_REQUEST,
                 message=f"world.{exc}",
                 field=f"world.{exc.field}",
+            )
+        case planners.NoCollisionBodiesError():
+            return ErrorDetail(
+                code=ErrorCode.INVALID_REQUEST,
+                message=str(exc),
+                field=exc.field,
+                allowed=list(exc.choices),
             )
         case planners.UnknownChoiceError():
             return ErrorDetail(

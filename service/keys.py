@@ -28,6 +28,13 @@ class Endpoint(StrEnum):
     """JSON Schemas of the messages, and the caps."""
     ECHO = "echo"
     """A diagnostic echo: the reply is the query's payload, unchanged (a transport baseline)."""
+    CANCEL = "cancel"
+    """Cancels a plan or sweep request a client gave up on (on a worker's own key only)."""
+
+    @property
+    def shared_too(self) -> bool:
+        """Whether every worker answers this endpoint on the shared key as well as its own."""
+        return self is not Endpoint.CANCEL
 
 
 class InvalidPrefixError(ValueError):

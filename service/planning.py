@@ -11,6 +11,7 @@ from collections.abc import Mapping
 from typing import Final, TypeVar
 
 import numpy as np
+from numpy.typing import NDArray
 
 import planners
 import robots
@@ -189,6 +190,76 @@ def build_world(
     return planners.World.from_dict(spec.model_dump(exclude_none=True))
 
 
+def start_collision(problem: planners.Problem) -> StartInCollisionError | None:
+    """The error of a start that touches or is inside an obstacle, or ``None`` if it is free.
+
+    The start is read through the problem's own barrier rows (the tool point, or every
+    collision body): a start whose smallest protected signed distance is <= 0 is refused,
+    touching included, where the planners' collision rule (d < 0) would let it through and
+    the repulsive potential is infinite.
+
+    Args:
+        problem: The validated problem.
+
+    Returns:
+        The error naming the nearest row and its distance [m], or ``None``.
+    """
+    barrier = problem.protection.barrier(problem.robot.kinematics(problem.start))
+    if barrier.distance.size == 0:
+        return None
+    row = int(np.argmin(barrier.distance))
+    distance = float(barrier.distance[row])
+    if distance > 0.0:
+        return None
+    return StartInCollisionError(problem.protection.label(row), distance)
+
+
+def check_start(problem: planners.Problem) -> None:
+    """Refuse a start that touches or is inside an obstacle (see :func:`start_collision`).
+
+    Raises:
+        StartInCollisionError: The smallest protected signed distance at the start is <= 0.
+    """
+    error = start_collision(problem)
+    if error is not None:
+        raise error
+
+
+def _point_text(values: NDArray[np.float64]) -> str:
+    """A point as a request writes it, e.g. ``[3.75, 0]``."""
+    return "[" + ", ".join(f"{float(v) + 0.0:.6g}" for v in values) + "]"
+
+
+def goal_warnings(problem: planners.Problem) -> list[str]:
+    """Why the goal cannot be reached, from the world's own distances at the goal point.
+
+    A goal inside a filled obstacle, outside a hollow (enclosing) sphere, or on an obstacle's
+    surface (where the repulsive potential is infinite) gets one sentence per obstacle.
+
+    Args:
+        problem: The validated problem; its goal is a tool position [m].
+
+    Returns:
+        The sentences, in the world's obstacle order; empty for a goal in free space.
+    """
+    world = problem.world
+    distance = world.clearance(problem.goal).distance
+    goal = _point_text(problem.goal[: problem.robot.task_dim])
+    found = []
+    for index in (int(i) for i in np.flatnonzero(distance <= 0.0)):
+        d = float(distance[index]) + 0.0
+        label = world.label(index)
+        hollow = index < len(world.spheres) and world.spheres[index].hollow
+        if d == 0.0:
+            where = f"on the surface of {'the enclosing ' if hollow else ''}{label}"
+        elif hollow:
+            where = f"outside the enclosing {label}"
+        else:
+            where = f"inside {label}"
+        found.append(f"goal {goal} is {where} (d = {d:.4g} m): no plan can reach it")
+    return found
+
+
 class PlanExecutor:
     """Plans requests for one worker; owns the worker's robots and shipped worlds.
 
@@ -303,7 +374,7 @@ class PlanExecutor:
                 LOG.warning("warm-up request %s failed", request, exc_info=True)
 
     def problem(self, request: PlanRequest) -> planners.Problem:
-        """The validated problem of ``request`` (a start in collision is found by planning).
+        """The validated problem of ``request`` (its start is checked by :func:`check_start`).
 
         Raises:
             robots.RobotError: Unknown robot, or a start or goal the robot cannot take.
@@ -321,39 +392,35 @@ class PlanExecutor:
         )
         return problem
 
-    @staticmethod
-    def start_collision(problem: planners.Problem) -> StartInCollisionError:
-        """The error of a problem whose start is in collision: the nearest row, named."""
-        barrier = problem.protection.barrier(problem.robot.kinematics(problem.start))
-        row = int(np.argmin(barrier.distance))
-        return StartInCollisionError(problem.protection.label(row), float(barrier.distance[row]))
-
-    def plan(self, payload: bytes) -> PlanResponse:
+    def plan(self, payload: bytes, cancel: planners.CancelFlag | None = None) -> PlanResponse:
         """Validate and plan one request.
 
         Args:
             payload: The request's JSON.
+            cancel: Set (from another thread) to end the plan ``cancelled`` at its next step.
 
         Returns:
-            The plan, whatever its status.
+            The plan, whatever its status, with :func:`goal_warnings` in its ``warnings``.
 
         Raises:
-            StartInCollisionError: The start is inside an obstacle.
+            StartInCollisionError: The start touches or is inside an obstacle (its smallest
+                protected signed distance is <= 0); nothing is planned.
             Exception: Any failure; :func:`service.errors.error_detail` gives its code.
         """
         request = parse_request(payload)
         problem = self.problem(request)
+        check_start(problem)
+        warnings = goal_warnings(problem)
         kind = planners.PLANNERS[request.planner]
         descent = request.descent_params(kind.default_descent(problem.robot))
         planner = kind.configured(descent, request.clfcbf_params())
         began = time.perf_counter()
-        result = planner.plan(problem)
+        result = planner.plan(problem, cancel)
         elapsed = time.perf_counter() - began
-        if result.status is planners.Status.COLLISION and result.steps == 0:
-            # The loop's first check, the same barrier rows: the start is inside an obstacle.
-            raise self.start_collision(problem)
         if not request.visualize:
-            return PlanResponse.from_result(result, request, self.worker_id, elapsed)
+            return PlanResponse.from_result(
+                result, request, self.worker_id, elapsed, warnings=warnings
+            )
         shown = self.view.draw(problem, result)
         return PlanResponse.from_result(
             result,
@@ -362,13 +429,15 @@ class PlanExecutor:
             elapsed,
             viewer_url=shown.url,
             viewer_error=shown.error,
+            warnings=warnings,
         )
 
-    def sweep(self, payload: bytes) -> SweepResponse:
+    def sweep(self, payload: bytes, cancel: planners.CancelFlag | None = None) -> SweepResponse:
         """Validate and plan one sweep request, every cell of its grid.
 
         Args:
             payload: The request's JSON.
+            cancel: Set (from another thread) to end the cells still planning ``cancelled``.
 
         Returns:
             One row per cell, whatever its status.
@@ -394,7 +463,7 @@ class PlanExecutor:
         if cells > MAX_SWEEP_CELLS:
             raise SweepTooLargeError(cells, sizes)
         began = time.perf_counter()
-        result = sweep(robot, world, grid, starts, goals)
+        result = sweep(robot, world, grid, starts, goals, cancel)
         elapsed = time.perf_counter() - began
         return SweepResponse.from_result(result, request, self.worker_id, elapsed)
 

@@ -495,8 +495,10 @@ class PlanRequest(Message):
     protect: ProtectName | None = Field(
         default=None,
         description=(
-            "Keep the tool point or every collision body clear; the robot's default (tool "
-            "for planar robots, body for spatial arms) if omitted."
+            "Keep the tool point or every collision body clear (the point robot's body is its "
+            "point; body is refused, invalid_request, for a robot without collision "
+            "geometry); the robot's default (tool for planar robots and robots without "
+            "collision geometry, body for spatial arms) if omitted."
         ),
     )
     visualize: bool = Field(
@@ -598,10 +600,16 @@ class SweepRequest(Message):
         default=0.01, description="A stop this close to the goal is converged [m]."
     )
     starts: list[Index] | None = Field(
-        default=None, min_length=1, description="Indices of the starts; every start if omitted."
+        default=None,
+        min_length=1,
+        description="Indices of the starts, from 0 (printed tables number them from 1); every "
+        "start if omitted.",
     )
     goals: list[Index] | None = Field(
-        default=None, min_length=1, description="Indices of the goals; every goal if omitted."
+        default=None,
+        min_length=1,
+        description="Indices of the goals, from 0 (printed tables show goal 0 as g1); every "
+        "goal if omitted.",
     )
 
     def grid(self) -> SweepGrid:
@@ -685,6 +693,15 @@ class PlanResponse(BaseModel):
             "reply); null otherwise."
         ),
     )
+    warnings: list[str] = Field(
+        default_factory=list,
+        description=(
+            "Sentences on what makes the request's goal unreachable, from the world's signed "
+            "distances at the goal point: inside an obstacle, outside the enclosing (hollow) "
+            "sphere, or on an obstacle's surface, e.g. 'goal [3.75, 0] is inside sphere 1 "
+            "(d = -3 m): no plan can reach it'; empty when there is none."
+        ),
+    )
 
     @classmethod
     def from_result(
@@ -696,6 +713,7 @@ class PlanResponse(BaseModel):
         *,
         viewer_url: str | None = None,
         viewer_error: str | None = None,
+        warnings: list[str] | None = None,
     ) -> PlanResponse:
         """The reply of ``request`` planned as ``result``.
 
@@ -710,6 +728,7 @@ class PlanResponse(BaseModel):
             planning_time_s: Time spent planning [s].
             viewer_url: Page of the scene that shows the plan, if it was drawn.
             viewer_error: Why the plan could not be drawn, if drawing was asked and failed.
+            warnings: Why the goal cannot be reached, one sentence each; none if omitted.
         """
         return cls.model_construct(
             id=request.id,
@@ -732,6 +751,7 @@ class PlanResponse(BaseModel):
             worker=worker,
             viewer_url=viewer_url,
             viewer_error=viewer_error,
+            warnings=[str(w) for w in warnings or ()],
         )
 
     def array(
@@ -758,8 +778,12 @@ class SweepRow(BaseModel):
     shape: ShapeName = Field(description="Attractive shape.")
     repulsive_weight: float = Field(description="Repulsive weight α.")
     epsilon: float = Field(description="Step size ε.")
-    start: int = Field(description="Index of the start.")
-    goal: int = Field(description="Index of the goal.")
+    start: int = Field(
+        description="Index of the start, from 0 (armplan sweep prints it plus 1: start 1-5)."
+    )
+    goal: int = Field(
+        description="Index of the goal, from 0 (armplan sweep prints goal 0 as g1, 1 as g2)."
+    )
     status: Status = Field(description="Why the plan stopped.")
     steps: int = Field(description="Steps taken.")
     min_clearance: float | None = Field(

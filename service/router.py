@@ -8,28 +8,25 @@ from __future__ import annotations
 
 import argparse
 import logging
-import signal
 import sys
 import threading
 from collections.abc import Sequence
-from types import FrameType
 
-import zenoh
-
-from service.session import SessionSettings
+from service.session import SessionOpenError, SessionSettings, open_session
+from service.signals import StopRequest
 
 LOG = logging.getLogger(__name__)
 
 
-def run_router(settings: SessionSettings, stop: threading.Event) -> int:
+def run_router(settings: SessionSettings, stop: StopRequest | threading.Event) -> int:
     """Route until ``stop`` is set.
 
     Returns:
         The process exit code: 0 after a clean stop, 1 if the router could not open.
     """
     try:
-        session = zenoh.open(settings.config())
-    except zenoh.ZError as exc:
+        session = open_session(settings)
+    except SessionOpenError as exc:
         LOG.error("cannot open the router: %s", exc)
         return 1
     LOG.info(
@@ -56,14 +53,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         listen=tuple(args.listen),
         connect=tuple(args.connect) if args.connect else None,
     )
-    stop = threading.Event()
-
-    def on_signal(_signum: int, _frame: FrameType | None) -> None:
-        stop.set()
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
-    return run_router(settings, stop)
+    stop = StopRequest()
+    with stop.handling_signals():
+        return run_router(settings, stop)
 
 
 if __name__ == "__main__":

@@ -11,13 +11,11 @@ from __future__ import annotations
 
 import logging
 import select
-import signal
 import subprocess
 import sys
 import threading
 import time
 from dataclasses import dataclass, field
-from types import FrameType
 from typing import Final
 
 import zenoh
@@ -25,7 +23,14 @@ import zenoh
 from service.errors import StartupError
 from service.keys import DEFAULT_PREFIX, Keys
 from service.ports import free_port, tcp_endpoint
-from service.session import SessionSettings
+from service.session import (
+    SessionOpenError,
+    SessionSettings,
+    open_session,
+    read_config,
+    zenoh_message,
+)
+from service.signals import StopRequest
 from service.urdf_robots import ALLOW_OPTION, UrdfAccess
 from service.worker import READY_LINE
 
@@ -122,12 +127,17 @@ class Service:
         """
         session = self.options.session
         try:
+            read_config(session)  # a missing or invalid config file, named
             if session.effective_mode() != "client":
                 internal = tcp_endpoint(free_port())
-                self._hub = zenoh.open(session.with_extra_listen(internal).config())
+                self._hub = open_session(session.with_extra_listen(internal))
                 self._worker_settings = session.as_client_of(internal)
         except zenoh.ZError as exc:
-            raise StartupError(f"cannot open the service's zenoh session: {exc}") from exc
+            raise StartupError(
+                f"cannot open the service's zenoh session: {zenoh_message(exc)}"
+            ) from exc
+        except SessionOpenError as exc:
+            raise StartupError(str(exc)) from exc
         try:
             for slot in self._slots:
                 self._spawn(slot)
@@ -190,7 +200,7 @@ class Service:
                 )
         raise StartupError(f"worker {slot.index} did not start within {STARTUP_TIMEOUT_S:g} s")
 
-    def supervise(self, stop: threading.Event) -> None:
+    def supervise(self, stop: StopRequest | threading.Event) -> None:
         """Replace workers that die until ``stop`` is set.
 
         Raises:
@@ -253,20 +263,14 @@ def serve(options: ServiceOptions) -> int:
     Returns:
         The process exit code: 0 after a clean stop, 1 if the service could not run.
     """
-    stop = threading.Event()
-
-    def on_signal(_signum: int, _frame: FrameType | None) -> None:
-        stop.set()
-
-    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    stop = StopRequest()
     try:
-        with Service(options) as service:
+        with stop.handling_signals(), Service(options) as service:
             service.supervise(stop)
     except StartupError as exc:
         LOG.error("%s", exc)
         return 1
     finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+        stop.close()
     LOG.info("armplan service stopped")
     return 0

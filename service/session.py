@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import re
+import socket
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Final, Literal
@@ -110,6 +112,18 @@ class SessionSettings:
             raw = raw.get(self.effective_mode()) or []
         return tuple(str(e) for e in raw)
 
+    def connect_endpoints(self) -> tuple[str, ...]:
+        """The endpoints a session opened with these settings connects to."""
+        if self.connect is not None:
+            return self.connect
+        try:
+            raw = json.loads(self.config().get_json("connect/endpoints")) or []
+        except (zenoh.ZError, ValueError):
+            return ()
+        if isinstance(raw, dict):
+            raw = raw.get(self.effective_mode()) or []
+        return tuple(str(e) for e in raw)
+
     def with_extra_listen(self, endpoint: str) -> SessionSettings:
         """These settings, also listening on ``endpoint``."""
         return replace(self, listen=(*self.listen_endpoints(), endpoint))
@@ -119,3 +133,130 @@ class SessionSettings:
         return replace(
             self, mode="client", listen=(), connect=(endpoint,), multicast_scouting=False
         )
+
+
+_ZENOH_SOURCE: Final = re.compile(r"\s+at /\S+\.rs:\d+\.?")
+"""Where zenoh says in its own sources an error was raised: nothing a user can act on."""
+_BOUND_TO: Final = re.compile(r"bound to (\S+?):? \[")
+"""The endpoint named in zenoh's "Can not create a new TCP listener" error."""
+PROBE_TIMEOUT_S: Final = 1.0
+"""How long a TCP probe of an endpoint waits to connect [s]."""
+
+
+class SessionOpenError(Exception):
+    """A zenoh session could not be opened, with a message a user can act on.
+
+    Attributes:
+        cause: ``config_file`` (missing or invalid), ``unreachable`` (nothing listens),
+            ``refused`` (something listens but the zenoh handshake failed: most often a
+            refused login), ``port_taken`` (a listen endpoint is in use) or ``other``.
+    """
+
+    def __init__(self, cause: str, message: str) -> None:
+        self.cause = cause
+        super().__init__(message)
+
+
+def zenoh_message(exc: BaseException) -> str:
+    """Zenoh's error text without the paths into zenoh's own sources."""
+    return _ZENOH_SOURCE.sub("", str(exc)).strip().rstrip(".!")
+
+
+def _tcp_address(endpoint: str) -> tuple[str, int] | None:
+    """Host and port of a ``tcp/`` or ``tls/`` endpoint, ``None`` for other transports."""
+    protocol, _, rest = endpoint.partition("/")
+    if protocol not in ("tcp", "tls"):
+        return None
+    host, _, port = rest.split("#", 1)[0].split("?", 1)[0].rpartition(":")
+    try:
+        return host.strip("[]"), int(port)
+    except ValueError:
+        return None
+
+
+def _something_listens(endpoint: str) -> bool | None:
+    """Whether a TCP connection to ``endpoint`` succeeds; ``None`` when it cannot be probed."""
+    address = _tcp_address(endpoint)
+    if address is None:
+        return None
+    try:
+        with socket.create_connection(address, timeout=PROBE_TIMEOUT_S):
+            return True
+    except OSError:
+        return False
+
+
+def read_config(settings: SessionSettings) -> zenoh.Config:
+    """``settings.config()``, its config file's errors named.
+
+    Raises:
+        SessionOpenError: The config file is missing, unreadable or invalid (``config_file``).
+    """
+    file = settings.config_file
+    if file is not None and not Path(file).is_file():
+        what = "is not a file" if Path(file).exists() else "does not exist"
+        raise SessionOpenError(
+            "config_file", f"the zenoh config file {file} {what} (from --config); check the path"
+        )
+    try:
+        return settings.config()
+    except zenoh.ZError as exc:
+        where = f"the zenoh config file {file}" if file else "the zenoh settings"
+        raise SessionOpenError(
+            "config_file",
+            f"{where} cannot be read: {zenoh_message(exc)}; fix it (JSON5, see deploy/)",
+        ) from exc
+
+
+def explain_open_error(exc: zenoh.ZError, settings: SessionSettings) -> SessionOpenError:
+    """What a failed ``zenoh.open`` with ``settings`` means, and what to do next.
+
+    Nothing listening and a refused login give zenoh's same "Unable to connect"; a TCP probe
+    of the endpoints tells them apart.
+    """
+    text = zenoh_message(exc)
+    if "Address already in use" in text or "Can not create a new TCP listener" in text:
+        found = _BOUND_TO.search(text)
+        where = found.group(1) if found else ", ".join(settings.listen_endpoints())
+        return SessionOpenError(
+            "port_taken",
+            f"cannot listen on {where}: the port is taken (another armplan serve, a router or "
+            "another program listens there); stop it, or choose another endpoint with "
+            "--listen tcp/127.0.0.1:<port>",
+        )
+    if "Unable to connect" not in text:
+        return SessionOpenError("other", f"cannot open the zenoh session: {text}")
+    endpoints = settings.connect_endpoints()
+    where = ", ".join(endpoints) or "the configured endpoints"
+    if any(_something_listens(e) for e in endpoints):
+        try:
+            user = json.loads(settings.config().get_json("transport/auth/usrpwd/user"))
+        except (zenoh.ZError, ValueError):
+            user = None
+        login = (
+            f"authentication refused for user {user!r}: check the user and password in "
+            f"{settings.config_file or 'the config'} against the router's dictionary file"
+            if user
+            else "the zenoh handshake failed: the router may require a login "
+            "(transport/auth/usrpwd in a --config file) or TLS (a tls/ endpoint)"
+        )
+        return SessionOpenError("refused", f"cannot connect to {where}: {login}")
+    return SessionOpenError(
+        "unreachable",
+        f"cannot connect to {where}: nothing is listening there; start the service "
+        "(armplan serve) or a router there, or give the right endpoint with --connect",
+    )
+
+
+def open_session(settings: SessionSettings) -> zenoh.Session:
+    """Open a zenoh session with ``settings``.
+
+    Raises:
+        SessionOpenError: The config file is wrong, nothing listens on the endpoints, the
+            login was refused, or a listen port is taken; the message says which and what next.
+    """
+    config = read_config(settings)
+    try:
+        return zenoh.open(config)
+    except zenoh.ZError as exc:
+        raise explain_open_error(exc, settings) from exc

@@ -8,8 +8,11 @@ liveliness token ``<prefix>/worker/<id>``. Plan and sweep queries are queued to 
 once. The other keys are answered at once, so a busy worker still reports its health; ``echo``
 replies with the query's payload unchanged (a diagnostic: the cost of a round trip to this
 worker without any planning), or ``too_large`` above
-:data:`service.protocol.MAX_REQUEST_BYTES`. Every query gets exactly one reply: a plan, or an
-error reply whose payload is an :class:`service.protocol.ErrorReply`.
+:data:`service.protocol.MAX_REQUEST_BYTES`. ``<prefix>/worker/<id>/cancel`` (its own key only)
+sets the cancel flag of a plan or sweep request whose client gave up on it (see
+:mod:`service.cancel`): the plan ends ``cancelled`` at its next step and the worker moves on.
+Every query gets exactly one reply: a plan, or an error reply whose payload is an
+:class:`service.protocol.ErrorReply`.
 """
 
 from __future__ import annotations
@@ -20,7 +23,6 @@ import json
 import logging
 import os
 import queue
-import signal
 import socket
 import sys
 import threading
@@ -29,12 +31,13 @@ import uuid
 from collections.abc import Callable, Sequence
 from dataclasses import replace
 from functools import partial
-from types import FrameType
 from typing import Final, NamedTuple
 
 import zenoh
 from pydantic import BaseModel
 
+from planners import CancelFlag
+from service.cancel import CancelFlags, CancelReply, CancelRequest, parse_request_id
 from service.errors import (
     PayloadTooLargeError,
     WorkerBusyError,
@@ -51,6 +54,7 @@ from service.protocol import (
     schemas,
 )
 from service.session import SessionSettings
+from service.signals import StopRequest
 from service.urdf_robots import ALLOW_OPTION, UrdfAccess
 
 LOG = logging.getLogger(__name__)
@@ -76,11 +80,13 @@ def new_worker_id() -> str:
 
 
 class _Pending(NamedTuple):
-    """A plan or sweep query waiting for the plan thread."""
+    """A plan or sweep query waiting for the plan thread, with its request id and cancel flag."""
 
     endpoint: Endpoint
     key: str
     query: zenoh.Query
+    request_id: str | None
+    cancel: CancelFlag
 
 
 class Worker:
@@ -113,10 +119,11 @@ class Worker:
         self._answered = 0
         self._rejected = 0
         self._started = time.monotonic()
-        self._planned: dict[Endpoint, Callable[[bytes], BaseModel]] = {
+        self._planned: dict[Endpoint, Callable[[bytes, CancelFlag], BaseModel]] = {
             Endpoint.PLAN: executor.plan,
             Endpoint.SWEEP: executor.sweep,
         }
+        self._cancels = CancelFlags()
         self._static = {
             Endpoint.ROBOTS: executor.robots_reply.model_dump_json().encode(),
             Endpoint.SCHEMA: json.dumps(schemas()).encode(),
@@ -144,7 +151,8 @@ class Worker:
         self.executor.warm_up()
         self._session = session = zenoh.open(self.settings.config())
         for endpoint in Endpoint:
-            for key in (self.keys.shared(endpoint), self.keys.worker(self.worker_id, endpoint)):
+            own = self.keys.worker(self.worker_id, endpoint)
+            for key in (self.keys.shared(endpoint), own) if endpoint.shared_too else (own,):
                 self._queryables.append(
                     session.declare_queryable(
                         key, partial(self._on_query, endpoint, key), complete=True
@@ -228,7 +236,12 @@ class Worker:
         if endpoint is Endpoint.ECHO:
             self._echo(query, key)
             return
+        if endpoint is Endpoint.CANCEL:
+            self._cancel(query, key)
+            return
         if endpoint in self._planned:
+            attachment = query.attachment
+            request_id = parse_request_id(attachment.to_bytes() if attachment else None)
             with self._lock:
                 stopping = self._stopping
                 busy = not stopping and self._pending >= self.max_pending
@@ -236,7 +249,8 @@ class Worker:
                     self._rejected += 1
                 elif not stopping:
                     self._pending += 1
-                    self._queue.put(_Pending(endpoint, key, query))
+                    flag = self._cancels.register(request_id)
+                    self._queue.put(_Pending(endpoint, key, query, request_id, flag))
             if stopping:
                 self._reply(query, key, None, WorkerStoppingError())
             elif busy:
@@ -248,6 +262,26 @@ class Worker:
             self._reply(query, key, None, exc)
         else:
             self._reply(query, key, body, None)
+
+    def _cancel(self, query: zenoh.Query, key: str) -> None:
+        """Set the cancel flag of the request a client gave up on; answer what was done."""
+        try:
+            payload = query.payload
+            body = payload.to_bytes() if payload is not None else b""
+            if len(body) > MAX_REQUEST_BYTES:
+                raise PayloadTooLargeError(
+                    f"the cancel payload is {len(body)} bytes, above the cap of "
+                    f"{MAX_REQUEST_BYTES} bytes"
+                )
+            request = CancelRequest.model_validate_json(body)
+            cancelled = self._cancels.cancel(request.request, request.reason)
+            if cancelled:
+                LOG.info("request %s cancelled: %s", request.request, request.reason)
+            reply = CancelReply(request=request.request, cancelled=cancelled, worker=self.worker_id)
+        except Exception as exc:  # every failure becomes an error reply
+            self._reply(query, key, None, exc)
+        else:
+            self._reply(query, key, reply.model_dump_json().encode(), None)
 
     def _echo(self, query: zenoh.Query, key: str) -> None:
         """Reply with the query's payload and encoding, unchanged; ``too_large`` above the cap."""
@@ -281,7 +315,7 @@ class Worker:
                 raise WorkerStoppingError()
             payload = item.query.payload
             answer = self._planned[item.endpoint]
-            response = answer(payload.to_bytes() if payload is not None else b"")
+            response = answer(payload.to_bytes() if payload is not None else b"", item.cancel)
             body = response.model_dump_json().encode()
         except Exception as exc:  # every failure becomes an error reply
             self._finish(item, None, exc)
@@ -289,6 +323,10 @@ class Worker:
             self._finish(item, body, None)
 
     def _finish(self, item: _Pending, body: bytes | None, exc: BaseException | None) -> None:
+        self._cancels.withdraw(item.request_id)
+        if item.cancel.is_set:
+            # Nobody waits for this reply any more; it is sent all the same (zenoh drops it).
+            LOG.info("%s: answered cancelled request %s", item.key, item.request_id)
         ok = self._reply(item.query, item.key, body, exc)
         with self._lock:
             self._pending -= 1
@@ -332,19 +370,19 @@ class Worker:
             query.drop()  # type: ignore[no-untyped-call]
 
 
-def _watch_parent(parent: int, stop: threading.Event) -> None:
-    """Set ``stop`` when the process that started this one has exited."""
+def _watch_parent(parent: int, stop: StopRequest) -> None:
+    """Ask for ``stop`` when the process that started this one has exited."""
     while not stop.wait(PARENT_POLL_S):
         if os.getppid() != parent:
             LOG.warning("supervisor %d is gone; stopping", parent)
-            stop.set()
+            stop.request()
 
 
 def run_worker(
     settings: SessionSettings,
     prefix: str,
     on_ready: Callable[[str], None],
-    stop: threading.Event,
+    stop: StopRequest | threading.Event,
     allow_urdf: Sequence[str] = (),
 ) -> int:
     """Serve until ``stop`` is set.
@@ -353,7 +391,8 @@ def run_worker(
         settings: How to open the zenoh session.
         prefix: Key prefix of the service.
         on_ready: Called with the worker id once the worker answers queries.
-        stop: Set to stop the worker.
+        stop: Set to stop the worker (a :class:`StopRequest` handling the signals in a
+            worker process: the main thread's wait then wakes whichever thread takes them).
         allow_urdf: Folders whose URDF files requests may use.
 
     Returns:
@@ -384,7 +423,8 @@ def _announce(worker_id: str) -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of a worker process (``python -m service.worker``) started by the service.
 
-    It serves until SIGTERM, SIGINT or the exit of the process that started it, and writes
+    It serves until SIGTERM, SIGINT (any number of them, e.g. Ctrl-C's and then the
+    supervisor's SIGTERM) or the exit of the process that started it, and writes
     :data:`READY_LINE` and its id on its standard output once it answers queries.
     """
     parser = argparse.ArgumentParser(prog="python -m service.worker")
@@ -398,16 +438,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         stream=sys.stderr,
         format=f"%(asctime)s worker[{os.getpid()}] %(levelname)s %(message)s",
     )
-    stop = threading.Event()
-
-    def on_signal(_signum: int, _frame: FrameType | None) -> None:
-        stop.set()
-
-    signal.signal(signal.SIGTERM, on_signal)
-    signal.signal(signal.SIGINT, on_signal)
-    threading.Thread(target=_watch_parent, args=(os.getppid(), stop), daemon=True).start()
+    stop = StopRequest()
     settings = SessionSettings.from_json(args.settings)
-    return run_worker(settings, args.prefix, _announce, stop, args.allow_urdf)
+    with stop.handling_signals():
+        threading.Thread(target=_watch_parent, args=(os.getppid(), stop), daemon=True).start()
+        return run_worker(settings, args.prefix, _announce, stop, args.allow_urdf)
 
 
 if __name__ == "__main__":

@@ -258,10 +258,14 @@ def test_internal_error_is_a_reply_and_the_worker_keeps_serving(
     plan = planners.ClfCbfPlanner.plan
     armed = threading.Event()  # set once the worker has started (and warmed up)
 
-    def fail_once(self: planners.ClfCbfPlanner, problem: planners.Problem) -> Any:
+    def fail_once(
+        self: planners.ClfCbfPlanner,
+        problem: planners.Problem,
+        cancel: planners.CancelFlag | None = None,
+    ) -> Any:
         if armed.is_set() and next(calls) == 0:
             raise RuntimeError("solver crashed")
-        return plan(self, problem)
+        return plan(self, problem, cancel)
 
     monkeypatch.setattr(planners.ClfCbfPlanner, "plan", fail_once)
     settings = SessionSettings.for_client(connect=(router.listening,))

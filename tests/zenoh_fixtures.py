@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Final
 
+from planners import CancelFlag
 from service.planning import PlanExecutor
 from service.ports import port_is_free, tcp_endpoint
 from service.protocol import PlanResponse
@@ -178,7 +179,7 @@ class BlockingExecutor(PlanExecutor):
         super().__init__(worker_id)
         self.release = release
 
-    def plan(self, payload: bytes) -> PlanResponse:
+    def plan(self, payload: bytes, cancel: CancelFlag | None = None) -> PlanResponse:
         """Wait for ``release`` (at most 120 s), then plan."""
         self.release.wait(120.0)
-        return super().plan(payload)
+        return super().plan(payload, cancel)

@@ -50,8 +50,17 @@ CAMERA_POSITION = (0.0, -7.0, 17.0)
 """Camera position for the 10 m sphere world [m]; the camera looks at the origin."""
 SPHERE_WORLD_EXTENT = 10.0
 """Extent of the scene that ``CAMERA_POSITION`` and ``GOAL_RADIUS`` are made for [m]."""
-SPATIAL_CAMERA = (1.3, -1.3, 1.0)
-"""Camera direction for 3-D arms, in units of the scene's extent: an oblique view."""
+SPATIAL_CAMERA = (1.0, -1.0, 1.6)
+"""Direction from the framed centre to the camera for 3-D arms: an oblique view from 48.5°
+above the floor, so that the floor grid is seen from above, not edge-on."""
+CAMERA_DISTANCE_PER_RADIUS = float(np.linalg.norm(CAMERA_POSITION)) / SPHERE_WORLD_EXTENT
+"""Camera distance per radius of the framed region (1.84): the planar view's ratio of its
+camera distance to the sphere world's extent, which fits the region in meshcat's 75° field."""
+FRAME_KEY_POSES = 12
+"""Configurations of the path whose link positions the spatial framing includes."""
+FRAME_REACH = 2.0
+"""The spatial framing includes the obstacles that come within this many radii of the
+robot's own region (its links along the path, the tool path and the goal)."""
 CYLINDER_TO_Z = np.array([[1.0, 0, 0, 0], [0, 0, -1.0, 0], [0, 1.0, 0, 0], [0, 0, 0, 1.0]])
 """Rotation taking meshcat's cylinder axis (y) to the solids' axis (z)."""
 RING_POINTS = 181
@@ -160,6 +169,45 @@ def _translation(p: FloatArray) -> FloatArray:
     return tf
 
 
+@dataclass(frozen=True)
+class CameraFrame:
+    """Where the camera of a view looks from and at, in the world frame [m].
+
+    Meshcat's camera always orbits the scene origin, so a view whose ``target`` is not the
+    origin shifts the drawn scene (and the floor grid) by ``-target``: the target is then at
+    the origin of the page, the camera at ``position - target``.
+
+    Attributes:
+        target: The point looked at, shape (3,).
+        position: The camera, shape (3,).
+        radius: Radius of the framed region around ``target``.
+    """
+
+    target: FloatArray
+    position: FloatArray
+    radius: float
+
+    @classmethod
+    def around(cls, centers: ArrayLike, radii: ArrayLike) -> CameraFrame:
+        """The oblique view (:data:`SPATIAL_CAMERA`) that frames balls of ``radii`` [m].
+
+        The target is the centre of the balls' bounding box; the camera stands
+        :data:`CAMERA_DISTANCE_PER_RADIUS` times the radius of the region away from it.
+
+        Args:
+            centers: Ball centres, shape (N, 3) [m].
+            radii: Their radii, shape (N,) [m] (0 for points).
+        """
+        points = np.atleast_2d(np.asarray(centers, dtype=float))
+        size = np.asarray(radii, dtype=float).reshape(-1, 1)
+        low, high = (points - size).min(axis=0), (points + size).max(axis=0)
+        target = (low + high) / 2.0
+        radius = max(float(np.max(np.linalg.norm(points - target, axis=1) + size[:, 0])), 0.05)
+        direction = np.asarray(SPATIAL_CAMERA, dtype=float)
+        direction /= np.linalg.norm(direction)
+        return cls(target, target + CAMERA_DISTANCE_PER_RADIUS * radius * direction, radius)
+
+
 class PlanScene:
     """A robot and its surroundings in a meshcat scene, under ``/meshcat/<root>``.
 
@@ -180,13 +228,59 @@ class PlanScene:
         self.pin_viz.initViewer(viewer=visualizer)
         self.pin_viz.loadViewerModel(rootNodeName=f"{root}/robot")
 
-    def set_view(self, camera: ArrayLike = CAMERA_POSITION) -> None:
-        """Light background, no axes triad, camera at ``camera`` [m] looking at the origin."""
+    def set_view(
+        self, camera: ArrayLike = CAMERA_POSITION, target: ArrayLike = (0.0, 0.0, 0.0)
+    ) -> None:
+        """Light background, no axes triad, camera at ``camera`` [m] looking at ``target`` [m].
+
+        A ``target`` off the origin shifts the scene and the grid by ``-target`` (see
+        :class:`CameraFrame`).
+        """
         vis = self.visualizer
+        aim = np.asarray(target, dtype=float).reshape(3)
         vis["/Background"].set_property("top_color", list(BACKGROUND))
         vis["/Background"].set_property("bottom_color", list(BACKGROUND))
         vis["/Axes"].set_property("visible", False)
-        vis["/Cameras/default/rotated/<object>"].set_property("position", camera_property(camera))
+        vis.set_transform(_translation(-aim))
+        vis["/Grid"].set_transform(_translation(-aim))
+        vis["/Cameras/default/rotated/<object>"].set_property(
+            "position", camera_property(np.asarray(camera, dtype=float) - aim)
+        )
+
+    def frame(self, world: World, arrays: PlanArrays, goal: ArrayLike) -> CameraFrame:
+        """The spatial view of the robot along its path, the obstacles and the goal.
+
+        Takes the robot's base, its visual links' origins at :data:`FRAME_KEY_POSES`
+        configurations of the path, the tool path, the goal, and the obstacles within
+        :data:`FRAME_REACH` radii of that region (of an obstacle larger than the region, the
+        point of its surface nearest to it); hollow spheres (enclosures, seen through) and
+        farther obstacles are left out.
+        """
+        robot: list[FloatArray] = [np.zeros(3), _point3(goal), *arrays.tool_path]
+        for k in arclength_indices(arrays.path, FRAME_KEY_POSES):
+            robot += [tf[:3, 3] for tf in self.link_transforms(arrays.path[k]).values()]
+        own = CameraFrame.around(np.array(robot), np.zeros(len(robot)))
+        centers, radii = list(robot), [0.0] * len(robot)
+        balls = [(s.center, abs(s.radius)) for s in world.spheres if not s.hollow]
+        for solid in world.solids:
+            if solid.kind == "box":
+                balls.append((solid.position, 0.5 * float(np.linalg.norm(solid.size))))
+            else:
+                radius, length = solid.size
+                balls.append((solid.position, float(np.hypot(radius, length / 2.0 + radius))))
+        for center, radius in balls:
+            point = np.asarray(center, dtype=float)
+            away = point - own.target
+            gap = float(np.linalg.norm(away)) - radius
+            if gap > FRAME_REACH * own.radius:
+                continue
+            if radius <= own.radius or gap <= 0.0:
+                centers.append(point)
+                radii.append(radius)
+            else:  # an obstacle larger than the robot's region: its face toward the robot
+                centers.append(own.target + away * (gap / np.linalg.norm(away)))
+                radii.append(0.0)
+        return CameraFrame.around(np.array(centers), np.array(radii))
 
     def draw_world(self, world: World) -> None:
         """Filled spheres as translucent balls, hollow ones as a faint shell and a ring."""
@@ -346,7 +440,9 @@ def draw_plan(
     extent = scene_extent(world, arrays.tool_path)
     scale = extent / SPHERE_WORLD_EXTENT
     if robot.spatial:
-        scene.set_view(extent * np.asarray(SPATIAL_CAMERA))
+        framed = scene.frame(world, arrays, goal)
+        scene.set_view(framed.position, framed.target)
+        scale = framed.radius / SPHERE_WORLD_EXTENT
     else:
         scene.set_view(scale * np.asarray(CAMERA_POSITION))
     scene.draw_world(world)

@@ -34,5 +34,11 @@
     <child link="tool"/>
     <origin xyz="0 0 0"/>
   </joint>
-  <link name="tool"/>
+  <!-- The tool point is the robot's one collision body: a zero-radius sphere, so that its
+       whole-body distances are the tool's distances. -->
+  <link name="tool">
+    <collision>
+      <geometry><sphere radius="0"/></geometry>
+    </collision>
+  </link>
 </robot>

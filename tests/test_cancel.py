@@ -1,0 +1,242 @@
+"""Cancelling plans: the loops' cancel flag, and a client that gives up frees its worker."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from zenoh_fixtures import RunningProcess, plan_command, running, serve_command
+
+import planners
+import robots
+from clients import PlanClient, ServiceUnavailableError
+from planners import CancelFlag, DescentParams, Status
+from planners.compiled import CompiledLoop
+from planners.descent import descend
+from planners.gradient import GradientController
+from planners.params import ClfCbfParams
+from planners.sweep import SweepGrid, sweep
+from service.planning import PlanExecutor, parse_request
+from service.ports import free_port, tcp_endpoint
+
+SPHERES = [
+    {
+        "center": [0.2 + 0.6 * (i % 8) / 7.0, -0.3 + 0.6 * (i // 8) / 7.0, 1.2],
+        "radius": 0.02,
+        "influence": 0.5,
+    }
+    for i in range(64)
+]
+LONG: dict[str, Any] = {
+    "robot": "panda",
+    "planner": "clfcbf",
+    "start": [0.0, 0.0, 0.0, -1.5, 0.0, 1.5, 0.8],
+    "goal": [0.4, 0.0, 0.5],
+    "world": {"spheres": SPHERES},
+    "nb_steps": 20000,
+    "tolerance": 0.0,
+}
+"""A Panda whole-body CLF-CBF plan among 64 spheres that never meets its tolerance: about
+1.3 ms a step on the test machine, so 20,000 steps take ~26 s (the 30 s deadline bounds it)."""
+SHORT: dict[str, Any] = {
+    "robot": "point",
+    "planner": "potential",
+    "start": [-7.5, 1.5],
+    "goal": [8.25, 0.0],
+}
+TWO_LINK: dict[str, Any] = {**SHORT, "robot": "two_link", "start": [2.35, 1.27]}
+ANSWER_BOUND_S = 5.0
+"""Generous bound on the short plan's answer once the long one is cancelled [s]; the long
+plan alone keeps the worker busy for far longer."""
+
+
+# --- the loops -------------------------------------------------------------------------------
+
+
+def _long_problem(executor: PlanExecutor) -> tuple[planners.Problem, DescentParams]:
+    request = parse_request(json.dumps(LONG).encode())
+    problem = executor.problem(request)
+    return problem, request.descent_params(planners.ClfCbfPlanner.default_descent(problem.robot))
+
+
+@pytest.fixture(scope="module")
+def executor() -> PlanExecutor:
+    return PlanExecutor("test")
+
+
+def test_a_set_flag_stops_the_compiled_loop_at_its_first_step(executor: PlanExecutor) -> None:
+    problem, descent = _long_problem(executor)
+    assert CompiledLoop.applies(problem)
+    flag = CancelFlag()
+    flag.set("the test cancelled it")
+    result = planners.ClfCbfPlanner(descent, ClfCbfParams()).plan(problem, flag)
+    assert result.status is Status.CANCELLED
+    assert result.steps == 0
+    assert result.failed_step == 0
+    assert "the test cancelled it" in result.reason
+    np.testing.assert_array_equal(result.path[0], problem.start)
+
+
+def test_a_flag_set_during_a_compiled_plan_stops_it(executor: PlanExecutor) -> None:
+    problem, descent = _long_problem(executor)
+    flag = CancelFlag()
+    timer = threading.Timer(0.5, flag.set, ("set by another thread",))
+    began = time.perf_counter()
+    timer.start()
+    result = planners.ClfCbfPlanner(descent, ClfCbfParams()).plan(problem, flag)
+    took = time.perf_counter() - began
+    timer.join()
+    assert result.status is Status.CANCELLED
+    assert 0 < result.steps < descent.nb_steps - 1
+    assert result.failed_step == result.steps
+    assert len(result.path) == result.steps + 1
+    assert took < 0.5 + 2.0
+    assert "set by another thread" in result.reason
+
+
+def test_no_flag_or_an_unset_flag_plans_as_before(executor: PlanExecutor) -> None:
+    problem = executor.problem(parse_request(json.dumps(TWO_LINK).encode()))
+    planner = planners.GradientPlanner(DescentParams(epsilon=0.0005, nb_steps=5000))
+    plain, flagged = planner.plan(problem), planner.plan(problem, CancelFlag())
+    assert plain.status is flagged.status is not Status.CANCELLED
+    assert plain.reason == flagged.reason
+    np.testing.assert_array_equal(plain.path, flagged.path)
+
+
+class _PythonLoopCancelling(GradientController):
+    """The gradient controller without its compiled loop, setting the flag at step ``at``."""
+
+    def __init__(self, flag: CancelFlag, at: int) -> None:
+        super().__init__()
+        self.flag, self.at, self.step = flag, at, 0
+
+    def compiled_loop(self, problem: planners.Problem, params: DescentParams) -> None:
+        return None
+
+    def compute_control(self, state: Any) -> Any:
+        if self.step == self.at:
+            self.flag.set("set during step 5")
+        self.step += 1
+        return super().compute_control(state)
+
+
+def test_the_python_loop_stops_at_the_step_after_the_flag(executor: PlanExecutor) -> None:
+    problem = executor.problem(parse_request(json.dumps(TWO_LINK).encode()))
+    params = DescentParams(epsilon=0.0005, nb_steps=5000)
+    flag = CancelFlag()
+    result = descend(problem, _PythonLoopCancelling(flag, 5), params, flag)
+    assert result.status is Status.CANCELLED
+    assert result.steps == 6
+    assert result.failed_step == 6
+    assert "set during step 5" in result.reason
+    preset = CancelFlag()
+    preset.set()
+    early = descend(problem, _PythonLoopCancelling(CancelFlag(), -1), params, preset)
+    assert (early.status, early.steps) == (Status.CANCELLED, 0)
+
+
+# --- the service -----------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def service(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RunningProcess]:
+    port = free_port()
+    log = tmp_path_factory.mktemp("cancel") / "serve.log"
+    command = serve_command("--workers", "1", "--listen", tcp_endpoint(port))
+    with running(command, log, port) as proc:
+        with PlanClient(proc.listening, discovery_timeout=60.0) as client:
+            assert client.workers(1, timeout=90.0), proc.log_text()
+        yield proc
+
+
+def _short_plan_time(endpoint: str) -> float:
+    with PlanClient(endpoint, discovery_timeout=30.0) as client:
+        began = time.monotonic()
+        reply = client.plan(SHORT, timeout=60.0)
+        took = time.monotonic() - began
+    assert reply.status is Status.CONVERGED
+    return took
+
+
+def test_a_client_that_stops_waiting_cancels_its_plan(service: RunningProcess) -> None:
+    with (
+        PlanClient(service.listening, attempts=1, discovery_timeout=30.0) as client,
+        pytest.raises(ServiceUnavailableError, match=r"no reply|Timeout"),
+    ):
+        client.plan(LONG, timeout=1.0)
+    assert _short_plan_time(service.listening) < ANSWER_BOUND_S
+    deadline = time.monotonic() + 10.0
+    while "cancelled" not in service.log_text() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert "the client stopped waiting" in service.log_text()
+    assert "Traceback" not in service.log_text()
+
+
+def test_a_client_that_closes_cancels_its_plan(service: RunningProcess) -> None:
+    client = PlanClient(service.listening, attempts=1, discovery_timeout=30.0)
+    client.open()
+    failures: list[BaseException] = []
+
+    def ask() -> None:
+        try:
+            client.plan(LONG, timeout=60.0)
+        except Exception as exc:  # the closed session ends the request
+            failures.append(exc)
+
+    asking = threading.Thread(target=ask)
+    asking.start()
+    time.sleep(1.0)
+    client.close()
+    asking.join(30.0)
+    assert not asking.is_alive()
+    assert _short_plan_time(service.listening) < ANSWER_BOUND_S
+    assert "the client closed" in service.log_text()
+
+
+def test_ctrl_c_of_armplan_plan_exits_130_and_frees_the_worker(
+    service: RunningProcess, tmp_path: Path
+) -> None:
+    command = plan_command("--request", "-", "--connect", service.listening)
+    request = tmp_path / "long.json"
+    request.write_text(json.dumps(LONG))
+    with request.open("rb") as stdin:
+        process = subprocess.Popen(
+            command, stdin=stdin, stdout=subprocess.PIPE, stderr=subprocess.PIPE
+        )
+    try:
+        time.sleep(2.0)  # connected, and waiting for the long plan
+        assert process.poll() is None
+        process.send_signal(signal.SIGINT)
+        out, err = process.communicate(timeout=10.0)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait(10.0)
+    assert process.returncode == 130, err
+    lines = err.decode().strip().splitlines()
+    assert len(lines) == 1, err
+    assert "interrupted" in lines[0]
+    assert b"Traceback" not in err + out
+    assert _short_plan_time(service.listening) < ANSWER_BOUND_S
+    assert "the client was interrupted" in service.log_text()
+
+
+def test_a_set_flag_cancels_the_cells_a_sweep_plans_one_at_a_time() -> None:
+    world = planners.load_world("sphereworld")
+    grid = SweepGrid((0.005,), (0.0005,), nb_steps=5000)
+    flag = CancelFlag()
+    flag.set("the sweep's client went away")
+    arm = sweep(robots.load("two_link"), world, grid, cancel=flag)
+    assert arm.cells
+    assert {c.status for c in arm.cells} == {Status.CANCELLED}
+    assert {c.steps for c in arm.cells} == {0}
+    plain = sweep(robots.load("two_link"), world, grid, starts=[0], goals=[0])
+    assert plain.cells[0].status is not Status.CANCELLED
