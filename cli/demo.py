@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import io
+import shutil
 import sys
 from collections.abc import Sequence
 from typing import Protocol
@@ -21,6 +23,8 @@ STATUS_STYLE = {
     Status.COLLISION: "red",
     Status.DIVERGED: "red",
     Status.INFEASIBLE: "red",
+    Status.TIMED_OUT: "red",
+    Status.CANCELLED: "yellow",
 }
 
 
@@ -53,8 +57,12 @@ def _number(value: float | None, digits: int) -> str:
 
 
 def print_table(rows: Sequence[tuple[Scenario, DemoRow]], console: Console | None = None) -> None:
-    """Print one table row per scenario and its plan."""
-    console = console or Console(width=None if sys.stdout.isatty() else 160)
+    """Print one table row per scenario and its plan (to standard output by default).
+
+    Without ``console`` the table is rendered to text first and written in one plain write, so
+    that a closed pipe (``armplan demo | head -1``) raises ``BrokenPipeError``, which the
+    command line ends quietly, where rich would exit 1 of its own.
+    """
     table = Table(title="armplan demo: classic sphere world")
     for col in (
         "robot",
@@ -80,7 +88,19 @@ def print_table(rows: Sequence[tuple[Scenario, DemoRow]], console: Console | Non
             _number(res.min_clearance, 3),
             res.reason,
         )
-    console.print(table)
+    if console is not None:
+        console.print(table)
+        return
+    tty = sys.stdout.isatty()
+    buffer = io.StringIO()
+    Console(
+        file=buffer,
+        width=shutil.get_terminal_size().columns if tty else 160,
+        force_terminal=tty,
+        no_color=not tty,
+    ).print(table)
+    sys.stdout.write(buffer.getvalue())
+    sys.stdout.flush()
 
 
 def run_demo(console: Console | None = None) -> list[tuple[Scenario, PlanResult]]:

@@ -46,6 +46,7 @@ from pydantic_core import PydanticCustomError
 import planners
 from planners import PlanResult, Status
 from planners.sweep import SweepGrid, SweepResult
+from service.cancel import CancelReply, CancelRequest
 
 PROTOCOL_VERSION: Final = 1
 """Version of the messages described here."""
@@ -954,5 +955,7 @@ def schemas() -> dict[str, Any]:
         "error": ErrorReply.model_json_schema(),
         "robots": RobotsReply.model_json_schema(),
         "health": HealthReply.model_json_schema(),
+        "cancel_request": CancelRequest.model_json_schema(),
+        "cancel_reply": CancelReply.model_json_schema(),
         "worlds": planners.shipped_worlds(),
     }

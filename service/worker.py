@@ -53,7 +53,7 @@ from service.protocol import (
     HealthReply,
     schemas,
 )
-from service.session import SessionSettings
+from service.session import SessionOpenError, SessionSettings, open_session
 from service.signals import StopRequest
 from service.urdf_robots import ALLOW_OPTION, UrdfAccess
 
@@ -146,10 +146,11 @@ class Worker:
         """Warm the executor up, open the session, declare the queryables and the token.
 
         Raises:
-            zenoh.ZError: The session could not be opened (e.g. no router to connect to).
+            SessionOpenError: The session could not be opened (e.g. no router to connect to,
+                the login refused); the message says which and what to do next.
         """
         self.executor.warm_up()
-        self._session = session = zenoh.open(self.settings.config())
+        self._session = session = open_session(self.settings)
         for endpoint in Endpoint:
             own = self.keys.worker(self.worker_id, endpoint)
             for key in (self.keys.shared(endpoint), own) if endpoint.shared_too else (own,):
@@ -405,6 +406,9 @@ def run_worker(
         # The robots, worlds and modules loaded so far live as long as the process: leave
         # them out of the garbage collector's full passes, which then only walk new objects.
         gc.freeze()
+    except SessionOpenError as exc:
+        LOG.error("worker could not start: %s", exc)
+        return 1
     except Exception:
         LOG.exception("worker could not start")
         return 1

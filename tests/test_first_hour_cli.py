@@ -30,6 +30,7 @@ from zenoh_fixtures import (
 )
 
 import planners
+import robots
 from cli.main import EXIT_BROKEN_PIPE, build_parser
 from service.ports import free_port, tcp_endpoint
 from service.protocol import SweepRequest, SweepRow
@@ -101,6 +102,20 @@ def test_no_service_names_the_endpoint_and_what_to_do() -> None:
         "service (armplan serve) or a router there, or give the right endpoint with --connect\n"
     )
     assert done.stdout == ""
+
+
+def test_client_mode_workers_with_no_router_say_so_without_a_traceback() -> None:
+    endpoint = tcp_endpoint(free_port())
+    done = run(
+        cli_command("serve", "--mode", "client", "--connect", endpoint, "--workers", "1"),
+        timeout=60.0,
+    )
+    assert done.returncode == 1
+    assert (
+        f"worker could not start: cannot connect to {endpoint}: nothing is listening there"
+        in done.stderr
+    )
+    assert "Traceback" not in done.stderr
 
 
 def test_a_missing_config_file_is_named(tmp_path: Path) -> None:
@@ -404,3 +419,29 @@ def test_make_demo_says_what_it_does_at_each_step(tmp_path: Path) -> None:
     calls = log.read_text().splitlines()
     assert calls[-1] == "armplan demo"
     assert any(c.endswith("pip install -q -e .") for c in calls)
+
+
+def test_the_demo_table_meets_a_closed_pipe_with_a_broken_pipe_not_an_exit(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from cli.demo import print_table
+    from planners import load_world
+    from planners.classic import demo_scenarios
+
+    world = load_world("sphereworld")
+    point = robots.load("point")
+    scenario = demo_scenarios(world)[0]
+    rows = [(scenario, scenario.run(world, point))]
+    read, write = os.pipe()
+    os.close(read)  # the reader of the pipe is gone
+    closed = os.fdopen(write, "w")
+    monkeypatch.setattr(sys, "stdout", closed)
+    try:
+        with pytest.raises(BrokenPipeError):
+            print_table(rows)
+    finally:
+        monkeypatch.undo()
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, write)  # what is left in the file's buffer goes nowhere
+        os.close(devnull)
+        closed.close()

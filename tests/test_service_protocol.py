@@ -360,6 +360,8 @@ def test_schemas_describe_the_messages() -> None:
     }
     assert found["sweep_request"] == SweepRequest.model_json_schema()
     assert found["sweep_response"] == SweepResponse.model_json_schema()
+    assert found["cancel_request"]["properties"]["request"]["pattern"] == "^[0-9a-f]{32}$"
+    assert set(found["cancel_reply"]["required"]) == {"request", "cancelled", "worker"}
     assert found["request"]["properties"]["nb_steps"]["maximum"] == MAX_NB_STEPS
     assert set(found["request"]["required"]) == {"robot", "planner", "start", "goal"}
     json.dumps(found, allow_nan=False)
