@@ -32,7 +32,13 @@ from clients.errors import (
     RequestFormatError,
     ServiceUnavailableError,
 )
-from service.cancel import CancelReply, CancelRequest, new_request_id
+from service.cancel import (
+    CancelReply,
+    CancelRequest,
+    new_client_id,
+    new_request_id,
+    request_attachment,
+)
 from service.keys import DEFAULT_PREFIX, Endpoint, Keys
 from service.protocol import (
     JSON_ENCODING,
@@ -123,6 +129,10 @@ class PlanClient:
     or is stopping. Error replies raise :class:`PlanError` with the service's code. Safe to use
     from several threads.
 
+    While open, the client holds the liveliness token ``<prefix>/client/<client_id>`` and names
+    itself in every request's attachment: if the client vanishes without a word (killed, its
+    host lost), its token disappears and the workers cancel its requests.
+
     Args:
         connect: Endpoint(s) of a router or of the service, e.g. ``tcp/127.0.0.1:7447``.
         config_file: A zenoh JSON5 config file (credentials, TLS, ...).
@@ -130,6 +140,10 @@ class PlanClient:
         timeout: How long one attempt waits for its reply [s].
         attempts: Most workers a request is sent to.
         discovery_timeout: How long the first request waits for a worker to appear [s].
+
+    Attributes:
+        client_id: This client's id (32 hex digits, new for each client), the key of its
+            liveliness token.
     """
 
     def __init__(
@@ -149,8 +163,10 @@ class PlanClient:
         self.attempts = max(1, attempts)
         self.discovery_timeout = discovery_timeout
         self.registry = WorkerRegistry(self.keys)
+        self.client_id = new_client_id()
         self._session: zenoh.Session | None = None
         self._subscriber: Any = None
+        self._token: zenoh.LivelinessToken | None = None
         self._lock = threading.Lock()
         self._retries = 0
         self._open: dict[str, str] = {}
@@ -163,7 +179,7 @@ class PlanClient:
         self.close()
 
     def open(self) -> None:
-        """Open the zenoh session and start following the workers.
+        """Open the zenoh session, declare this client's token and start following the workers.
 
         Raises:
             ConfigFileError: The zenoh config file is missing or invalid.
@@ -177,16 +193,20 @@ class PlanClient:
                 raise ConfigFileError(str(exc)) from exc
             raise ServiceUnavailableError(str(exc)) from exc
         self._session = session
+        self._token = session.liveliness().declare_token(self.keys.client_token(self.client_id))
         self._subscriber = session.liveliness().declare_subscriber(
             self.keys.tokens, self.registry.on_sample, history=True
         )
 
     def close(self) -> None:
-        """Cancel the requests in flight on their workers, then close the session."""
+        """Cancel the requests in flight on their workers, withdraw the token, close."""
         with self._lock:
             still_open = list(self._open)
         for request_id in still_open:
             self._cancel_open(request_id, "the client closed")
+        if self._token is not None:
+            self._token.undeclare()  # type: ignore[no-untyped-call]
+            self._token = None
         if self._subscriber is not None:
             self._subscriber.undeclare()
             self._subscriber = None
@@ -368,10 +388,12 @@ class PlanClient:
             payload: The request's JSON.
             timeout: How long to wait for the reply [s].
 
-        A request to a worker carries a request id (the query's attachment); if the attempt
-        ends without the worker's answer (the wait timed out, or the caller was interrupted,
-        e.g. by Ctrl-C's ``KeyboardInterrupt``), the worker is told to cancel it (see
-        :meth:`cancel`), so that it does not keep planning for nobody.
+        A request to a worker carries a request id and this client's id (the query's
+        attachment, see :mod:`service.cancel`); if the attempt ends without the worker's
+        answer (the wait timed out, or the caller was interrupted, e.g. by Ctrl-C's
+        ``KeyboardInterrupt``), the worker is told to cancel it (see :meth:`cancel`), so that it
+        does not keep planning for nobody; if this process dies, the worker cancels it when
+        the client's token disappears.
 
         Raises:
             PlanError: The worker answered with a non-retryable error reply.
@@ -390,7 +412,7 @@ class PlanClient:
                         encoding=_JSON,
                         timeout=timeout,
                         cancellation_token=token,
-                        attachment=request_id.encode(),
+                        attachment=request_attachment(request_id, self.client_id),
                     )
                 except zenoh.ZError:
                     # The worker vanished between its reservation and the query: zenoh

@@ -46,7 +46,9 @@ class Keys:
     """The keys of one service, under ``prefix``.
 
     ``<prefix>/<endpoint>`` is answered by every worker; ``<prefix>/worker/<id>/<endpoint>``
-    by worker ``<id>`` only; ``<prefix>/worker/<id>`` is worker ``<id>``'s liveliness token.
+    by worker ``<id>`` only; ``<prefix>/worker/<id>`` is worker ``<id>``'s liveliness token and
+    ``<prefix>/client/<id>`` client ``<id>``'s (the workers cancel the requests of a client
+    whose token disappears).
 
     Attributes:
         prefix: Key prefix, e.g. ``armplan`` or ``site/armplan``.
@@ -82,5 +84,20 @@ class Keys:
     def worker_of_token(self, key: str) -> str | None:
         """The worker id of a liveliness token key, or ``None`` if it is not one."""
         head = f"{self.prefix}/worker/"
+        rest = key[len(head) :] if key.startswith(head) else ""
+        return rest if rest and "/" not in rest else None
+
+    def client_token(self, client_id: str) -> str:
+        """The liveliness token of client ``client_id``."""
+        return f"{self.prefix}/client/{client_id}"
+
+    @property
+    def client_tokens(self) -> str:
+        """Key expression matching every client's liveliness token."""
+        return f"{self.prefix}/client/*"
+
+    def client_of_token(self, key: str) -> str | None:
+        """The client id of a client's liveliness token key, or ``None`` if it is not one."""
+        head = f"{self.prefix}/client/"
         rest = key[len(head) :] if key.startswith(head) else ""
         return rest if rest and "/" not in rest else None

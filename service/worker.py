@@ -11,6 +11,9 @@ worker without any planning), or ``too_large`` above
 :data:`service.protocol.MAX_REQUEST_BYTES`. ``<prefix>/worker/<id>/cancel`` (its own key only)
 sets the cancel flag of a plan or sweep request whose client gave up on it (see
 :mod:`service.cancel`): the plan ends ``cancelled`` at its next step and the worker moves on.
+The worker follows the clients' liveliness tokens ``<prefix>/client/*`` too: when one
+disappears (its client closed, was killed or lost its host), every request of that client it
+holds is cancelled the same way.
 Every query gets exactly one reply: a plan, or an error reply whose payload is an
 :class:`service.protocol.ErrorReply`.
 """
@@ -37,7 +40,7 @@ import zenoh
 from pydantic import BaseModel
 
 from planners import CancelFlag
-from service.cancel import CancelFlags, CancelReply, CancelRequest, parse_request_id
+from service.cancel import CancelFlags, CancelReply, CancelRequest, parse_attachment
 from service.errors import (
     PayloadTooLargeError,
     WorkerBusyError,
@@ -89,6 +92,21 @@ class _Pending(NamedTuple):
     cancel: CancelFlag
 
 
+def _capped_payload(query: zenoh.Query, what: str) -> bytes:
+    """A query's payload (empty if none).
+
+    Raises:
+        PayloadTooLargeError: It is above :data:`MAX_REQUEST_BYTES`; ``what`` names it.
+    """
+    payload = query.payload
+    body = payload.to_bytes() if payload is not None else b""
+    if len(body) > MAX_REQUEST_BYTES:
+        raise PayloadTooLargeError(
+            f"the {what} payload is {len(body)} bytes, above the cap of {MAX_REQUEST_BYTES} bytes"
+        )
+    return body
+
+
 class Worker:
     """Serves plan requests on a zenoh session until stopped.
 
@@ -131,6 +149,7 @@ class Worker:
         self._session: zenoh.Session | None = None
         self._queryables: list[zenoh.Queryable[None]] = []
         self._token: zenoh.LivelinessToken | None = None
+        self._clients: zenoh.Subscriber[None] | None = None
         self._thread = threading.Thread(
             target=self._plan_loop, name=f"plan-{self.worker_id}", daemon=True
         )
@@ -151,6 +170,9 @@ class Worker:
         """
         self.executor.warm_up()
         self._session = session = open_session(self.settings)
+        self._clients = session.liveliness().declare_subscriber(
+            self.keys.client_tokens, self._on_client_token
+        )
         for endpoint in Endpoint:
             own = self.keys.worker(self.worker_id, endpoint)
             for key in (self.keys.shared(endpoint), own) if endpoint.shared_too else (own,):
@@ -210,6 +232,9 @@ class Worker:
         for q in self._queryables:
             q.undeclare()  # type: ignore[no-untyped-call]
         self._queryables.clear()
+        if self._clients is not None:
+            self._clients.undeclare()  # type: ignore[no-untyped-call]
+            self._clients = None
         self._queue.put(None)
         if self._thread.is_alive():
             self._thread.join(STOP_GRACE_S)
@@ -242,7 +267,8 @@ class Worker:
             return
         if endpoint in self._planned:
             attachment = query.attachment
-            request_id = parse_request_id(attachment.to_bytes() if attachment else None)
+            tag = parse_attachment(attachment.to_bytes() if attachment else None)
+            request_id, client_id = tag if tag is not None else (None, None)
             with self._lock:
                 stopping = self._stopping
                 busy = not stopping and self._pending >= self.max_pending
@@ -250,7 +276,7 @@ class Worker:
                     self._rejected += 1
                 elif not stopping:
                     self._pending += 1
-                    flag = self._cancels.register(request_id)
+                    flag = self._cancels.register(request_id, client_id)
                     self._queue.put(_Pending(endpoint, key, query, request_id, flag))
             if stopping:
                 self._reply(query, key, None, WorkerStoppingError())
@@ -267,13 +293,7 @@ class Worker:
     def _cancel(self, query: zenoh.Query, key: str) -> None:
         """Set the cancel flag of the request a client gave up on; answer what was done."""
         try:
-            payload = query.payload
-            body = payload.to_bytes() if payload is not None else b""
-            if len(body) > MAX_REQUEST_BYTES:
-                raise PayloadTooLargeError(
-                    f"the cancel payload is {len(body)} bytes, above the cap of "
-                    f"{MAX_REQUEST_BYTES} bytes"
-                )
+            body = _capped_payload(query, "cancel")
             request = CancelRequest.model_validate_json(body)
             cancelled = self._cancels.cancel(request.request, request.reason)
             if cancelled:
@@ -284,16 +304,33 @@ class Worker:
         else:
             self._reply(query, key, reply.model_dump_json().encode(), None)
 
+    def _on_client_token(self, sample: zenoh.Sample) -> None:
+        """Liveliness callback: a client's token appeared, or disappeared; never raises.
+
+        When it disappears, every request of that client held here (queued or planning) is
+        cancelled: nobody waits for their replies any more.
+        """
+        try:
+            client_id = self.keys.client_of_token(str(sample.key_expr))
+            if client_id is None:
+                return
+            if sample.kind == zenoh.SampleKind.PUT:
+                self._cancels.client_back(client_id)
+                return
+            cancelled = self._cancels.client_gone(client_id, f"the client {client_id} went away")
+            if cancelled:
+                LOG.info(
+                    "the client %s went away: cancelled request(s) %s",
+                    client_id,
+                    ", ".join(cancelled),
+                )
+        except Exception:  # a callback that raises would only log inside zenoh
+            LOG.warning("could not follow a client's token", exc_info=True)
+
     def _echo(self, query: zenoh.Query, key: str) -> None:
         """Reply with the query's payload and encoding, unchanged; ``too_large`` above the cap."""
         try:
-            payload = query.payload
-            body = payload.to_bytes() if payload is not None else b""
-            if len(body) > MAX_REQUEST_BYTES:
-                raise PayloadTooLargeError(
-                    f"the echo payload is {len(body)} bytes, above the cap of "
-                    f"{MAX_REQUEST_BYTES} bytes"
-                )
+            body = _capped_payload(query, "echo")
         except Exception as exc:  # every failure becomes an error reply
             self._reply(query, key, None, exc)
         else:

@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import json
+import os
 import signal
 import subprocess
+import sys
 import threading
 import time
 from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +27,15 @@ from planners.descent import descend
 from planners.gradient import GradientController
 from planners.params import ClfCbfParams
 from planners.sweep import SweepGrid, sweep
+from service.cancel import (
+    CancelFlags,
+    RequestTag,
+    new_client_id,
+    new_request_id,
+    parse_attachment,
+    parse_request_id,
+    request_attachment,
+)
 from service.planning import PlanExecutor, parse_request
 from service.ports import free_port, tcp_endpoint
 
@@ -56,6 +68,52 @@ TWO_LINK: dict[str, Any] = {**SHORT, "robot": "two_link", "start": [2.35, 1.27]}
 ANSWER_BOUND_S = 5.0
 """Generous bound on the short plan's answer once the long one is cancelled [s]; the long
 plan alone keeps the worker busy for far longer."""
+KILLED_BOUND_S = 8.0
+"""Bound from a client's SIGKILL to the answer of the next client's short plan [s]: the
+worker sees the killed client's token disappear, well before the long plan's ~26 s."""
+KILLED_CLIENT = """
+import json, sys
+from clients import PlanClient
+with PlanClient(**json.loads(sys.argv[1]), attempts=1, discovery_timeout=30.0) as client:
+    client.workers(1, timeout=30.0)
+    print(client.client_id, flush=True)
+    client.plan(json.loads(sys.argv[2]), timeout=60.0)
+"""
+"""A client process, ``PlanClient(**json.loads(argv[1]))``, that asks for the plan
+``json.loads(argv[2])`` and prints its client id first (the test kills it while it waits)."""
+
+
+@contextmanager
+def killed_client(client: dict[str, Any], log: Path) -> Iterator[str]:
+    """Run :data:`KILLED_CLIENT` asking for :data:`LONG`; SIGKILL it 1 s after it asked.
+
+    Args:
+        client: The keyword arguments of its ``PlanClient`` (JSON values).
+        log: Where its standard error goes.
+
+    Yields:
+        Its client id, once it is killed (the block then times what follows).
+    """
+    command = [sys.executable, "-c", KILLED_CLIENT, json.dumps(client), json.dumps(LONG)]
+    with log.open("wb") as err:
+        process = subprocess.Popen(
+            command, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=err
+        )
+    try:
+        assert process.stdout is not None
+        client_id = process.stdout.readline().decode().strip()
+        assert client_id, log.read_text()
+        time.sleep(1.0)  # the long plan is planning
+        assert process.poll() is None, log.read_text()
+        os.kill(process.pid, signal.SIGKILL)  # no cancel message, no close
+        process.wait(10.0)
+        yield client_id
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait(10.0)
+        if process.stdout is not None:
+            process.stdout.close()
 
 
 # --- the loops -------------------------------------------------------------------------------
@@ -143,6 +201,43 @@ def test_the_python_loop_stops_at_the_step_after_the_flag(executor: PlanExecutor
     assert (early.status, early.steps) == (Status.CANCELLED, 0)
 
 
+# --- the attachment and the flags ------------------------------------------------------------
+
+
+def test_the_attachment_carries_the_request_and_client_ids_and_the_old_form_still_parses() -> None:
+    request_id, client_id = new_request_id(), new_client_id()
+    both = request_attachment(request_id, client_id)
+    assert both == f"{request_id}:{client_id}".encode()
+    assert parse_attachment(both) == RequestTag(request_id, client_id)
+    assert parse_attachment(request_attachment(request_id)) == RequestTag(request_id, None)
+    assert parse_request_id(both) == parse_request_id(request_id.encode()) == request_id
+    for other in (None, b"", b"x" * 32, both + b"0", both[:-1], request_id.upper().encode()):
+        assert parse_attachment(other) is None
+
+
+def test_a_gone_client_s_requests_are_cancelled_and_no_one_else_s() -> None:
+    flags = CancelFlags()
+    gone, other = new_client_id(), new_client_id()
+    mine = [new_request_id() for _ in range(2)]
+    theirs, anonymous = new_request_id(), new_request_id()
+    own = [flags.register(r, gone) for r in mine]
+    kept = [flags.register(theirs, other), flags.register(anonymous), flags.register(None, gone)]
+    assert flags.cancel(mine[0], "the client closed")
+    assert flags.client_gone(gone, f"the client {gone} went away") == sorted(mine)
+    assert [f.is_set for f in own] == [True, True]
+    assert own[0].reason == "the client closed"  # a cancel message's reason stays
+    assert own[1].reason == f"the client {gone} went away"
+    assert not any(f.is_set for f in kept)
+    late_id, back_id = new_request_id(), new_request_id()
+    assert flags.register(late_id, gone).is_set  # its query overtaken by the token's end
+    flags.client_back(gone)
+    assert not flags.register(back_id, gone).is_set
+    for r in [*mine, late_id]:
+        flags.withdraw(r)
+    assert flags.client_gone(gone, "again") == [back_id]
+    assert len(flags) == 3
+
+
 # --- the service -----------------------------------------------------------------------------
 
 
@@ -227,6 +322,18 @@ def test_ctrl_c_of_armplan_plan_exits_130_and_frees_the_worker(
     assert b"Traceback" not in err + out
     assert _short_plan_time(service.listening) < ANSWER_BOUND_S
     assert "the client was interrupted" in service.log_text()
+
+
+def test_a_killed_client_s_plan_is_cancelled_when_its_token_disappears(
+    service: RunningProcess, tmp_path: Path
+) -> None:
+    with killed_client({"connect": service.listening}, tmp_path / "client.log") as client_id:
+        killed = time.monotonic()
+        _short_plan_time(service.listening)
+        assert time.monotonic() - killed < KILLED_BOUND_S
+    assert f"the client {client_id} went away: cancelled request(s)" in service.log_text()
+    assert "answered cancelled request" in service.log_text()
+    assert "Traceback" not in service.log_text()
 
 
 def test_a_set_flag_cancels_the_cells_a_sweep_plans_one_at_a_time() -> None:

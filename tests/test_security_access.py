@@ -11,13 +11,17 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import threading
+import time
 from collections.abc import Iterator
 from dataclasses import dataclass
+from pathlib import Path
 
 import pytest
 import zenoh
 from reliability_support import ask, comparable, encode
 from secure_deployment import CLIENT_USER, WORKER_USER, Deployment
+from test_cancel import KILLED_BOUND_S, killed_client
 from zenoh_fixtures import RunningProcess, plan_command, running, serve_command
 
 import planners
@@ -177,3 +181,77 @@ def test_a_rogue_worker_without_a_rule_is_never_asked(secured: Secured) -> None:
     assert PlanResponse.model_validate_json(everyone[0].payload).worker == secured.worker_id
     assert own_key == [] and health == []
     assert (state.pending, state.answered, state.rejected) == (0, 0, 0)
+
+
+class TokenWatch:
+    """The client liveliness tokens one user's session sees appear and disappear.
+
+    Args:
+        config: The user's node config file.
+    """
+
+    def __init__(self, config: Path) -> None:
+        self.config = config
+        self.changes: list[tuple[str, zenoh.SampleKind]] = []
+        self._cond = threading.Condition()
+
+    def on_sample(self, sample: zenoh.Sample) -> None:
+        """Liveliness callback: record the change."""
+        with self._cond:
+            self.changes.append((str(sample.key_expr), sample.kind))
+            self._cond.notify_all()
+
+    def wait_for(self, change: tuple[str, zenoh.SampleKind], timeout: float) -> bool:
+        """Whether ``change`` was seen within ``timeout`` [s]."""
+        with self._cond:
+            return self._cond.wait_for(lambda: change in self.changes, timeout)
+
+
+def test_workers_follow_the_clients_tokens_and_nobody_else_does(secured: Secured) -> None:
+    deployment = secured.deployment
+    watches = {
+        user: TokenWatch(deployment.node_config(user, template))
+        for user, template in [
+            (WORKER_USER, "worker"),
+            (CLIENT_USER, "client"),
+            (VISITOR, "client"),
+        ]
+    }
+    sessions = [zenoh.open(zenoh.Config.from_file(str(w.config))) for w in watches.values()]
+    try:
+        for session, watch in zip(sessions, watches.values(), strict=True):
+            assert session.info.routers_zid(), f"{watch.config} is not connected to the router"
+            session.liveliness().declare_subscriber(KEYS.client_tokens, watch.on_sample)
+        with PlanClient(config_file=deployment.node_config(CLIENT_USER)) as client:
+            token = KEYS.client_token(client.client_id)
+            assert watches[WORKER_USER].wait_for((token, zenoh.SampleKind.PUT), 10.0)
+        assert watches[WORKER_USER].wait_for((token, zenoh.SampleKind.DELETE), 10.0)
+        # A client user may not pose as a worker: its token under armplan/worker/ is refused.
+        with zenoh.open(zenoh.Config.from_file(str(deployment.node_config(CLIENT_USER)))) as fake:
+            fake.liveliness().declare_token(KEYS.token("posing-as-a-worker"))
+            time.sleep(1.0)
+            with PlanClient(config_file=deployment.node_config(CLIENT_USER)) as client:
+                assert client.workers(1, timeout=WAIT_S) == [secured.worker_id]
+                time.sleep(1.0)
+                assert client.workers() == [secured.worker_id]
+    finally:
+        for session in sessions:
+            session.close()  # type: ignore[no-untyped-call]
+    assert watches[CLIENT_USER].changes == []
+    assert watches[VISITOR].changes == []
+
+
+def test_a_killed_client_s_plan_is_cancelled_through_the_router(
+    secured: Secured, tmp_path: Path
+) -> None:
+    config = secured.deployment.node_config(CLIENT_USER)
+    with killed_client({"config_file": str(config)}, tmp_path / "client.log") as client_id:
+        killed = time.monotonic()
+        with PlanClient(config_file=config) as client:
+            client.workers(1, timeout=WAIT_S)
+            reply = client.plan(REQUEST, timeout=60.0)
+        took = time.monotonic() - killed
+    assert reply.worker == secured.worker_id
+    assert took < KILLED_BOUND_S
+    log = secured.worker.log_text()
+    assert f"the client {client_id} went away: cancelled request(s)" in log
