@@ -52,24 +52,20 @@ class ClfCbfController(Controller):
         self.slack_weight = slack_weight
         self.limits = limits
         self.scheme = scheme
-        self._layouts: dict[tuple[int, int], QpLayout] = {}
         self._builder: QpBuilder | None = None
         self._solver: QpSolver | None = None
 
     def layout(self, nv: int, n_barriers: int) -> QpLayout:
         """The QP's blocks over ``nv`` velocities and ``n_barriers`` protected distances."""
-        key = (nv, n_barriers)
-        if key not in self._layouts:
-            self._layouts[key] = clfcbf_layout(
-                nv,
-                n_barriers,
-                self.params.c_v,
-                self.params.c_h,
-                self.slack_weight,
-                limits=self.limits,
-                velocity_bound=self.params.velocity_bound,
-            )
-        return self._layouts[key]
+        return clfcbf_layout(
+            nv,
+            n_barriers,
+            self.params.c_v,
+            self.params.c_h,
+            self.slack_weight,
+            limits=self.limits,
+            velocity_bound=self.params.velocity_bound,
+        )
 
     def _fill(self, state: StepState) -> QpBuilder:
         """The plan's builder, filled with the QP at ``state``."""
