@@ -58,3 +58,16 @@ test: lint system
 	@echo "==> running the test suite (pytest)"
 	$(BIN)/python -m pytest; rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "pytest collected no tests" >&2; exit 1; fi; exit $$rc
+
+# pink and pyroboplan on the Panda problems P1–P3 (their own environment benchmarks/peers/.venv,
+# made once by setup_env.sh), then armplan on the same problems and one table of all three.
+PEERS := benchmarks/peers
+.PHONY: bench-peers
+# The project's environment from `make demo` or `make setup` will do; without either, it is made.
+bench-peers:
+	@test -e $(VENV)/.runtime || test -e $(VENV)/.test || $(MAKE) $(VENV)/.runtime
+	@test -x $(PEERS)/.venv/bin/python || bash $(PEERS)/setup_env.sh
+	@echo "==> running pink and pyroboplan on P1–P3 ($(PEERS)/run_peers.py)"
+	$(PEERS)/.venv/bin/python $(PEERS)/run_peers.py --out $(PEERS)/results.json
+	@echo "==> running armplan on P1–P3 and comparing (benchmarks/arm_problems.py)"
+	$(BIN)/python benchmarks/arm_problems.py --peers $(PEERS)/results.json

@@ -228,8 +228,9 @@ def plain_body_rows(scene: robots.BodyScene, state: robots.KinematicState) -> ro
     This is how armplan read them before ``robots/_scene.cpp``: placements and distances
     through ``pin``'s Python API, each result read by its accessors into arrays allocated
     once per call, the joint Jacobians from :meth:`robots.Robot.joint_jacobians`, and the
-    gradient ``−nᵀ (J_v − [p₁ − o]× J_ω)`` by numpy (filled obstacles only: the benchmark's
-    world has no enclosure).
+    gradient ``−nᵀ v₁(p₁) + nᵀ v₂(p₂)`` by numpy, ``v(p) = J_v − [p − o]× J_ω`` of each
+    body's joint (the second one the universe for an obstacle; filled obstacles and self pairs
+    only: the benchmark's world has no enclosure).
     """
     robot = scene.robot
     n = scene.n_pairs
@@ -244,11 +245,13 @@ def plain_body_rows(scene: robots.BodyScene, state: robots.KinematicState) -> ro
         p1[k] = res.getNearestPoint1()
         p2[k] = res.getNearestPoint2()
         normal[k] = res.normal
-    origins, jacs = robot.joint_jacobians(state)
-    bodies = [int(g.parentJoint) for g in robot.collision_model.geometryObjects]
-    joints = np.tile(bodies, n // len(bodies))
-    gradient = -np.einsum("ni,nij->nj", normal, jacs[joints, :3]) + np.einsum(
-        "ni,nij->nj", np.cross(normal, p1 - origins[joints]), jacs[joints, 3:]
+    origins, jacs = robot.joint_jacobians(state)  # jacs[0], the universe, is zero
+    first, second = scene.rows.row_joint, scene.rows.row_joint2
+    gradient = -np.einsum("ni,nij->nj", normal, jacs[first, :3]) + np.einsum(
+        "ni,nij->nj", np.cross(normal, p1 - origins[first]), jacs[first, 3:]
+    )
+    gradient += np.einsum("ni,nij->nj", normal, jacs[second, :3]) - np.einsum(
+        "ni,nij->nj", np.cross(normal, p2 - origins[second]), jacs[second, 3:]
     )
     return robots.BodyDistances(dist, gradient, p1, p2, normal)
 
@@ -275,8 +278,16 @@ def body_part(repeats: int) -> list[str]:
     state = robot.kinematics(problem.start)
     plain = plain_body_rows(scene, state)
     ours = scene.distances(state)
+    # The obstacle rows (closed forms against the Panda's spheres and capsules) agree to
+    # 1e-12; the self pairs (GJK between capsules, warm-started from the previous call) to
+    # GJK's tolerance in distance and its noise in the witness points.
+    rows = scene.self_rows
     for name in ("distance", "gradient", "body_point", "obstacle_point", "normal"):
-        if np.abs(getattr(ours, name) - getattr(plain, name)).max() > 1e-12:
+        gap = np.abs(getattr(ours, name) - getattr(plain, name))
+        self_bound = 1e-8 if name == "distance" else 1e-3
+        if np.delete(gap, np.arange(scene.n_pairs)[rows], axis=0).max() > 1e-12 or (
+            gap[rows].size and gap[rows].max() > self_bound
+        ):
             raise SystemExit(f"whole-body rows: {name} differs from the plain reading")
     t_ours = repeat(lambda: scene.distances(state), repeats * 100)
     t_plain = repeat(lambda: plain_body_rows(scene, state), repeats * 100)

@@ -25,6 +25,7 @@ STATUS_STYLE = {
     Status.INFEASIBLE: "red",
     Status.TIMED_OUT: "red",
     Status.CANCELLED: "yellow",
+    Status.UNREACHABLE: "red",
 }
 
 

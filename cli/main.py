@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Final
 
 import robots
-from cli.plan import add_client_arguments, add_plan_arguments, run_plan, run_sweep
+from cli.plan import add_client_arguments, add_plan_arguments, run_ik, run_plan, run_sweep
 from cli.serve import add_serve_arguments, run_serve
 
 EXIT_BROKEN_PIPE: Final = 128 + signal.SIGPIPE
@@ -52,6 +52,10 @@ def build_parser() -> argparse.ArgumentParser:
     add_client_arguments(
         _subcommand(sub, "sweep", "send a parameter sweep request to the service"),
         json_help="print the reply JSON instead of the table",
+    )
+    add_client_arguments(
+        _subcommand(sub, "ik", "send an inverse-kinematics request to the service"),
+        json_help="print the reply JSON instead of the summary",
     )
     figures = _subcommand(sub, "figures", "regenerate the report's figures 1-18")
     figures.add_argument("--out", type=Path, default=Path("docs/figures"), help="output folder")
@@ -144,6 +148,8 @@ def _run(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> int:
         return run_plan(args)
     if args.command == "sweep":
         return run_sweep(args)
+    if args.command == "ik":
+        return run_ik(args)
     if args.command == "figures":
         from figures.drawing import Resolution, write_figures
 

@@ -22,7 +22,7 @@ from clients.plan_client import (
     PlanClient,
 )
 from service.keys import DEFAULT_PREFIX
-from service.protocol import ErrorReply, PlanResponse, SweepResponse
+from service.protocol import ErrorReply, IkResponse, PlanResponse, SweepResponse
 from service.session import DEFAULT_ENDPOINT
 
 EXIT_OK: Final = 0
@@ -122,12 +122,61 @@ def format_summary(reply: PlanResponse) -> str:
             f"  steps {reply.steps}, final distance {_fmt(reply.final_distance, 'm')}, "
             f"min clearance {_fmt(reply.min_clearance, 'm')}, "
             f"goal reached {'yes' if reply.goal_reached else 'no'}",
+            *_goal_lines(reply),
             f"  tool ({point(f'{v:.4g}' for v in first if v is not None)}) -> "
             f"({point(f'{v:.4g}' for v in last if v is not None)}) [m]",
             *_viewer_lines(reply),
             *(f"  warning: {warning}" for warning in reply.warnings),
         ]
     )
+
+
+def _goal_lines(reply: PlanResponse) -> list[str]:
+    """The line on a goal's orientation or configuration error and the margin, when they apply."""
+    parts = []
+    if reply.final_orientation_error is not None:
+        parts.append(f"orientation error {_fmt(reply.final_orientation_error, 'rad')}")
+    if reply.final_joint_error is not None:
+        parts.append(f"joint error {_fmt(reply.final_joint_error, '')}")
+    if reply.margin > 0.0:
+        parts.append(f"margin {reply.margin:g} m")
+    if reply.self_collision:
+        parts.append("self-collision on")
+    return [f"  {reply.goal_kind} goal: " + ", ".join(parts)] if parts else []
+
+
+def format_ik(reply: IkResponse) -> str:
+    """A few lines on an inverse-kinematics answer: status, reason, configuration, numbers."""
+    lines = [
+        f"{reply.status}: {reply.robot}, worker {reply.worker}, solved in "
+        f"{reply.planning_time_s:.3f} s",
+        f"  {reply.reason}",
+    ]
+    if reply.configuration is not None:
+        values = ", ".join(f"{v:.6g}" for v in reply.configuration)
+        lines.append(f"  configuration [{values}]")
+        lines.append(
+            f"  position error {_fmt(reply.position_error, 'm')}, orientation error "
+            f"{_fmt(reply.orientation_error, 'rad')}, min clearance "
+            f"{_fmt(reply.min_clearance, 'm')} (margin {reply.margin:g} m)"
+        )
+    lines.append(f"  attempts: {', '.join(a.status for a in reply.attempts)}")
+    return "\n".join(lines)
+
+
+def run_ik(args: argparse.Namespace, stdin: TextIO = sys.stdin, stdout: TextIO = sys.stdout) -> int:
+    """Run ``armplan ik``: print the answer (or the reply JSON) and return the exit code.
+
+    Returns:
+        :data:`EXIT_OK` for an answer, whatever its status, or the exit codes of
+        ``armplan plan``.
+    """
+    outcome = _request_reply(args, stdin, stdout, PlanClient.ik)
+    if isinstance(outcome, int):
+        return outcome
+    _, reply = outcome
+    print(reply.model_dump_json() if args.json else format_ik(reply), file=stdout, flush=True)
+    return EXIT_OK
 
 
 def _viewer_lines(reply: PlanResponse) -> list[str]:
@@ -216,8 +265,8 @@ def format_sweep(reply: SweepResponse, out: TextIO) -> None:
     out.flush()
 
 
-R = TypeVar("R", PlanResponse, SweepResponse)
-"""A reply of ``armplan plan`` or ``armplan sweep``."""
+R = TypeVar("R", PlanResponse, SweepResponse, IkResponse)
+"""A reply of ``armplan plan``, ``armplan sweep`` or ``armplan ik``."""
 
 
 def _request_reply(

@@ -73,7 +73,9 @@ class ReplyView:
         request = parse_request(payload)
         robot = local_robot(request.robot)
         world = build_world(request.world)
-        goal = robot.task_point(request.goal)
+        target = request.target(robot)
+        given = target.position
+        goal = given if given is not None else robot.tool_position(request.start)
         path, tool_path = finite_prefix(reply.array("path"), reply.array("tool_path"))
         return cls(robot, world, goal, path, tool_path)
 

@@ -45,6 +45,8 @@ from service.protocol import (
     RETRYABLE_CODES,
     ErrorReply,
     HealthReply,
+    IkRequest,
+    IkResponse,
     PlanRequest,
     PlanResponse,
     RobotsReply,
@@ -66,8 +68,8 @@ HEALTH_TIMEOUT_S: Final = 5.0
 CANCEL_TIMEOUT_S: Final = 1.0
 """How long a cancel waits for the worker's answer [s] (it is answered at once)."""
 
-Request = PlanRequest | SweepRequest | Mapping[str, Any] | str | bytes
-"""A plan or sweep request: a model, a JSON-like mapping, or JSON text sent as it is."""
+Request = PlanRequest | SweepRequest | IkRequest | Mapping[str, Any] | str | bytes
+"""A plan, sweep or IK request: a model, a JSON-like mapping, or JSON text sent as it is."""
 
 M = TypeVar("M", bound=BaseModel)
 """A reply model."""
@@ -99,7 +101,7 @@ def encode_request(request: Request) -> bytes:
         return request
     if isinstance(request, str):
         return request.encode()
-    if isinstance(request, PlanRequest | SweepRequest):
+    if isinstance(request, PlanRequest | SweepRequest | IkRequest):
         return request.model_dump_json(exclude_none=True).encode()
     try:
         return _ENCODER.encode(request if type(request) is dict else dict(request)).encode()
@@ -270,6 +272,25 @@ class PlanClient:
             RequestFormatError: The request cannot be written as JSON.
         """
         return self._reply(Endpoint.SWEEP, SweepResponse, encode_request(request), timeout)
+
+    def ik(self, request: Request, *, timeout: float | None = None) -> IkResponse:
+        """Solve the inverse kinematics of ``request`` on one of the workers.
+
+        Args:
+            request: The request (see :class:`service.protocol.IkRequest`).
+            timeout: How long one attempt waits [s]; the client's ``timeout`` if omitted.
+
+        Returns:
+            A verified configuration, or why none was found (``status``, ``reason``).
+
+        Raises:
+            PlanError: The service rejected the request (``.code``, ``.field``).
+            ServiceUnavailableError: No worker answered (:class:`NoWorkerError` when none
+                registered within ``discovery_timeout``).
+            ReplyFormatError: The reply does not follow protocol v1.
+            RequestFormatError: The request cannot be written as JSON.
+        """
+        return self._reply(Endpoint.IK, IkResponse, encode_request(request), timeout)
 
     def robots(self) -> RobotsReply:
         """The robots the service can load, with their joints, limits and tool frames."""

@@ -29,6 +29,9 @@ from planners.params import (
     CLFCBF_DEFAULTS,
     GRADIENT_DEFAULTS,
     SPATIAL_CLFCBF_DEFAULTS,
+    SPATIAL_GOAL_TOLERANCE,
+    SPATIAL_GRADIENT_DEFAULTS,
+    SPATIAL_MARGIN,
     SPATIAL_SLACK_WEIGHT,
     ClfCbfParams,
     DescentParams,
@@ -45,7 +48,7 @@ from planners.potentials import (
     pull_back,
 )
 from planners.problem import Problem
-from planners.protection import Barrier, Protect
+from planners.protection import SELF_INFLUENCE, Barrier, Protect
 from planners.qp import (
     BarrierRows,
     ClfRow,
@@ -68,7 +71,11 @@ __all__ = [
     "GRADIENT_DEFAULTS",
     "PLANNERS",
     "PLANNER_NAMES",
+    "SELF_INFLUENCE",
     "SPATIAL_CLFCBF_DEFAULTS",
+    "SPATIAL_GOAL_TOLERANCE",
+    "SPATIAL_GRADIENT_DEFAULTS",
+    "SPATIAL_MARGIN",
     "SPATIAL_SLACK_WEIGHT",
     "Attractive",
     "Barrier",

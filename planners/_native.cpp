@@ -19,6 +19,7 @@
 
 #include <boost/python.hpp>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <limits>
@@ -34,6 +35,7 @@
 #include <pinocchio/algorithm/jacobian.hpp>
 
 #include "armplan/body_rows.hpp"
+#include "armplan/goal.hpp"
 #include "armplan/osqp_qp.hpp"
 #include "armplan/support.hpp"
 
@@ -45,6 +47,8 @@ using armplan_native::Array;
 using armplan_native::BodyRows;
 using armplan_native::Data;
 using armplan_native::extract_ref;
+using armplan_native::GoalErrors;
+using armplan_native::GoalTerm;
 using armplan_native::Model;
 using armplan_native::OsqpQp;
 using armplan_native::QpOutcome;
@@ -104,16 +108,19 @@ struct Point {
   Eigen::Vector3d position;                        // tool position [m]
   Eigen::Matrix<double, 3, Eigen::Dynamic> jacobian;  // tool Jacobian, (3, nv)
   double attractive = 0.0;                         // U_attr
-  Eigen::Vector3d attractive_gradient;             // grad U_attr in task space
+  Eigen::Vector3d attractive_gradient;             // grad U_attr in task space (position goals)
+  Eigen::VectorXd attractive_joint;                // grad U_attr in joint space, (nv,)
+  GoalErrors errors;                               // how far the goal is
   double value = 0.0;                              // the planned potential
   Eigen::VectorXd gradient;                        // its joint-space gradient, (nv,)
   double minimum = kInf;                           // smallest protected distance [m]
-  Eigen::VectorXd distance;                        // protected distances, (n,) [m]
+  Eigen::VectorXd distance;                        // barrier values d - margin, (n,) [m]
   RowMatrix barrier;                               // their joint-space gradients, (n, nv)
   std::vector<char> active;                        // rows the QP enforces, (n,)
 };
 
-// The robot's kinematics and the goal's attractive potential (planners.potentials.Attractive).
+// The robot's kinematics and the goal's attractive potential (planners.potentials.Attractive
+// for a position of the tool frame, include/armplan/goal.hpp for the other goals).
 class Kinematics {
  public:
   explicit Kinematics(const bp::object& spec)
@@ -122,7 +129,8 @@ class Kinematics {
         data_(extract_ref<Data>(keep_[1], "spec.data")),
         power_(get<int>(spec, "power")),
         task_dim_(get<int>(spec, "task_dim")),
-        jacobian6_(6, model_.nv) {
+        jacobian6_(6, model_.nv),
+        goal_term_(spec, model_.nv) {
     const int frame = get<int>(spec, "frame_id");
     if (frame < 0 || frame >= model_.nframes)
       raise(PyExc_ValueError, "frame_id is not a frame of the model");
@@ -136,6 +144,7 @@ class Kinematics {
 
   Py_ssize_t nv() const { return model_.nv; }
   int task_dim() const { return task_dim_; }
+  bool task_space_goal() const { return goal_term_.kind() == GoalTerm::kPosition; }
   const Model& model() const { return model_; }
   Data& data() const { return data_; }
 
@@ -149,8 +158,16 @@ class Kinematics {
     pt.position = data_.oMf[frame_id_].translation();
     pt.jacobian = jacobian6_.topRows<3>();
     if (!q.allFinite() || !pt.position.allFinite()) return false;
+    if (!task_space_goal()) {
+      goal_term_.compute(model_, data_, frame_id_, q, power_, pt.attractive, pt.attractive_joint,
+                         pt.errors);
+      pt.attractive_gradient.setZero();
+      return true;
+    }
     const Eigen::Vector3d e = pt.position - goal_;
     const double dist = std::sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]);
+    pt.errors = GoalErrors();
+    pt.errors.position = dist;
     if (power_ == 2) {
       pt.attractive = dist * dist;
       pt.attractive_gradient = 2.0 * e;
@@ -161,6 +178,7 @@ class Kinematics {
       pt.attractive = dist;
       pt.attractive_gradient = e / dist;
     }
+    pt.attractive_joint.noalias() = pt.jacobian.transpose() * pt.attractive_gradient;
     return true;
   }
 
@@ -172,13 +190,17 @@ class Kinematics {
   int power_, task_dim_;
   Eigen::Vector3d goal_;
   pinocchio::Data::Matrix6x jacobian6_;
+  GoalTerm goal_term_;
 };
 
 // What a plan keeps clear: fills a Point at a configuration.
 class Field {
  public:
   explicit Field(const bp::object& spec)
-      : kinematics_(spec), weight_(get<double>(spec, "weight")) {}
+      : kinematics_(spec), weight_(get<double>(spec, "weight")), margin_(get<double>(spec, "margin")) {
+    if (!(std::isfinite(margin_) && margin_ >= 0.0))
+      raise(PyExc_ValueError, "margin must be a finite number >= 0");
+  }
   virtual ~Field() = default;
   Field(const Field&) = delete;
   Field& operator=(const Field&) = delete;
@@ -195,6 +217,7 @@ class Field {
   Point point() const {
     Point pt;
     pt.jacobian.resize(3, nv());
+    pt.attractive_joint.resize(nv());
     pt.gradient.resize(nv());
     pt.distance.resize(static_cast<Py_ssize_t>(n_rows()));
     pt.barrier.resize(static_cast<Py_ssize_t>(n_rows()), nv());
@@ -205,6 +228,7 @@ class Field {
  protected:
   Kinematics kinematics_;
   double weight_;
+  double margin_;  // [m]: the barrier values are d - margin
 };
 
 // The tool point among the obstacles of a planners.world.DistanceField (planners.world
@@ -254,8 +278,9 @@ class ToolField : public Field {
       if (i < centers_.size() && pt.position == centers_[i]) grad.setZero();
       d *= sign_[i];
       grad *= -sign_[i];
-      if (!(std::isfinite(d) && d > 0.0)) return false;
-      pt.distance[static_cast<Py_ssize_t>(i)] = d;
+      const double h = d - margin_;
+      if (!(std::isfinite(h) && h > 0.0)) return false;
+      pt.distance[static_cast<Py_ssize_t>(i)] = h;
       gradient_[i] = grad;
       pt.minimum = std::min(pt.minimum, d);
     }
@@ -269,8 +294,14 @@ class ToolField : public Field {
       rep -= (gap / (d * d)) * gradient_[i];
     }
     pt.value = pt.attractive + weight_ * (0.5 * rep_value);
-    const Eigen::Vector3d total = pt.attractive_gradient + weight_ * rep;
-    pt.gradient.noalias() = pt.jacobian.transpose() * total;
+    if (kinematics_.task_space_goal()) {
+      const Eigen::Vector3d total = pt.attractive_gradient + weight_ * rep;
+      pt.gradient.noalias() = pt.jacobian.transpose() * total;
+    } else {
+      const Eigen::Vector3d weighted = weight_ * rep;
+      pt.gradient = pt.attractive_joint;
+      pt.gradient.noalias() += pt.jacobian.transpose() * weighted;
+    }
     if (rows_)
       for (std::size_t i = 0; i < pairs_.size(); ++i)
         pt.barrier.row(static_cast<Py_ssize_t>(i)).noalias() =
@@ -315,8 +346,10 @@ class BodyField : public Field {
     pt.minimum = kInf;
     for (std::size_t i = 0; i < n; ++i) {
       const double d = pt.distance[static_cast<Py_ssize_t>(i)];
-      if (!(std::isfinite(d) && d > 0.0)) return false;
+      const double h = d - margin_;
+      if (!(std::isfinite(h) && h > 0.0)) return false;
       pt.minimum = std::min(pt.minimum, d);
+      pt.distance[static_cast<Py_ssize_t>(i)] = h;
     }
     double rep_value = 0.0;
     repulsion_.setZero();
@@ -330,7 +363,7 @@ class BodyField : public Field {
       repulsion_.noalias() -= (gap / (d * d)) * pt.barrier.row(r).transpose();
     }
     pt.value = pt.attractive + weight_ * (0.5 * rep_value);
-    pt.gradient.noalias() = pt.jacobian.transpose() * pt.attractive_gradient;
+    pt.gradient = pt.attractive_joint;
     pt.gradient += weight_ * repulsion_;
     return true;
   }
@@ -378,7 +411,12 @@ struct Advance {
 // clip_lower / clip_upper are given (the gradient planner on spatial arms).
 struct StepRule {
   explicit StepRule(const bp::object& spec, Py_ssize_t nv)
-      : epsilon(get<double>(spec, "epsilon")), tolerance(get<double>(spec, "tolerance")) {
+      : epsilon(get<double>(spec, "epsilon")),
+        tolerance(get<double>(spec, "tolerance")),
+        stop_at_goal(get<bool>(spec, "stop_at_goal")),
+        goal_tolerance(get<double>(spec, "goal_tolerance")),
+        orientation_tolerance(get<double>(spec, "orientation_tolerance")),
+        joint_tolerance(get<double>(spec, "joint_tolerance")) {
     const bp::object lo = spec.attr("clip_lower"), up = spec.attr("clip_upper");
     if (lo.is_none() != up.is_none())
       raise(PyExc_ValueError, "clip_lower and clip_upper go together");
@@ -389,7 +427,15 @@ struct StepRule {
       upper = Eigen::Map<const Eigen::VectorXd>(u.f(), nv);
     }
   }
+  // Whether the goal is within its tolerances (planners.descent: goals.GoalTolerance.reached).
+  bool at_goal(const GoalErrors& e) const {
+    return !(e.position > goal_tolerance || e.orientation > orientation_tolerance ||
+             e.joint > joint_tolerance);
+  }
+
   double epsilon, tolerance;
+  bool stop_at_goal;
+  double goal_tolerance, orientation_tolerance, joint_tolerance;
   bool clip = false;
   Eigen::VectorXd lower, upper;
 };
@@ -415,6 +461,7 @@ Advance descend(Field& field, Point& pt, ControlFn&& control, const StepRule& ru
     for (; k < nb_steps; ++k) {
       if (!field.evaluate(q, pt)) break;
       if (Clock::now() > deadline || cancelled.requested()) break;
+      if (rule.stop_at_goal && rule.at_goal(pt.errors)) break;
       slack = kNaN;
       if (!control(pt, q, v, slack)) break;
       computed = true;
@@ -474,6 +521,7 @@ class GradientLoop {
 struct Block {
   enum Kind { kClf, kBarrier, kJointLimits, kVelocity } kind;
   std::size_t offset, count;
+  bool selects = false;  // barrier: picks its rows among more protected rows (planners.qp)
   double rate = 0.0;
   Eigen::VectorXd lower, upper;  // joint limits, or -bound and bound
 };
@@ -493,6 +541,9 @@ class ClfCbfLoop {
     const Py_ssize_t nv = field_->nv();
     if (get<Py_ssize_t>(layout, "nv") != nv || qp_.cols() != nv + 1)
       raise(PyExc_ValueError, "the layout's nv is not the robot's");
+    buffer_ = get<double>(field, "barrier_buffer");
+    if (!(std::isfinite(buffer_) && buffer_ >= 0.0))
+      raise(PyExc_ValueError, "barrier_buffer must be a finite number >= 0");
     rows_ = static_cast<std::size_t>(qp_.rows());
     position_.assign(rows_ * static_cast<std::size_t>(nv + 1), -1);
     for (std::size_t r = 0; r < rows_; ++r)
@@ -512,7 +563,9 @@ class ClfCbfLoop {
       } else if (kind == "barrier") {
         block.kind = Block::kBarrier;
         block.rate = get<double>(obj, "rate");
-        if (block.count != field_->n_rows())
+        const std::size_t count = get<std::size_t>(obj, "count");
+        block.selects = get<bool>(obj, "selects");
+        if (count != field_->n_rows() || (block.selects ? block.count > count : block.count != count))
           raise(PyExc_ValueError, "the barrier block's rows are not the field's");
       } else if (kind == "joint_limits" || kind == "velocity") {
         const bool limits = kind == "joint_limits";
@@ -542,9 +595,9 @@ class ClfCbfLoop {
       Point probe = field_->point();
       probe.jacobian.setZero();
       probe.attractive_gradient.setZero();
+      probe.attractive_joint.setZero();
       probe.barrier.setZero();
       probe.distance.setOnes();
-      clf_.resize(nv);
       fill(probe, Eigen::VectorXd::Zero(nv));  // every entry a step writes lies in the pattern
     } catch (const std::out_of_range&) {
       raise(PyExc_ValueError, "the layout's pattern lacks entries its blocks write");
@@ -604,6 +657,24 @@ class ClfCbfLoop {
     return true;
   }
 
+  // The rows a barrier block of `slots` rows enforces (planners.qp.enforced_rows): every active
+  // row if they fit, else the `slots` active rows of smallest value (ties by index), in order.
+  void select(const Point& pt, std::size_t slots) {
+    picked_.clear();
+    for (std::size_t i = 0; i < pt.active.size(); ++i)
+      if (pt.active[i]) picked_.push_back(i);
+    if (picked_.size() <= slots) return;
+    auto closer = [&pt](std::size_t a, std::size_t b) {
+      const double ha = pt.distance[static_cast<Py_ssize_t>(a)];
+      const double hb = pt.distance[static_cast<Py_ssize_t>(b)];
+      return ha < hb || (ha == hb && a < b);
+    };
+    std::nth_element(picked_.begin(), picked_.begin() + static_cast<std::ptrdiff_t>(slots),
+                     picked_.end(), closer);
+    picked_.resize(slots);
+    std::sort(picked_.begin(), picked_.end());
+  }
+
   // This step's entries and bounds (planners.qp: each block's compute_rows).
   void fill(const Point& pt, const Eigen::Ref<const Eigen::VectorXd>& q) {
     const Py_ssize_t nv = field_->nv();
@@ -611,15 +682,24 @@ class ClfCbfLoop {
       const std::size_t o = block.offset;
       switch (block.kind) {
         case Block::kClf:
-          clf_.noalias() = pt.jacobian.transpose() * pt.attractive_gradient;
-          for (Py_ssize_t j = 0; j < nv; ++j) entry(o, j) = clf_[j];
+          for (Py_ssize_t j = 0; j < nv; ++j) entry(o, j) = pt.attractive_joint[j];
           upper_[o] = -block.rate * pt.attractive;
           break;
         case Block::kBarrier:
+          if (block.selects) {
+            select(pt, block.count);
+            for (std::size_t i = 0; i < block.count; ++i) {
+              const bool used = i < picked_.size();
+              const auto r = used ? static_cast<Py_ssize_t>(picked_[i]) : 0;
+              for (Py_ssize_t j = 0; j < nv; ++j) entry(o + i, j) = used ? pt.barrier(r, j) : 0.0;
+              lower_[o + i] = used ? (pt.distance[r] - buffer_) * -block.rate : -kInf;
+            }
+            break;
+          }
           for (std::size_t i = 0; i < block.count; ++i) {
             const auto r = static_cast<Py_ssize_t>(i);
             for (Py_ssize_t j = 0; j < nv; ++j) entry(o + i, j) = pt.barrier(r, j);
-            lower_[o + i] = pt.active[i] ? pt.distance[r] * -block.rate : -kInf;
+            lower_[o + i] = pt.active[i] ? (pt.distance[r] - buffer_) * -block.rate : -kInf;
           }
           break;
         case Block::kJointLimits:
@@ -642,7 +722,8 @@ class ClfCbfLoop {
   std::vector<Block> blocks_;
   std::vector<double> a_, lower_, upper_;
   std::vector<std::ptrdiff_t> position_;  // (row, col) -> stored entry, column-major
-  Eigen::VectorXd clf_;
+  std::vector<std::size_t> picked_;       // the protected rows a selecting barrier block holds
+  double buffer_ = 0.0;                   // [m]: the barrier rows aim this far beyond the margin
 };
 
 // OsqpQp for the Python loop: solve(a, lower, upper, x) writes the solution into x when found.

@@ -22,8 +22,10 @@ from planners.params import (
     SPATIAL_CLFCBF_DEFAULTS,
     ClfCbfParams,
     DescentParams,
+    PotentialParams,
 )
 from planners.problem import Problem
+from planners.protection import barrier_buffer
 from planners.qp import QpBuilder, QpInputs, QpLayout, clfcbf_layout
 from planners.result import PlanResult
 from robots import Robot
@@ -39,6 +41,9 @@ class ClfCbfController(Controller):
         slack_weight: ``m`` in force.
         limits: Joint position limits ``(lower, upper)`` to add as barrier rows, or ``None``.
         scheme: How each step's QP is solved.
+        buffer: How far beyond the margin the barrier rows aim [m]
+            (:func:`planners.protection.barrier_buffer`); their bound is
+            ``−c_h (h − buffer)``.
     """
 
     def __init__(
@@ -47,11 +52,13 @@ class ClfCbfController(Controller):
         slack_weight: float,
         limits: tuple[FloatArray, FloatArray] | None = None,
         scheme: SolveScheme = DEFAULT_SCHEME,
+        buffer: float = 0.0,
     ) -> None:
         self.params = params
         self.slack_weight = slack_weight
         self.limits = limits
         self.scheme = scheme
+        self.buffer = buffer
         self._builder: QpBuilder | None = None
         self._solver: QpSolver | None = None
 
@@ -76,10 +83,10 @@ class ClfCbfController(Controller):
         builder.fill(
             QpInputs(
                 state.q,
-                state.tool.jacobian.T @ state.attractive.gradient,
+                state.attractive_joint,
                 state.attractive.value,
                 barrier.gradient,
-                barrier.distance,
+                barrier.h if self.buffer == 0.0 else barrier.h - self.buffer,
                 barrier.active,
             )
         )
@@ -105,8 +112,8 @@ class ClfCbfController(Controller):
         if not CompiledLoop.applies(problem):
             return None
         layout = self.layout(problem.robot.nv, problem.protection.n_rows)
-        rule = StepRule(params.epsilon, params.tolerance)
-        return CompiledLoop.clfcbf(problem, rule, layout, self.scheme)
+        rule = StepRule.of(params)
+        return CompiledLoop.clfcbf(problem, rule, layout, self.scheme, self.buffer)
 
 
 class ClfCbfPlanner:
@@ -152,9 +159,15 @@ class ClfCbfPlanner:
         """
         robot = problem.robot
         params = self._given or self.default_descent(robot)
+        shape = self.clfcbf.clf_shape_for(problem.potential.shape, robot.spatial)
+        if shape is not problem.potential.shape:
+            problem = problem.with_potential(
+                PotentialParams(shape, problem.potential.repulsive_weight)
+            )
         m = self.clfcbf.slack_weight(problem.potential.repulsive_weight, robot.spatial)
         use_limits = self.clfcbf.joint_limits
         if use_limits is None:
             use_limits = robot.spatial
         limits = (robot.lower_limits, robot.upper_limits) if use_limits else None
-        return descend(problem, ClfCbfController(self.clfcbf, m, limits), params, cancel)
+        controller = ClfCbfController(self.clfcbf, m, limits, buffer=barrier_buffer(problem.margin))
+        return descend(problem, controller, params, cancel)

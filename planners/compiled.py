@@ -32,6 +32,7 @@ from numpy.typing import NDArray
 from planners import _native  # type: ignore[attr-defined]
 from planners.cancel import CancelFlag
 from planners.osqp_backend import DEFAULT_SCHEME, SolveScheme
+from planners.params import DescentParams
 from planners.problem import Problem
 from planners.protection import BodyProtection
 from planners.qp import QpLayout
@@ -112,6 +113,13 @@ class FieldSpec:
         influence: Influence distance of each protected row, (n,) [m].
         query: The world's coal objects (``tool``), else ``None``.
         scene: The whole-body scene (``body``), else ``None``.
+        margin: Clearance margin [m]; the barrier values are ``d − margin``.
+        barrier_buffer: How far beyond the margin the CLF-CBF rows aim [m].
+        goal_kind: ``position`` (of the robot's tool frame; a position of another frame has
+            no compiled loop), ``pose``, ``orientation`` or ``configuration``.
+        goal_rotation: Goal orientation, (3, 3) (pose and orientation goals), else ``None``.
+        goal_configuration: Joint goal, (nq,) (configuration goals), else ``None``.
+        orientation_weight: Weight of the orientation error [m/rad].
     """
 
     kind: str
@@ -125,11 +133,23 @@ class FieldSpec:
     influence: FloatArray
     query: CoalQuery | None = None
     scene: BodyScene | None = None
+    margin: float = 0.0
+    barrier_buffer: float = 0.0
+    goal_kind: str = "position"
+    goal_rotation: FloatArray | None = None
+    goal_configuration: FloatArray | None = None
+    orientation_weight: float = 1.0
 
     @classmethod
-    def of(cls, problem: Problem) -> FieldSpec:
-        """The field of ``problem``: its robot, protection and potential as they are."""
+    def of(cls, problem: Problem, buffer: float = 0.0) -> FieldSpec:
+        """The field of ``problem``: its robot, protection, goal and potential as they are.
+
+        Args:
+            problem: The problem.
+            buffer: How far beyond the margin the CLF-CBF rows aim [m].
+        """
         robot, protection = problem.robot, problem.protection
+        goal = problem.goal_spec
         common: dict[str, Any] = {
             "model": robot.model,
             "data": robot.data,
@@ -138,7 +158,24 @@ class FieldSpec:
             "goal": np.ascontiguousarray(problem.goal, dtype=np.float64),
             "power": problem.potential.shape.power,
             "weight": float(problem.potential.repulsive_weight),
+            "margin": float(problem.margin),
+            "barrier_buffer": float(buffer),
         }
+        if not problem.classic_goal:
+            kind = goal.kind.value
+            rotation = goal.rotation
+            if kind == "position":
+                raise ValueError("a position goal of another frame has no compiled loop")
+            common.update(
+                goal_kind=kind,
+                goal_rotation=None
+                if rotation is None
+                else np.ascontiguousarray(rotation, dtype=np.float64),
+                goal_configuration=None
+                if goal.configuration is None
+                else np.ascontiguousarray(goal.configuration, dtype=np.float64),
+                orientation_weight=float(goal.orientation_weight),
+            )
         if isinstance(protection, BodyProtection):
             return cls(
                 "body",
@@ -163,12 +200,39 @@ class StepRule:
         tolerance: The loop stops when ``||control|| < tolerance``.
         clip_lower: Lower joint limits the steps are clipped to, (nv,), or ``None``.
         clip_upper: Upper joint limits, (nv,), or ``None``.
+        stop_at_goal: The loop stops at the first point within the goal's tolerances.
+        goal_tolerance: Position tolerance [m].
+        orientation_tolerance: Orientation tolerance [rad].
+        joint_tolerance: Joint tolerance of a configuration goal [rad] or [m].
     """
 
     epsilon: float
     tolerance: float
     clip_lower: FloatArray | None = None
     clip_upper: FloatArray | None = None
+    stop_at_goal: bool = False
+    goal_tolerance: float = 0.01
+    orientation_tolerance: float = 0.01
+    joint_tolerance: float = 1e-3
+
+    @classmethod
+    def of(
+        cls,
+        params: DescentParams,
+        clip_lower: FloatArray | None = None,
+        clip_upper: FloatArray | None = None,
+    ) -> StepRule:
+        """The step rule of a plan's loop parameters."""
+        return cls(
+            params.epsilon,
+            params.tolerance,
+            clip_lower,
+            clip_upper,
+            params.stop_at_goal,
+            params.goal_tolerance,
+            params.orientation_tolerance,
+            params.joint_tolerance,
+        )
 
 
 @dataclass(frozen=True)
@@ -204,9 +268,12 @@ class CompiledLoop:
     def applies(problem: Problem) -> bool:
         """Whether a compiled loop can take ``problem``'s steps.
 
-        It can where ``nq == nv`` (no free-flyer or continuous joints), either protection.
+        It can where ``nq == nv`` (no free-flyer or continuous joints), either protection,
+        for goals of the robot's tool frame and configuration goals.
         """
-        return problem.robot.nq == problem.robot.nv
+        robot, goal = problem.robot, problem.goal_spec
+        own_frame = goal.frame_id == robot.tool_frame_id or goal.kind.value == "configuration"
+        return robot.nq == robot.nv and own_frame
 
     @classmethod
     def gradient(cls, problem: Problem, rule: StepRule) -> CompiledLoop:
@@ -220,9 +287,14 @@ class CompiledLoop:
         rule: StepRule,
         layout: QpLayout,
         scheme: SolveScheme = DEFAULT_SCHEME,
+        buffer: float = 0.0,
     ) -> CompiledLoop:
-        """The CLF-CBF planner's steps: the QP of ``layout``, solved by ``scheme``."""
-        native = _native.ClfCbfLoop(FieldSpec.of(problem), rule, layout, layout.pattern, scheme)
+        """The CLF-CBF planner's steps: the QP of ``layout``, solved by ``scheme``.
+
+        The barrier rows aim ``buffer`` [m] beyond the margin.
+        """
+        spec = FieldSpec.of(problem, buffer)
+        native = _native.ClfCbfLoop(spec, rule, layout, layout.pattern, scheme)
         return cls(native, problem)
 
     def advance(

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from goals import GoalTolerance, Residual, residual
 from planners.cancel import CancelFlag
 from planners.compiled import CompiledLoop, PathBuffer, seconds_left
 from planners.params import DescentParams
@@ -29,11 +30,14 @@ class StepState:
     Attributes:
         q: Configuration, shape (nq,).
         tool: The robot's kinematics (tool position and Jacobian) at ``q``.
-        attractive: Attractive potential at the tool (task space).
+        attractive: Attractive potential at the tool (task space) for a position goal of the
+            tool frame; for other goals its value and the joint-space gradient.
         barrier: The protected rows (tool or whole body) in joint space; with tool
             protection, ``barrier.tool`` holds the tool's distances to every obstacle.
         joint_total: The planned potential ``U_attr + α Σ U_rep`` over the barrier rows, with
             its joint-space gradient.
+        attractive_joint: Joint-space gradient of ``U_attr``, (nv,).
+        residual: The goal's error, for goals other than a position of the tool frame.
     """
 
     q: FloatArray
@@ -41,6 +45,8 @@ class StepState:
     attractive: PotentialValue
     barrier: Barrier
     joint_total: PotentialValue
+    attractive_joint: FloatArray
+    residual: Residual | None = None
 
 
 @dataclass(frozen=True)
@@ -88,19 +94,72 @@ def evaluate(problem: Problem, potential: Total, q: FloatArray) -> StepState:
     """
     tool = problem.robot.kinematics(q)
     barrier = problem.protection.barrier(tool)
-    attractive = potential.attractive.compute(tool.position)
     w = potential.weight
+    if not problem.classic_goal:
+        return _goal_state(problem, potential, q, tool, barrier)
+    attractive = potential.attractive.compute(tool.position)
     if barrier.tool is not None:
         repulsive = potential.repulsive.from_clearance(barrier.tool)
         total = PotentialValue(
             attractive.value + w * repulsive.value, attractive.gradient + w * repulsive.gradient
         )
         joint_total = pull_back(tool.jacobian, total)
+        return StepState(
+            q, tool, attractive, barrier, joint_total, tool.jacobian.T @ attractive.gradient
+        )
+    rows = barrier_potential(barrier.h, barrier.gradient, barrier.influence)
+    att = pull_back(tool.jacobian, attractive)
+    joint_total = PotentialValue(att.value + w * rows.value, att.gradient + w * rows.gradient)
+    return StepState(q, tool, attractive, barrier, joint_total, att.gradient)
+
+
+def _goal_state(
+    problem: Problem, potential: Total, q: FloatArray, tool: KinematicState, barrier: Barrier
+) -> StepState:
+    """:func:`evaluate` for a pose, orientation or configuration goal, or another frame.
+
+    ``U_attr = ||e||^p`` of the goal's error ``e`` (:func:`goals.residual`), with gradient
+    ``p ||e||^(p−2) Jₑᵀ e``.
+    """
+    res = residual(problem.goal_spec, problem.robot, tool)
+    e, jac = res.vector, res.jacobian
+    norm = res.norm
+    if potential.attractive.shape.power == 2:
+        attractive = PotentialValue(norm * norm, 2.0 * (jac.T @ e))
+    elif norm == 0.0:
+        attractive = PotentialValue(0.0, np.zeros(q.size))
     else:
-        rows = barrier_potential(barrier.distance, barrier.gradient, barrier.influence)
-        att = pull_back(tool.jacobian, attractive)
-        joint_total = PotentialValue(att.value + w * rows.value, att.gradient + w * rows.gradient)
-    return StepState(q, tool, attractive, barrier, joint_total)
+        attractive = PotentialValue(norm, (jac.T @ e) / norm)
+    w = potential.weight
+    if barrier.tool is not None:
+        rep = potential.repulsive.from_clearance(barrier.tool)
+        rep_joint = pull_back(tool.jacobian, rep)
+    else:
+        rep_joint = barrier_potential(barrier.h, barrier.gradient, barrier.influence)
+    joint_total = PotentialValue(
+        attractive.value + w * rep_joint.value, attractive.gradient + w * rep_joint.gradient
+    )
+    return StepState(q, tool, attractive, barrier, joint_total, attractive.gradient, res)
+
+
+def _tolerance(params: DescentParams) -> GoalTolerance:
+    return GoalTolerance(
+        params.goal_tolerance, params.orientation_tolerance, params.joint_tolerance
+    )
+
+
+def _reached(problem: Problem, params: DescentParams, state: StepState) -> bool:
+    """Whether the goal is within its tolerances at ``state``."""
+    if state.residual is None:
+        return _distance(state.tool.position, problem.goal) <= params.goal_tolerance
+    return _tolerance(params).reached(state.residual)
+
+
+def _goal_text(problem: Problem, params: DescentParams, state: StepState) -> str:
+    """How far the goal is, e.g. ``0.000812 m from the goal``."""
+    if state.residual is None:
+        return f"{_distance(state.tool.position, problem.goal):.3g} m from the goal"
+    return _tolerance(params).describe(state.residual)
 
 
 def _nearest(problem: Problem, barrier: Barrier) -> str:
@@ -108,6 +167,23 @@ def _nearest(problem: Problem, barrier: Barrier) -> str:
         return "no obstacle"
     i = int(np.argmin(barrier.distance))
     return f"{problem.protection.label(i)} (d = {barrier.distance[i]:.4g} m)"
+
+
+def _closest(problem: Problem, barrier: Barrier) -> str:
+    """``; closest: <row> (d = ... m)``, naming a self-collision pair as such."""
+    if not barrier.distance.size:
+        return ""
+    i = int(np.argmin(barrier.h))
+    kind = "self-collision pair " if problem.protection.is_self(i) else ""
+    return f"; closest: {kind}{problem.protection.label(i)} (d = {barrier.distance[i]:.4g} m)"
+
+
+def _within_margin(problem: Problem, barrier: Barrier) -> str:
+    i = int(np.argmin(barrier.h))
+    return (
+        f"within the margin {problem.margin:g} m of {problem.protection.label(i)} "
+        f"(d = {barrier.distance[i]:.4g} m)"
+    )
 
 
 def _limit_note(problem: Problem, blocked: list[int], q: FloatArray) -> str:
@@ -142,7 +218,8 @@ def _verdict(
     """Why the loop stops at point ``k`` after computing its control, or ``None`` to go on."""
     v = control.velocity
     if v is None:
-        return Status.INFEASIBLE, f"no control at step {k}: {control.failure}"
+        closest = _closest(problem, state.barrier) if problem.robot.spatial else ""
+        return Status.INFEASIBLE, f"no control at step {k}: {control.failure}{closest}"
     squared = float(v @ v)
     if not math.isfinite(squared) and not np.all(np.isfinite(v)):
         return (
@@ -152,6 +229,8 @@ def _verdict(
     norm = math.sqrt(squared)
     if norm >= params.tolerance and k < params.nb_steps - 1:
         return None
+    if state.residual is not None:
+        return _goal_verdict(problem, params, state, control, norm, k, limits)
     dist = _distance(state.tool.position, problem.goal)
     if norm < params.tolerance:
         if dist <= params.goal_tolerance:
@@ -169,12 +248,42 @@ def _verdict(
         return Status.STALLED, reason
     if k == params.nb_steps - 1:
         near = "within" if dist <= params.goal_tolerance else "outside"
+        closest = _closest(problem, state.barrier) if problem.robot.spatial else ""
         return Status.MAX_STEPS, (
             f"used all {params.nb_steps} points: {dist:.4g} m from the goal ({near} the goal "
             f"tolerance {params.goal_tolerance:g} m), |control| = {norm:.3g} >= "
-            f"{params.tolerance:g}{limits}"
+            f"{params.tolerance:g}{limits}{closest}"
         )
     return None
+
+
+def _goal_verdict(
+    problem: Problem,
+    params: DescentParams,
+    state: StepState,
+    control: Control,
+    norm: float,
+    k: int,
+    limits: str,
+) -> tuple[Status, str]:
+    """:func:`_verdict`'s stop for a goal with a residual (pose, orientation, configuration)."""
+    where = _goal_text(problem, params, state)
+    reached = _reached(problem, params, state)
+    if norm < params.tolerance:
+        if reached:
+            return Status.CONVERGED, f"converged in {k} steps: {where}"
+        reason = (
+            f"stalled after {k} steps: {where}; |control| = {norm:.3g} < {params.tolerance:g} "
+            f"at a local minimum; nearest obstacle {_nearest(problem, state.barrier)}{limits}"
+        )
+        if control.slack is not None:
+            reason += f"; CLF slack δ = {control.slack:.4g} dominates the CLF row"
+        return Status.STALLED, reason
+    near = "within" if reached else "outside"
+    return Status.MAX_STEPS, (
+        f"used all {params.nb_steps} points: {where} ({near} the tolerances), |control| = "
+        f"{norm:.3g} >= {params.tolerance:g}{limits}{_closest(problem, state.barrier)}"
+    )
 
 
 def descend(
@@ -232,6 +341,11 @@ def descend(
                 status = Status.COLLISION
                 reason = f"{where} inside {_nearest(problem, state.barrier)}"
                 break
+            if problem.margin > 0.0 and state.barrier.h_minimum < 0.0:
+                where = "the start is" if k == 0 else f"step {k} is"
+                status = Status.COLLISION
+                reason = f"{where} {_within_margin(problem, state.barrier)}"
+                break
             if cancel is not None and cancel.is_set:
                 status = Status.CANCELLED
                 reason = f"cancelled at step {k}: {cancel.reason}; the path so far is returned"
@@ -242,6 +356,10 @@ def descend(
                     f"stopped at step {k}: the compute deadline of {params.time_limit:g} s "
                     "passed; the path so far is returned"
                 )
+                break
+            if params.stop_at_goal and _reached(problem, params, state):
+                status = Status.CONVERGED
+                reason = f"reached the goal in {k} steps: {_goal_text(problem, params, state)}"
                 break
             control = given if given is not None else controller.compute_control(state)
             if control.slack is not None:
@@ -261,7 +379,13 @@ def descend(
                 break
             q = q_next
             k += 1
-        final = _distance(state.tool.position, problem.goal)
+        res = state.residual
+        if res is None or math.isnan(res.position_error):
+            final = _distance(state.tool.position, problem.goal)
+        else:
+            final = res.position_error
+        final_orientation = math.nan if res is None else res.orientation_error
+        reached = _reached(problem, params, state)
     if status in (
         Status.DIVERGED,
         Status.COLLISION,
@@ -281,7 +405,9 @@ def descend(
         steps=k,
         min_clearance=float(np.min(clearance[:m])),
         final_distance=final,
-        goal_reached=bool(final <= params.goal_tolerance),
+        goal_reached=bool(reached),
         failed_step=failed,
         slack=slack[:m].copy() if np.any(np.isfinite(slack[:m])) else None,
+        final_orientation_error=final_orientation,
+        final_joint_error=math.nan if res is None else res.joint_error,
     )

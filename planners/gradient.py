@@ -5,7 +5,12 @@ from __future__ import annotations
 from planners.cancel import CancelFlag
 from planners.compiled import CompiledLoop, StepRule
 from planners.descent import Control, Controller, StepState, descend
-from planners.params import GRADIENT_DEFAULTS, ClfCbfParams, DescentParams
+from planners.params import (
+    GRADIENT_DEFAULTS,
+    SPATIAL_GRADIENT_DEFAULTS,
+    ClfCbfParams,
+    DescentParams,
+)
 from planners.problem import Problem
 from planners.result import PlanResult
 from robots import Robot
@@ -34,14 +39,15 @@ class GradientController(Controller):
             return None
         robot = problem.robot
         clip = (robot.lower_limits, robot.upper_limits) if self.clamps_to_limits else (None, None)
-        return CompiledLoop.gradient(problem, StepRule(params.epsilon, params.tolerance, *clip))
+        return CompiledLoop.gradient(problem, StepRule.of(params, *clip))
 
 
 class GradientPlanner:
     """Gradient descent on the total potential.
 
     Args:
-        params: Step size, step budget and tolerances.
+        params: Step size, step budget and tolerances; the robot's defaults
+            (:meth:`default_descent`) if omitted.
         joint_limits: Clip every step to the joint position limits; ``None`` means yes for
             spatial arms and no for planar robots (the classic exercise has no limits).
     """
@@ -49,9 +55,10 @@ class GradientPlanner:
     name = "potential"
 
     def __init__(
-        self, params: DescentParams = GRADIENT_DEFAULTS, joint_limits: bool | None = None
+        self, params: DescentParams | None = None, joint_limits: bool | None = None
     ) -> None:
-        self.params = params
+        self._given = params
+        self.params = params or GRADIENT_DEFAULTS
         self.joint_limits = joint_limits
 
     @classmethod
@@ -63,8 +70,13 @@ class GradientPlanner:
 
     @staticmethod
     def default_descent(robot: Robot) -> DescentParams:
-        """:data:`GRADIENT_DEFAULTS`, the classic report's, on every robot."""
-        return GRADIENT_DEFAULTS
+        """The loop defaults on ``robot``.
+
+        :data:`GRADIENT_DEFAULTS` (the classic report's) on planar robots;
+        :data:`SPATIAL_GRADIENT_DEFAULTS` (1 mm goal tolerance, stop at the goal) on spatial
+        arms.
+        """
+        return SPATIAL_GRADIENT_DEFAULTS if robot.spatial else GRADIENT_DEFAULTS
 
     def plan(self, problem: Problem, cancel: CancelFlag | None = None) -> PlanResult:
         """Plan from ``problem.start`` toward ``problem.goal``.
@@ -76,4 +88,5 @@ class GradientPlanner:
         clamp = self.joint_limits
         if clamp is None:
             clamp = problem.robot.spatial
-        return descend(problem, GradientController(clamp), self.params, cancel)
+        params = self._given or self.default_descent(problem.robot)
+        return descend(problem, GradientController(clamp), params, cancel)

@@ -44,6 +44,11 @@ class DescentParams:
         goal_tolerance: A stop this close to the goal is ``converged`` [m].
         time_limit: Compute deadline of the plan [s]; the plan stops ``timed_out`` when it
             passes. ``None`` for none.
+        orientation_tolerance: A pose or orientation goal is reached within this angle [rad].
+        joint_tolerance: A configuration goal is reached when every joint is this close
+            [rad] or [m].
+        stop_at_goal: Stop ``converged`` at the first point within the goal's tolerances
+            (spatial arms), not only when the control falls below ``tolerance``.
     """
 
     epsilon: float = 0.01
@@ -51,10 +56,15 @@ class DescentParams:
     tolerance: float = 1e-3
     goal_tolerance: float = 0.01
     time_limit: float | None = None
+    orientation_tolerance: float = 0.01
+    joint_tolerance: float = 1e-3
+    stop_at_goal: bool = False
 
     def __post_init__(self) -> None:
         _positive("epsilon", self.epsilon)
         _positive("goal_tolerance", self.goal_tolerance)
+        _positive("orientation_tolerance", self.orientation_tolerance)
+        _positive("joint_tolerance", self.joint_tolerance)
         if self.time_limit is not None:
             _positive("time_limit", self.time_limit)
         if not (isinstance(self.nb_steps, int) and self.nb_steps >= 1):
@@ -78,6 +88,10 @@ class ClfCbfParams:
         joint_limits: Add the joint position limits as barrier rows; ``None`` means yes for
             spatial arms and no for planar robots. Staying inside them is guaranteed for
             ``ε · c_h ≤ 1``.
+        clf_shape: Shape of the CLF ``V = U_attr``; ``None`` means the potential's shape on
+            planar robots (the classic CLF) and conic on spatial arms, ``V = ||e||``, whose
+            rate ``c_V V`` shrinks only linearly near the goal, so that the plan reaches it
+            instead of slowing down exponentially with the slack taking over.
     """
 
     c_v: float = 1.0
@@ -85,6 +99,7 @@ class ClfCbfParams:
     m: float | None = None
     velocity_bound: float | None = None
     joint_limits: bool | None = None
+    clf_shape: Shape | None = None
 
     def __post_init__(self) -> None:
         _positive("c_v", self.c_v)
@@ -93,6 +108,14 @@ class ClfCbfParams:
             _positive("m", self.m)
         if self.velocity_bound is not None:
             _positive("velocity_bound", self.velocity_bound)
+        if self.clf_shape is not None:
+            object.__setattr__(self, "clf_shape", Shape.parse(self.clf_shape))
+
+    def clf_shape_for(self, potential_shape: Shape, spatial: bool) -> Shape:
+        """The CLF's shape in force: ``clf_shape``, else conic (spatial) or the potential's."""
+        if self.clf_shape is not None:
+            return self.clf_shape
+        return Shape.CONIC if spatial else potential_shape
 
     def slack_weight(self, repulsive_weight: float, spatial: bool = False) -> float:
         """The slack weight in force: ``m``, or else ``α`` (planar) or 1e4 (spatial).
@@ -108,10 +131,20 @@ class ClfCbfParams:
 
 GRADIENT_DEFAULTS = DescentParams(epsilon=0.01, nb_steps=1000)
 """Descent defaults of the gradient planner (the classic report's)."""
+SPATIAL_GOAL_TOLERANCE = 1e-3
+"""Default goal tolerance on spatial arms [m]."""
+SPATIAL_GRADIENT_DEFAULTS = DescentParams(
+    epsilon=0.01, nb_steps=1000, goal_tolerance=SPATIAL_GOAL_TOLERANCE, stop_at_goal=True
+)
+"""Descent defaults of the gradient planner on spatial arms: it stops at the goal."""
 CLFCBF_DEFAULTS = DescentParams(epsilon=0.5, nb_steps=20)
 """Descent defaults of the CLF-CBF planner (the classic report's)."""
-SPATIAL_CLFCBF_DEFAULTS = DescentParams(epsilon=0.05, nb_steps=400)
-"""Descent defaults of the CLF-CBF planner on spatial arms."""
+SPATIAL_CLFCBF_DEFAULTS = DescentParams(
+    epsilon=0.05, nb_steps=1000, goal_tolerance=SPATIAL_GOAL_TOLERANCE, stop_at_goal=True
+)
+"""Descent defaults of the CLF-CBF planner on spatial arms: it stops at the goal."""
+SPATIAL_MARGIN = 0.01
+"""Default clearance margin on spatial arms [m]."""
 SPATIAL_SLACK_WEIGHT = 1e4
 """Default CLF slack weight on spatial arms: with ``m = α`` the slack wins centimetres short
 of the goal on metre-sized arms."""

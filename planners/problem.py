@@ -2,15 +2,23 @@
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from goals import Goal, GoalKind
 from planners.exceptions import NoCollisionBodiesError
 from planners.params import PotentialParams
 from planners.potentials import Attractive, Repulsive, Total
-from planners.protection import BodyProtection, Protect, Protection, ToolProtection
+from planners.protection import (
+    BodyProtection,
+    Protect,
+    Protection,
+    ToolProtection,
+    check_margin,
+)
 from planners.world import World
 from robots import Robot
 
@@ -19,16 +27,22 @@ FloatArray = NDArray[np.float64]
 
 @dataclass(frozen=True)
 class Problem:
-    """What to plan: from a start configuration to a tool goal among obstacles.
+    """What to plan: from a start configuration to a goal among obstacles.
 
     Attributes:
         robot: The robot (owns model, data and geometry).
         world: The obstacles.
         start: Start configuration, shape (nq,).
-        goal: Tool goal, shape (3,) [m] (z = 0 for planar robots).
+        goal: Tool goal position, shape (3,) [m] (z = 0 for planar robots): the target's
+            position, the tool position of a configuration goal, or for an orientation goal
+            the start's tool position.
         potential: Shape and weights of the total potential.
         protect: ``tool`` keeps the tool point clear (the classic behaviour), ``body`` every
             collision body of the robot.
+        target: The goal itself (position, pose, orientation or configuration); the
+            position ``goal`` of the robot's tool frame if ``None``.
+        margin: Clearance margin [m]: the barriers keep ``d − margin ≥ 0``.
+        self_collision: Keep the robot's own bodies apart (whole-body protection only).
 
     Raises:
         UnknownChoiceError: ``protect`` is not ``tool`` or ``body``.
@@ -42,17 +56,48 @@ class Problem:
     goal: FloatArray
     potential: PotentialParams
     protect: Protect = Protect.TOOL
+    target: Goal | None = None
+    margin: float = 0.0
+    self_collision: bool = False
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "protect", Protect.parse(self.protect))
+        object.__setattr__(self, "margin", check_margin(self.margin))
         if self.protect is Protect.BODY and self.robot.collision_model.ngeoms == 0:
             raise NoCollisionBodiesError(self.robot.name, [Protect.TOOL.value])
+        if self.target is None:
+            object.__setattr__(
+                self,
+                "target",
+                Goal(GoalKind.POSITION, self.robot.tool_frame, self.robot.tool_frame_id, self.goal),
+            )
+        body = self.protect is Protect.BODY
         protection: Protection = (
-            BodyProtection(self.robot, self.world)
-            if self.protect is Protect.BODY
-            else ToolProtection(self.world)
+            BodyProtection(self.robot, self.world, self.margin, self.self_collision and body)
+            if body
+            else ToolProtection(self.world, self.margin)
         )
         object.__setattr__(self, "_protection", protection)
+
+    def with_potential(self, potential: PotentialParams) -> Problem:
+        """The same problem (sharing its barrier rows) with another potential."""
+        other = copy.copy(self)
+        object.__setattr__(other, "potential", potential)
+        return other
+
+    @property
+    def goal_spec(self) -> Goal:
+        """The goal (never ``None`` after construction)."""
+        target = self.target
+        if target is None:  # pragma: no cover - set in __post_init__
+            raise RuntimeError("the problem has no goal")
+        return target
+
+    @property
+    def classic_goal(self) -> bool:
+        """Whether the goal is a position of the robot's own tool frame (the classic path)."""
+        goal = self.goal_spec
+        return goal.kind is GoalKind.POSITION and goal.frame_id == self.robot.tool_frame_id
 
     @property
     def protection(self) -> Protection:
@@ -66,9 +111,12 @@ class Problem:
         robot: Robot,
         world: World,
         start: ArrayLike,
-        goal: ArrayLike,
+        goal: ArrayLike | Goal,
         potential: PotentialParams | None = None,
         protect: Protect | str | None = None,
+        *,
+        margin: float = 0.0,
+        self_collision: bool | None = None,
     ) -> Problem:
         """A validated problem.
 
@@ -76,11 +124,14 @@ class Problem:
             robot: The robot.
             world: The obstacles.
             start: One value per joint.
-            goal: ``robot.task_dim`` values [m].
+            goal: ``robot.task_dim`` values [m] (a tool position), or a :class:`goals.Goal`.
             potential: Potential parameters; the defaults if omitted.
             protect: ``tool`` or ``body``; the robot's ``default_protect`` if omitted
                 (``tool`` for planar robots and robots without collision geometry, ``body``
                 for spatial arms).
+            margin: Clearance margin [m], >= 0.
+            self_collision: Keep the robot's own bodies apart; if ``None``, yes for
+                whole-body protection on spatial arms.
 
         Raises:
             UnknownChoiceError: ``protect`` is not ``tool`` or ``body``.
@@ -90,11 +141,28 @@ class Problem:
                 value, or ``start`` is outside the joint limits.
         """
         q0 = robot.check_configuration(start, "start")
-        g = robot.task_point(goal, "goal")
+        target = goal if isinstance(goal, Goal) else Goal.position_goal(robot, goal)
+        if target.position is not None:
+            g = np.array(target.position, dtype=float)
+        else:
+            g = np.array(robot.tool_position(q0), dtype=float)
         q0.setflags(write=False)
         g.setflags(write=False)
         choice = Protect.parse(protect if protect is not None else robot.default_protect)
-        return cls(robot, world, q0, g, potential or PotentialParams(), choice)
+        selfc = self_collision
+        if selfc is None:
+            selfc = robot.spatial and choice is Protect.BODY
+        return cls(
+            robot,
+            world,
+            q0,
+            g,
+            potential or PotentialParams(),
+            choice,
+            target,
+            margin,
+            bool(selfc),
+        )
 
     def total_potential(self) -> Total:
         """The total potential ``U_attr + α Σ U_rep`` of this problem."""

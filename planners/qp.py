@@ -4,7 +4,7 @@ With decision variable ``z = (u, δ)``, ``u`` the joint velocity::
 
     min  ||u||² + m δ²
     s.t. (Jᵀ∇U_attr)ᵀ u − δ ≤ −c_V U_attr                  (ClfRow, with slack δ)
-         ∇d_iᵀ u ≥ −c_h d_i   for each protected row i     (BarrierRows)
+         ∇h_iᵀ u ≥ −c_h h_i   for the protected rows i     (BarrierRows)
          −c_h (q − q_min) ≤ u ≤ c_h (q_max − q)            (JointLimitRows)
          −v_max ≤ u ≤ v_max                                (VelocityRows)
 
@@ -14,6 +14,12 @@ sparsity pattern) and gives its rows from the step's :class:`QpInputs`
 :class:`QpLayout` stacks blocks in order and :class:`QpBuilder` holds the plan's arrays,
 refilled in place at every step. :func:`build_qp` gives one step's QP without solving it. The
 compiled loops read the same blocks (their ``kind`` and numbers) and fill the same rows.
+
+``h_i = d_i − margin`` is a protected row's barrier value. A plan with more protected rows than
+:data:`BARRIER_SLOTS` (a whole arm with its self-collision pairs has hundreds) gives the QP that
+many barrier rows and fills them, at every step, with the active rows of smallest ``h`` (in row
+order); rows outside their influence distance are never enforced anyway, so the QP keeps its
+size and the solver its speed.
 """
 
 from __future__ import annotations
@@ -32,6 +38,23 @@ from planners.params import ClfCbfParams
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
+IntArray = NDArray[np.int64]
+
+BARRIER_SLOTS = 32
+"""Largest number of barrier rows of a CLF-CBF QP (see the module's description)."""
+
+
+def enforced_rows(h: FloatArray, active: BoolArray, slots: int) -> IntArray:
+    """The rows a barrier block of ``slots`` rows enforces.
+
+    Every active row if they fit, else the ``slots`` active rows of smallest ``h`` (ties by
+    index), in row order.
+    """
+    rows = np.flatnonzero(active)
+    if rows.size > slots:
+        order = np.lexsort((rows, h[rows]))[:slots]
+        rows = np.sort(rows[order])
+    return rows.astype(np.int64)
 
 
 @dataclass(frozen=True)
@@ -42,8 +65,8 @@ class QpInputs:
         q: Configuration, (nv,).
         clf_gradient: Joint-space gradient of ``U_attr``, (nv,).
         clf_value: ``U_attr``.
-        barrier_gradient: Joint-space gradient of each protected distance ``d_i``, (n, nv).
-        barrier_value: Each ``d_i`` [m], (n,).
+        barrier_gradient: Joint-space gradient of each protected row ``h_i``, (n, nv).
+        barrier_value: Each barrier value ``h_i = d_i − margin`` [m], (n,).
         active: Barrier rows to enforce, (n,); the others are left unbounded.
     """
 
@@ -128,24 +151,35 @@ class ClfRow(QpBlock):
 
 @dataclass(frozen=True)
 class BarrierRows(QpBlock):
-    """One CBF row per protected distance, ``∇d_iᵀ u ≥ −c_h d_i``; inactive rows unbounded.
+    """CBF rows ``∇h_iᵀ u ≥ −c_h h_i`` of the protected rows; inactive rows unbounded.
+
+    With at most ``slots`` protected rows, row ``i`` of the block is protected row ``i``;
+    with more, the block's rows hold the :func:`enforced_rows` of each step and the rest are
+    zero and unbounded.
 
     Attributes:
-        count: Number of rows, fixed for the plan.
+        count: Number of protected rows, fixed for the plan.
         rate: ``c_h``.
+        slots: Largest number of rows of the block.
     """
 
     count: int
     rate: float
+    slots: int = BARRIER_SLOTS
     kind: ClassVar[str] = "barrier"
 
+    @property
+    def selects(self) -> bool:
+        """Whether the block picks its rows among more protected rows than it has."""
+        return self.count > self.slots
+
     def n_rows(self, nv: int) -> int:
-        """One row per protected distance."""
-        return self.count
+        """One row per protected row, up to ``slots``."""
+        return min(self.count, self.slots)
 
     def structure(self, nv: int) -> BoolArray:
         """Every velocity, not the slack."""
-        out = np.ones((self.count, nv + 1), dtype=bool)
+        out = np.ones((self.n_rows(nv), nv + 1), dtype=bool)
         out[:, nv] = False
         return out
 
@@ -154,7 +188,15 @@ class BarrierRows(QpBlock):
         rows.upper[:] = np.inf
 
     def compute_rows(self, inputs: QpInputs, rows: Rows) -> None:
-        """Each distance's gradient row and bound."""
+        """Each enforced row's gradient and bound."""
+        if self.selects:
+            picked = enforced_rows(inputs.barrier_value, inputs.active, self.slots)
+            k = picked.size
+            rows.matrix[:k, :-1] = inputs.barrier_gradient[picked]
+            rows.matrix[k:, :-1] = 0.0
+            np.multiply(inputs.barrier_value[picked], -self.rate, out=rows.lower[:k])
+            rows.lower[k:] = -np.inf
+            return
         rows.matrix[:, :-1] = inputs.barrier_gradient
         np.multiply(inputs.barrier_value, -self.rate, out=rows.lower)
         if not inputs.active.all():

@@ -30,6 +30,9 @@ class Status(StrEnum):
     """The compute deadline passed at ``failed_step``; the path so far is returned."""
     CANCELLED = "cancelled"
     """Cancelled at ``failed_step`` (its client went away); the path so far is returned."""
+    UNREACHABLE = "unreachable"
+    """No configuration reaches the goal: the inverse kinematics the plan asked for found
+    none (the reason says what it tried); the path is the start alone."""
 
 
 @dataclass(frozen=True)
@@ -50,6 +53,10 @@ class PlanResult:
         failed_step: Index of the point where a collision, divergence, QP failure, the
             compute deadline or a cancellation happened.
         slack: CLF slack ``δ`` per step for CLF-CBF plans, shape (N - 1,) or (N,).
+        final_orientation_error: Angle from the goal orientation at the end [rad]; NaN
+            without an orientation goal.
+        final_joint_error: Largest joint error at the end [rad] or [m]; NaN without a
+            configuration goal.
     """
 
     status: Status
@@ -64,6 +71,8 @@ class PlanResult:
     goal_reached: bool
     failed_step: int | None = None
     slack: FloatArray | None = None
+    final_orientation_error: float = float("nan")
+    final_joint_error: float = float("nan")
 
     def __post_init__(self) -> None:
         for arr in (self.path, self.tool_path, self.potential, self.clearance, self.slack):

@@ -41,6 +41,8 @@ class RobotSpec:
         description: One line for listings.
         robot_data: Whether ``urdf`` is relative to ``example-robot-data``'s ``robots`` folder.
         locked_joints: Joints fixed at their neutral value (a gripper's fingers).
+        srdf: Path of the SRDF whose disabled collision pairs the robot's self pairs leave
+            out, relative like ``urdf``; ``None`` if the robot has none.
     """
 
     urdf: Path
@@ -49,6 +51,7 @@ class RobotSpec:
     description: str
     robot_data: bool = False
     locked_joints: tuple[str, ...] = ()
+    srdf: Path | None = None
 
 
 REGISTRY: dict[str, RobotSpec] = {
@@ -65,6 +68,7 @@ REGISTRY: dict[str, RobotSpec] = {
         "Franka Panda, 7 arm joints (fingers fixed), capsule/sphere collision model",
         robot_data=True,
         locked_joints=("panda_finger_joint1", "panda_finger_joint2"),
+        srdf=Path("panda_description/srdf/panda.srdf"),
     ),
     "ur5": RobotSpec(
         Path("ur_description/urdf/ur5_robot.urdf"),
@@ -72,6 +76,7 @@ REGISTRY: dict[str, RobotSpec] = {
         3,
         "Universal Robots UR5, 6 joints, convex hulls of its collision meshes",
         robot_data=True,
+        srdf=Path("ur_description/srdf/ur5.srdf"),
     ),
 }
 
@@ -96,16 +101,25 @@ def load(name: str) -> Robot:
         raise UnknownRobotError(name, names())
     if spec.robot_data:
         share = erd.share_dir()
+        robots_dir = share / erd.PACKAGE / "robots"
         return Robot(
             name,
-            share / erd.PACKAGE / "robots" / spec.urdf,
+            robots_dir / spec.urdf,
             spec.tool_frame,
             spec.task_dim,
             [str(share)],
             locked_joints=spec.locked_joints,
             description=spec.description,
+            srdf=None if spec.srdf is None else robots_dir / spec.srdf,
         )
-    return Robot(name, spec.urdf, spec.tool_frame, spec.task_dim, description=spec.description)
+    return Robot(
+        name,
+        spec.urdf,
+        spec.tool_frame,
+        spec.task_dim,
+        description=spec.description,
+        srdf=spec.srdf,
+    )
 
 
 def load_urdf(
@@ -116,6 +130,7 @@ def load_urdf(
     locked_joints: Sequence[str] = (),
     task_dim: int = 3,
     name: str | None = None,
+    srdf: str | Path | None = None,
 ) -> Robot:
     """Load any URDF as a robot.
 
@@ -129,10 +144,11 @@ def load_urdf(
         locked_joints: Joints fixed at their neutral value.
         task_dim: 3 for spatial arms, 2 for robots that move in the plane z = 0.
         name: Name of the robot; the file's stem if omitted.
+        srdf: SRDF file whose disabled collision pairs :attr:`Robot.self_pairs` leaves out.
 
     Raises:
-        RobotDataError: The file does not exist, is not a valid URDF (or one of its meshes
-            cannot be loaded), or ``task_dim`` is not 2 or 3.
+        RobotDataError: The file (or ``srdf``) does not exist, is not a valid URDF or SRDF (or
+            one of its meshes cannot be loaded), or ``task_dim`` is not 2 or 3.
         UnknownFrameError: ``tool_frame`` or a locked joint is not in the model.
     """
     urdf = Path(path)
@@ -152,6 +168,7 @@ def load_urdf(
             dirs,
             locked_joints=locked_joints,
             description=f"URDF {urdf.name}",
+            srdf=None if srdf is None else Path(srdf),
         )
     except (ValueError, RuntimeError) as exc:  # Pinocchio's parse and mesh errors
         raise RobotDataError(f"urdf = {str(urdf)!r} cannot be loaded: {exc}") from exc

@@ -1,8 +1,8 @@
 // robots._scene: the per-step work of robots.BodyScene.distances (wrapped by robots/scene.py).
 //
 // BodyRows (include/armplan/body_rows.hpp) updates the geometry placements from the robot's
-// data, runs coal on every collision pair, reads each pair's signed distance, witness points
-// and normal, adds the enclosure rows and gives every row's d distance / d q from the joint
+// data, runs coal on every collision pair (body against obstacle, then body against body),
+// reads each pair's signed distance, witness points and normal, adds the enclosure rows and gives every row's d distance / d q from the joint
 // Jacobians already in the data (computeJointJacobians, done by robots.Robot.kinematics). The
 // objects are the Python ones (pinocchio Model, Data, GeometryModel, GeometryData), not copies.
 
@@ -37,7 +37,7 @@ void compute(BodyRows& rows, const bp::object& dist_obj, const bp::object& p1_ob
 
 BOOST_PYTHON_MODULE(_scene) {
   bp::class_<BodyRows, boost::noncopyable>(
-      "BodyRows", "Every (body, obstacle) row of a robots.BodyScene, computed per step.",
+      "BodyRows", "Every row of a robots.BodyScene, computed per step.",
       bp::init<bp::object>(bp::args("scene")))
       .add_property("n_rows", &BodyRows::n_rows)
       .def("compute", &compute, bp::args("self", "dist", "p1", "p2", "normal", "gradient"),

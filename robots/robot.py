@@ -13,6 +13,7 @@ from numpy.typing import ArrayLike, NDArray
 from robots.exceptions import (
     NonFiniteError,
     OutOfLimitsError,
+    RobotDataError,
     StaleStateError,
     UnknownFrameError,
     WrongDimensionError,
@@ -88,6 +89,29 @@ def _convex(geometry: object) -> object:
     return geometry.convex  # type: ignore[attr-defined]
 
 
+def _self_pairs(
+    model: pin.Model, collision: pin.GeometryModel, srdf: Path | None
+) -> tuple[tuple[int, int], ...]:
+    """Pairs of collision geometries that can collide with each other, sorted.
+
+    Every pair of geometries on different joints that are not adjacent (neither joint is the
+    other's parent), minus the pairs that ``srdf`` disables.
+    """
+    geometry = collision.copy()
+    geometry.addAllCollisionPairs()
+    if srdf is not None:
+        pin.removeCollisionPairs(model, geometry, str(srdf))
+    joints = [int(g.parentJoint) for g in collision.geometryObjects]
+    parents = [int(p) for p in model.parents]
+    pairs = set()
+    for pair in geometry.collisionPairs:
+        i, j = sorted((int(pair.first), int(pair.second)))
+        a, b = joints[i], joints[j]
+        if a != b and parents[a] != b and parents[b] != a:
+            pairs.add((i, j))
+    return tuple(sorted(pairs))
+
+
 class Robot:
     """Owns a robot's Pinocchio model, data and geometry models.
 
@@ -103,6 +127,7 @@ class Robot:
         tool_frame: Name of the tool frame.
         task_dim: Number of task-space coordinates a goal has (2 for planar robots, else 3).
         description: One line for listings.
+        srdf: The SRDF whose disabled collision pairs :attr:`self_pairs` leaves out, if any.
         default_protect: ``tool`` (planar robots, and robots without collision geometry) or
             ``body`` (spatial arms): what a problem keeps clear of obstacles unless told
             otherwise.
@@ -116,9 +141,12 @@ class Robot:
         locked_joints: Joints fixed at their neutral value (e.g. a gripper's fingers); the
             kinematic and geometry models are reduced with ``pin.buildReducedModel``.
         description: One line for listings.
+        srdf: Path of an SRDF file whose ``disable_collisions`` entries name the link pairs
+            that never collide (or need not be checked).
 
     Raises:
         UnknownFrameError: ``tool_frame`` or a locked joint is not in the model.
+        RobotDataError: ``srdf`` is not a file.
     """
 
     def __init__(
@@ -131,11 +159,15 @@ class Robot:
         *,
         locked_joints: Sequence[str] = (),
         description: str = "",
+        srdf: Path | None = None,
     ) -> None:
+        if srdf is not None and not Path(srdf).is_file():
+            raise RobotDataError(f"srdf = {str(srdf)!r}: no such file")
         dirs = [str(urdf.parent), *(package_dirs or [])]
         self.name = name
         self.urdf = urdf
         self.description = description
+        self.srdf = None if srdf is None else Path(srdf)
         model, collision, visual = pin.buildModelsFromUrdf(str(urdf), package_dirs=dirs)
         if locked_joints:
             known = [str(n) for n in list(model.names)[1:]]
@@ -157,6 +189,7 @@ class Robot:
         has_bodies = self.collision_model.ngeoms > 0
         self.default_protect = "body" if self.spatial and has_bodies else "tool"
         self._convex_geometries: list[object] | None = None
+        self._self_pairs = _self_pairs(self.model, self.collision_model, self.srdf)
         # What the model says of its joints, read once: checks run on every request.
         self._joint_names = tuple(str(n) for n in list(self.model.names)[1:])
         self._lower = _frozen(self.model.lowerPositionLimit)
@@ -198,6 +231,17 @@ class Robot:
     def velocity_limits(self) -> FloatArray:
         """Joint velocity limits of the URDF [rad/s] or [m/s] (read-only)."""
         return self._velocity
+
+    @property
+    def self_pairs(self) -> tuple[tuple[int, int], ...]:
+        """Pairs of collision geometries to check against each other, sorted.
+
+        Each pair ``(i, j)``, ``i < j``, indexes ``collision_model.geometryObjects``: two
+        geometries on different joints that are not adjacent (neither joint is the other's
+        parent in ``model.parents``) and whose links the SRDF (if any) does not disable.
+        Computed once, when the robot is loaded.
+        """
+        return self._self_pairs
 
     def info(self) -> RobotInfo:
         """The robot as a listing shows it."""

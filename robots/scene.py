@@ -1,9 +1,17 @@
-"""Whole-body distances: every collision body of a robot against every obstacle.
+"""Whole-body distances: every collision body of a robot against every obstacle and itself.
 
 Filled obstacles are added to a copy of the robot's collision model (fixed to the universe), one
-collision pair per (body, obstacle), and ``pin.computeDistances`` gives signed distances,
-witness points and normals through coal. Meshes are replaced by their convex hulls so that coal
-returns negative distances in penetration.
+collision pair per (body, obstacle), then one collision pair per self pair (two bodies of the
+robot, e.g. :attr:`robots.Robot.self_pairs`), and ``pin.computeDistances`` gives signed
+distances, witness points and normals through coal. Meshes are replaced by their convex hulls so
+that coal returns negative distances in penetration.
+
+Rows are ordered:
+
+1. filled obstacle rows, obstacle by obstacle and body by body within an obstacle: row
+   ``j · n_bodies + i`` is body ``i`` against filled obstacle ``j``;
+2. self rows, in the order the self pairs were given: body ``a`` against body ``b``;
+3. enclosure rows, enclosure by enclosure and body by body.
 
 coal has no shape for the inside of a sphere, so a hollow sphere (an enclosure the robot lives
 in) is handled here in closed form: its clearance to a body is ``R − max_{x ∈ body} ||x − c||``.
@@ -13,8 +21,11 @@ other shape as the bounding sphere of its local AABB — both enclose the shape,
 is never over-estimated.
 
 The gradient of a pair's distance with respect to the configuration is
-``−nᵀ (J_v − [p₁ − o_joint]× J_ω)``: ``n`` the unit normal from the body to the obstacle, ``p₁``
-the witness point on the body and ``J`` the body joint's Jacobian in ``LOCAL_WORLD_ALIGNED``.
+``−nᵀ v₁(p₁) + nᵀ v₂(p₂)`` with ``v_k(p) = J_v − [p − o_k]× J_ω`` the velocity Jacobian of a
+point ``p`` that moves with joint ``k``: ``n`` the unit normal from the first object (the body)
+to the second (the obstacle, or the second body of a self pair), ``p₁``, ``p₂`` the witness
+points on them and ``J`` the joint's Jacobian in ``LOCAL_WORLD_ALIGNED``. An obstacle and a body
+fixed to the universe do not move (zero term).
 
 Each step's rows (placements, coal distances, the results read into arrays, the enclosure rows
 and the gradients) run in compiled code (``include/armplan/body_rows.hpp``, through
@@ -75,17 +86,19 @@ class Enclosure:
 
 @dataclass(frozen=True)
 class BodyDistances:
-    """Signed distances of every (body, obstacle) pair at one configuration.
+    """Signed distances of every row of a :class:`BodyScene` at one configuration.
 
-    Rows are ordered obstacle by obstacle (filled obstacles, then enclosures), and within an
-    obstacle body by body: row ``j · n_bodies + i`` is body ``i`` against obstacle ``j``.
+    Rows are ordered as the scene orders them: filled obstacle rows (obstacle by obstacle, body
+    by body), then the self rows (two bodies of the robot), then the enclosure rows (enclosure
+    by enclosure, body by body).
 
     Attributes:
         distance: Signed distance per pair, (n,) [m]; negative in penetration.
         gradient: d distance / d q per pair, (n, nv) [m/rad] or [m/m].
-        body_point: Witness point on the body, (n, 3) [m].
-        obstacle_point: Witness point on the obstacle, (n, 3) [m].
-        normal: Unit normal from the body toward the obstacle, (n, 3).
+        body_point: Witness point on the body (the first body of a self pair), (n, 3) [m].
+        obstacle_point: Witness point on the obstacle (the second body of a self pair),
+            (n, 3) [m].
+        normal: Unit normal from the body toward the obstacle (or the second body), (n, 3).
     """
 
     distance: FloatArray
@@ -118,12 +131,39 @@ def _farthest_core(geometry: object) -> tuple[FloatArray, float]:
     return np.asarray(shape.aabb_center, dtype=float).reshape(1, 3), float(shape.aabb_radius)
 
 
+def _checked_pairs(pairs: Sequence[tuple[int, int]], n_bodies: int) -> tuple[tuple[int, int], ...]:
+    """``pairs`` as a tuple of int pairs, each of two bodies and none given twice.
+
+    Raises:
+        ConfigurationError: A pair names a body out of range, the same body twice, or a pair
+            given before (in either order).
+    """
+    out: list[tuple[int, int]] = []
+    seen: set[tuple[int, int]] = set()
+    for pair in pairs:
+        a, b = (int(k) for k in pair)
+        if not (0 <= a < n_bodies and 0 <= b < n_bodies) or a == b:
+            raise ConfigurationError(
+                f"self pair {(a, b)!r}: it must name two different bodies of 0 … {n_bodies - 1}",
+                "self_pairs",
+            )
+        key = (min(a, b), max(a, b))
+        if key in seen:
+            raise ConfigurationError(f"self pair {(a, b)!r} is given twice", "self_pairs")
+        seen.add(key)
+        out.append((a, b))
+    return tuple(out)
+
+
 @dataclass(frozen=True)
 class SceneRows:
     """What the compiled rows read of a scene besides its Pinocchio objects.
 
     Attributes:
-        row_joint: The body joint of every row, (n,) int64 (0: fixed to the universe).
+        row_joint: The joint of every row's (first) body, (n,) int64 (0: fixed to the
+            universe).
+        row_joint2: The joint of every self row's second body, (n,) int64; 0 for obstacle and
+            enclosure rows (obstacles do not move).
         enclosure_center: Enclosure centers, (e, 3) [m].
         enclosure_radius: Enclosure radii, (e,) [m].
         core_points: Per body, the points whose swept hull encloses it, in its joint's frame,
@@ -132,6 +172,7 @@ class SceneRows:
     """
 
     row_joint: NDArray[np.int64]
+    row_joint2: NDArray[np.int64]
     enclosure_center: FloatArray
     enclosure_radius: FloatArray
     core_points: tuple[FloatArray, ...]
@@ -139,15 +180,25 @@ class SceneRows:
 
 
 class BodyScene:
-    """A robot's collision bodies and a set of obstacles, built once and queried per step.
+    """A robot's collision bodies, a set of obstacles and self pairs, built once, queried per step.
+
+    Rows are ordered: first the filled obstacle rows (:attr:`n_obstacle_pairs`; row
+    ``j · n_bodies + i`` is body ``i`` against obstacle ``j``), then the self rows
+    (:attr:`n_self_pairs`, at :attr:`self_rows`, in the order of ``self_pairs``), then the
+    enclosure rows (row ``n_obstacle_pairs + n_self_pairs + e · n_bodies + i`` is body ``i``
+    against enclosure ``e``).
 
     Args:
         robot: The robot; each query reads its data at a :class:`KinematicState` of it.
         obstacles: Filled obstacles.
         enclosures: Hollow spheres.
+        self_pairs: Pairs ``(a, b)`` of the robot's collision bodies (indices into
+            ``robot.collision_model.geometryObjects``) whose distance is a row, e.g.
+            ``robot.self_pairs``; body ``a`` is the row's first object.
 
     Raises:
-        ConfigurationError: An enclosure radius is not a finite number > 0.
+        ConfigurationError: An enclosure radius is not a finite number > 0, or a self pair
+            names a body that does not exist, the same body twice, or a pair given before.
     """
 
     def __init__(
@@ -155,6 +206,8 @@ class BodyScene:
         robot: Robot,
         obstacles: Sequence[ObstacleGeometry] = (),
         enclosures: Sequence[Enclosure] = (),
+        *,
+        self_pairs: Sequence[tuple[int, int]] = (),
     ) -> None:
         self.robot = robot
         bodies = list(robot.collision_model.geometryObjects)
@@ -163,6 +216,7 @@ class BodyScene:
         self.obstacle_names = tuple(o.name for o in obstacles) + tuple(e.name for e in enclosures)
         nb, nf = len(bodies), len(obstacles)
         self.n_bodies = nb
+        pairs = _checked_pairs(self_pairs, nb)
         model = pin.GeometryModel()
         for body, shape in zip(bodies, shapes, strict=True):
             model.addGeometryObject(
@@ -173,12 +227,21 @@ class BodyScene:
         for j in range(nf):
             for i in range(nb):
                 model.addCollisionPair(pin.CollisionPair(i, nb + j))
+        for a, b in pairs:
+            model.addCollisionPair(pin.CollisionPair(a, b))
+        self.n_obstacle_pairs = nf * nb
+        self._n_filled = nf
+        self.n_self_pairs = len(pairs)
+        self.self_pairs = pairs
         self.geometry_model = model
         self.geometry_data = pin.GeometryData(model)
         for request in self.geometry_data.distanceRequests:
             request.enable_signed_distance = True
             request.gjk_tolerance = GJK_TOLERANCE
             request.epa_tolerance = GJK_TOLERANCE
+            # The compiled rows reset the guess before every call (body_rows.hpp), so that a
+            # configuration's distances never depend on the configurations before it.
+            request.gjk_initial_guess = coal.GJKInitialGuess.CachedGuess
         for e in enclosures:
             if not (math.isfinite(e.radius) and e.radius > 0.0):
                 raise ConfigurationError(
@@ -186,9 +249,17 @@ class BodyScene:
                     "radius",
                 )
         body_joint = np.array([int(b.parentJoint) for b in bodies], dtype=np.int64)
+        first = np.array([a for a, _ in pairs], dtype=np.int64)
+        second = np.array([b for _, b in pairs], dtype=np.int64)
+        ne = len(enclosures)
         cores = [_farthest_core(s) for s in shapes]
         self.rows = SceneRows(
-            row_joint=np.tile(body_joint, nf + len(enclosures)),
+            row_joint=np.concatenate(
+                [np.tile(body_joint, nf), body_joint[first], np.tile(body_joint, ne)]
+            ),
+            row_joint2=np.concatenate(
+                [np.zeros(nf * nb, dtype=np.int64), body_joint[second], np.zeros(ne * nb, np.int64)]
+            ),
             enclosure_center=np.array([e.center for e in enclosures], dtype=float).reshape(-1, 3),
             enclosure_radius=np.array([e.radius for e in enclosures], dtype=float),
             core_points=tuple(
@@ -204,13 +275,35 @@ class BodyScene:
 
     @property
     def n_pairs(self) -> int:
-        """Number of (body, obstacle) rows."""
+        """Number of rows: obstacle, self and enclosure rows."""
         return int(self.rows.row_joint.size)
 
+    @property
+    def self_rows(self) -> slice:
+        """The rows of the self pairs, a slice of the rows."""
+        return slice(self.n_obstacle_pairs, self.n_obstacle_pairs + self.n_self_pairs)
+
+    def is_self(self, row: int) -> bool:
+        """Whether ``row`` is a self row (two bodies of the robot)."""
+        return self.n_obstacle_pairs <= row < self.n_obstacle_pairs + self.n_self_pairs
+
     def pair_name(self, row: int) -> str:
-        """``body / obstacle`` of a row."""
-        j, i = divmod(row, self.n_bodies)
-        return f"{self.body_names[i]} / {self.obstacle_names[j]}"
+        """``body / obstacle``, ``bodyA / bodyB`` or ``body / enclosure`` of a row.
+
+        Raises:
+            IndexError: ``row`` is not a row of the scene.
+        """
+        if not 0 <= row < self.n_pairs:
+            raise IndexError(f"row {row} is not a row of the scene ({self.n_pairs} rows)")
+        nb, nf = self.n_bodies, self.n_obstacle_pairs
+        if row < nf:
+            j, i = divmod(row, nb)
+            return f"{self.body_names[i]} / {self.obstacle_names[j]}"
+        if row < nf + self.n_self_pairs:
+            a, b = self.self_pairs[row - nf]
+            return f"{self.body_names[a]} / {self.body_names[b]}"
+        e, i = divmod(row - nf - self.n_self_pairs, nb)
+        return f"{self.body_names[i]} / {self.obstacle_names[self._n_filled + e]}"
 
     def distances(self, state: KinematicState) -> BodyDistances:
         """Every pair's distance at ``state``.

@@ -9,6 +9,7 @@ from collections.abc import Sequence
 from pydantic import ValidationError
 from pydantic_core import ErrorDetails
 
+import goals
 import planners
 import robots
 from service.protocol import (
@@ -85,23 +86,35 @@ class SweepTooLargeError(RequestError):
 
 
 class StartInCollisionError(RequestError):
-    """A protected point or body touches or is inside an obstacle at the start (d <= 0).
+    """A protected point or body is closer than the margin to an obstacle at the start.
+
+    That is ``d − margin <= 0``: touching or inside an obstacle without a margin.
 
     Attributes:
-        obstacle: The nearest row's name (``sphere 1``, ``tool_0 / sphere 1``).
-        distance: Its signed distance [m], <= 0.
+        obstacle: The nearest row's name (``sphere 1``, ``tool_0 / sphere 1``, or two bodies
+            of the robot ``panda_link5_1 / panda_hand_0``).
+        distance: Its signed distance [m].
+        margin: The clearance margin in force [m].
     """
 
     code = ErrorCode.START_IN_COLLISION
 
-    def __init__(self, obstacle: str, distance: float) -> None:
+    def __init__(self, obstacle: str, distance: float, margin: float = 0.0) -> None:
         self.obstacle = obstacle
         self.distance = distance + 0.0  # -0.0 reads as 0
-        super().__init__(
-            f"start is in collision: {obstacle} (signed distance {self.distance:.6g} m <= 0); "
-            "choose a start in free space (signed distance > 0)",
-            "start",
-        )
+        self.margin = margin
+        if margin == 0.0:
+            message = (
+                f"start is in collision: {obstacle} (signed distance {self.distance:.6g} m "
+                "<= 0); choose a start in free space (signed distance > 0)"
+            )
+        else:
+            message = (
+                f"start is in collision: {obstacle} (signed distance {self.distance:.6g} m "
+                f"<= the margin {margin:g} m); choose a start clear by more than the margin, "
+                "or a smaller margin"
+            )
+        super().__init__(message, "start")
 
 
 class ForbiddenError(RequestError):
@@ -256,6 +269,15 @@ def error_detail(exc: BaseException) -> ErrorDetail:
                 field=exc.field,
                 allowed=list(exc.choices),
             )
+        case goals.UnknownGoalFrameError():
+            return ErrorDetail(
+                code=ErrorCode.INVALID_REQUEST,
+                message=str(exc),
+                field=exc.field,
+                allowed=list(exc.known),
+            )
+        case goals.GoalError():
+            return ErrorDetail(code=ErrorCode.INVALID_REQUEST, message=str(exc), field=exc.field)
         case planners.PlannerError():
             return ErrorDetail(code=ErrorCode.INVALID_REQUEST, message=str(exc), field=exc.field)
         case _:

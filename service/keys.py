@@ -20,6 +20,8 @@ class Endpoint(StrEnum):
     """A plan request (protocol v1)."""
     SWEEP = "sweep"
     """A parameter sweep request (protocol v1)."""
+    IK = "ik"
+    """An inverse-kinematics request (protocol v1)."""
     ROBOTS = "robots"
     """The robots the service can load, with joints, limits and tool frame."""
     HEALTH = "health"

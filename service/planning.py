@@ -13,8 +13,10 @@ from typing import Final, TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
+import goals
 import planners
 import robots
+from ik import IkParams, IkResult, IkStatus, solve_ik
 from planners.sweep import sweep, sweep_pairs
 from service.errors import (
     MalformedJsonError,
@@ -27,6 +29,9 @@ from service.protocol import (
     MAX_JSON_DEPTH,
     MAX_REQUEST_BYTES,
     MAX_SWEEP_CELLS,
+    IkAttemptReply,
+    IkRequest,
+    IkResponse,
     JointInfo,
     PlanRequest,
     PlanResponse,
@@ -43,7 +48,7 @@ from service.worker_view import WorkerView
 LOG = logging.getLogger(__name__)
 
 
-M = TypeVar("M", PlanRequest, SweepRequest)
+M = TypeVar("M", PlanRequest, SweepRequest, IkRequest)
 """A request model."""
 
 _STRUCTURE = re.compile(rb'[\[\]{}"\\]')
@@ -133,7 +138,8 @@ def parse_message(payload: bytes, model: type[M]) -> M:
 
     Args:
         payload: The request's JSON.
-        model: The request's model: :class:`PlanRequest` or :class:`SweepRequest`.
+        model: The request's model: :class:`PlanRequest`, :class:`SweepRequest` or
+            :class:`IkRequest`.
 
     ``NaN``, ``Infinity`` and numbers too large for a float (``1e400``) are read as
     non-finite numbers, so that they are reported as such by the validation.
@@ -194,9 +200,9 @@ def start_collision(problem: planners.Problem) -> StartInCollisionError | None:
     """The error of a start that touches or is inside an obstacle, or ``None`` if it is free.
 
     The start is read through the problem's own barrier rows (the tool point, or every
-    collision body): a start whose smallest protected signed distance is <= 0 is refused,
-    touching included, where the planners' collision rule (d < 0) would let it through and
-    the repulsive potential is infinite.
+    collision body and pair of its own bodies): a start whose smallest barrier value
+    ``d − margin`` is <= 0 is refused, touching included, where the planners' collision rule
+    (``d − margin < 0``) would let it through and the repulsive potential is infinite.
 
     Args:
         problem: The validated problem.
@@ -207,11 +213,12 @@ def start_collision(problem: planners.Problem) -> StartInCollisionError | None:
     barrier = problem.protection.barrier(problem.robot.kinematics(problem.start))
     if barrier.distance.size == 0:
         return None
-    row = int(np.argmin(barrier.distance))
-    distance = float(barrier.distance[row])
-    if distance > 0.0:
+    row = int(np.argmin(barrier.h))
+    if float(barrier.h[row]) > 0.0:
         return None
-    return StartInCollisionError(problem.protection.label(row), distance)
+    return StartInCollisionError(
+        problem.protection.label(row), float(barrier.distance[row]), problem.margin
+    )
 
 
 def check_start(problem: planners.Problem) -> None:
@@ -230,18 +237,47 @@ def _point_text(values: NDArray[np.float64]) -> str:
     return "[" + ", ".join(f"{float(v) + 0.0:.6g}" for v in values) + "]"
 
 
+def _configuration_warnings(
+    problem: planners.Problem, configuration: NDArray[np.float64]
+) -> list[str]:
+    """Why a goal configuration cannot be reached: barrier rows at or below the margin there.
+
+    One sentence naming the closest row (obstacle or self-collision pair) and how many more.
+    """
+    barrier = problem.protection.barrier(problem.robot.kinematics(configuration))
+    rows = np.flatnonzero(barrier.h <= 0.0)
+    if rows.size == 0:
+        return []
+    row = int(rows[np.argmin(barrier.h[rows])])
+    kind = "self-collision pair " if problem.protection.is_self(row) else ""
+    more = f" and {rows.size - 1} more" if rows.size > 1 else ""
+    return [
+        f"goal configuration is in collision: {kind}{problem.protection.label(row)} at d = "
+        f"{float(barrier.distance[row]) + 0.0:.4g} m{more} (margin {problem.margin:g} m): no "
+        "plan can reach it"
+    ]
+
+
 def goal_warnings(problem: planners.Problem) -> list[str]:
     """Why the goal cannot be reached, from the world's own distances at the goal point.
 
     A goal inside a filled obstacle, outside a hollow (enclosing) sphere, or on an obstacle's
     surface (where the repulsive potential is infinite) gets one sentence per obstacle.
 
+    A configuration goal gets one sentence per barrier row (obstacle or self pair) at or
+    below the margin there; an orientation goal none.
+
     Args:
-        problem: The validated problem; its goal is a tool position [m].
+        problem: The validated problem.
 
     Returns:
         The sentences, in the world's obstacle order; empty for a goal in free space.
     """
+    goal_spec = problem.goal_spec
+    if goal_spec.configuration is not None:
+        return _configuration_warnings(problem, goal_spec.configuration)
+    if goal_spec.position is None:
+        return []
     world = problem.world
     distance = world.clearance(problem.goal).distance
     goal = _point_text(problem.goal[: problem.robot.task_dim])
@@ -258,6 +294,72 @@ def goal_warnings(problem: planners.Problem) -> list[str]:
             where = f"inside {label}"
         found.append(f"goal {goal} is {where} (d = {d:.4g} m): no plan can reach it")
     return found
+
+
+def _finite(value: float) -> float | None:
+    """``value``, or ``None`` when it is not finite (NaN: not applicable)."""
+    return float(value) if np.isfinite(value) else None
+
+
+def _plan_ik(
+    request: PlanRequest, problem: planners.Problem, cancel: planners.CancelFlag | None
+) -> IkResult:
+    """The inverse kinematics of a plan request's goal, its start the first seed."""
+    robot = problem.robot
+    tolerance = request.goal_tolerance
+    if tolerance is None:
+        tolerance = planners.SPATIAL_GOAL_TOLERANCE if robot.spatial else 0.01
+    budget = IkParams().time_limit
+    if request.time_limit is not None:
+        budget = min(budget, request.time_limit)
+    params = IkParams(
+        time_limit=budget,
+        position=tolerance,
+        orientation=request.orientation_tolerance,
+        joint=request.joint_tolerance,
+    )
+    return solve_ik(
+        robot,
+        problem.world,
+        problem.goal_spec,
+        params=params,
+        initial=problem.start,
+        margin=problem.margin,
+        self_collision=problem.self_collision,
+        protect=problem.protect,
+        cancel=cancel,
+    )
+
+
+def _unreachable(problem: planners.Problem, answer: IkResult) -> planners.PlanResult:
+    """The plan of a goal the inverse kinematics found no configuration for: the start alone.
+
+    ``unreachable`` when every attempt ran and none reached the goal; ``timed_out`` or
+    ``cancelled`` when the solve was cut short.
+    """
+    robot = problem.robot
+    status, why = planners.Status.UNREACHABLE, "no configuration reaches the goal"
+    if answer.status is IkStatus.TIMED_OUT:
+        status, why = planners.Status.TIMED_OUT, "no configuration found in time"
+    elif answer.status is IkStatus.CANCELLED:
+        status, why = planners.Status.CANCELLED, "cancelled before a configuration was found"
+    state = robot.kinematics(problem.start)
+    clearance = problem.protection.barrier(state).minimum
+    dim = robot.task_dim
+    e = state.position - problem.goal
+    return planners.PlanResult(
+        status=status,
+        reason=f"{why}: inverse kinematics: {answer.reason}",
+        path=problem.start.reshape(1, -1).copy(),
+        tool_path=state.position[:dim].reshape(1, -1).copy(),
+        potential=np.full(1, np.nan),
+        clearance=np.full(1, clearance),
+        steps=0,
+        min_clearance=clearance,
+        final_distance=float(np.sqrt(e @ e)),
+        goal_reached=False,
+        failed_step=None if status is planners.Status.UNREACHABLE else 0,
+    )
 
 
 class PlanExecutor:
@@ -373,11 +475,16 @@ class PlanExecutor:
             except Exception:
                 LOG.warning("warm-up request %s failed", request, exc_info=True)
 
-    def problem(self, request: PlanRequest) -> planners.Problem:
+    def problem(self, request: PlanRequest, target: goals.Goal | None = None) -> planners.Problem:
         """The validated problem of ``request`` (its start is checked by :func:`check_start`).
+
+        Args:
+            request: The plan request.
+            target: The goal to plan to; the request's own if omitted.
 
         Raises:
             robots.RobotError: Unknown robot, or a start or goal the robot cannot take.
+            goals.GoalError: A goal the robot cannot take (unknown frame, ...).
             planners.PlannerError: Unknown world or invalid parameter.
         """
         robot = self.robot(request.robot)
@@ -386,9 +493,11 @@ class PlanExecutor:
             robot,
             world,
             request.start,
-            request.goal,
+            target if target is not None else request.target(robot),
             request.potential.params(),
             request.protect,
+            margin=request.margin_for(robot),
+            self_collision=request.self_collision,
         )
         return problem
 
@@ -410,16 +519,43 @@ class PlanExecutor:
         request = parse_request(payload)
         problem = self.problem(request)
         check_start(problem)
+        began = time.perf_counter()
+        solved: NDArray[np.float64] | None = None
+        if request.ik and problem.goal_spec.configuration is None:
+            answer = _plan_ik(request, problem, cancel)
+            if not answer.found or answer.configuration is None:
+                result = _unreachable(problem, answer)
+                elapsed = time.perf_counter() - began
+                return PlanResponse.from_result(
+                    result, request, self.worker_id, elapsed, problem=problem
+                )
+            solved, asked = answer.configuration, problem.goal_spec
+            target = goals.Goal.configuration_goal(problem.robot, solved)
+            problem = self.problem(request, target)
         warnings = goal_warnings(problem)
         kind = planners.PLANNERS[request.planner]
         descent = request.descent_params(kind.default_descent(problem.robot))
         planner = kind.configured(descent, request.clfcbf_params())
-        began = time.perf_counter()
         result = planner.plan(problem, cancel)
         elapsed = time.perf_counter() - began
+        if solved is not None:
+            response = self._respond(request, problem, result, elapsed, warnings)
+            update = {"ik_configuration": solved.tolist(), "tool_frame": asked.frame}
+            return response.model_copy(update=update)
+        return self._respond(request, problem, result, elapsed, warnings)
+
+    def _respond(
+        self,
+        request: PlanRequest,
+        problem: planners.Problem,
+        result: planners.PlanResult,
+        elapsed: float,
+        warnings: list[str],
+    ) -> PlanResponse:
+        """The reply of a plan, drawn in the worker's scene if the request asks for it."""
         if not request.visualize:
             return PlanResponse.from_result(
-                result, request, self.worker_id, elapsed, warnings=warnings
+                result, request, self.worker_id, elapsed, warnings=warnings, problem=problem
             )
         shown = self.view.draw(problem, result)
         return PlanResponse.from_result(
@@ -430,6 +566,88 @@ class PlanExecutor:
             viewer_url=shown.url,
             viewer_error=shown.error,
             warnings=warnings,
+            problem=problem,
+        )
+
+    def ik(self, payload: bytes, cancel: planners.CancelFlag | None = None) -> IkResponse:
+        """Validate and answer one inverse-kinematics request.
+
+        Args:
+            payload: The request's JSON.
+            cancel: Set (from another thread) to end the solve ``cancelled``.
+
+        Returns:
+            A verified configuration, or why none was found, whatever the status.
+
+        Raises:
+            Exception: Any failure; :func:`service.errors.error_detail` gives its code.
+        """
+        request = parse_message(payload, IkRequest)
+        robot = self.robot(request.robot)
+        world = self.world(request.world)
+        target = request.target(robot)
+        initial = (
+            None
+            if request.initial is None
+            else robot.check_configuration(request.initial, "initial")
+        )
+        protect = planners.Protect.parse(request.protect or robot.default_protect)
+        self_collision = request.self_collision
+        if self_collision is None:
+            self_collision = robot.spatial and protect is planners.Protect.BODY
+        margin = request.margin_for(robot)
+        params = IkParams(
+            attempts=request.attempts,
+            seed=request.seed,
+            time_limit=request.time_limit,
+            position=request.goal_tolerance_for(robot),
+            orientation=request.orientation_tolerance,
+            joint=request.joint_tolerance,
+        )
+        began = time.perf_counter()
+        answer = solve_ik(
+            robot,
+            world,
+            target,
+            params=params,
+            initial=initial,
+            margin=margin,
+            self_collision=self_collision,
+            protect=protect,
+            cancel=cancel,
+        )
+        elapsed = time.perf_counter() - began
+        q = answer.configuration
+        position = None
+        if q is not None:
+            robot.kinematics(q)
+            position = [float(v) for v in robot.data.oMf[target.frame_id].translation]
+        return IkResponse.model_construct(
+            id=request.id,
+            robot=request.robot_name,
+            status=answer.status.value,
+            reason=answer.reason,
+            found=answer.found,
+            configuration=None if q is None else [float(v) for v in q],
+            tool_position=position,
+            position_error=_finite(answer.position_error),
+            orientation_error=_finite(answer.orientation_error),
+            joint_error=_finite(answer.joint_error),
+            min_clearance=_finite(answer.min_clearance),
+            margin=float(margin),
+            self_collision=bool(self_collision),
+            attempts=[
+                IkAttemptReply.model_construct(
+                    status=a.status,
+                    steps=int(a.steps),
+                    position_error=_finite(a.position_error),
+                    orientation_error=_finite(a.orientation_error),
+                    note=a.note,
+                )
+                for a in answer.attempts
+            ],
+            planning_time_s=float(elapsed),
+            worker=self.worker_id,
         )
 
     def sweep(self, payload: bytes, cancel: planners.CancelFlag | None = None) -> SweepResponse:

@@ -43,8 +43,10 @@ from pydantic import (
 )
 from pydantic_core import PydanticCustomError
 
+import goals
 import planners
-from planners import PlanResult, Status
+import robots
+from planners import PlanResult, Problem, Status
 from planners.sweep import SweepGrid, SweepResult
 from service.cancel import CancelReply, CancelRequest
 
@@ -81,6 +83,12 @@ URDF_ROBOT_PREFIX: Final = "urdf:"
 """Prefix of the name of a URDF robot in replies, e.g. ``urdf:two_link``."""
 MAX_PACKAGE_DIRS: Final = 16
 """Most ``package_dirs`` a URDF robot may have."""
+MAX_IK_ATTEMPTS: Final = 64
+"""Most seeds an inverse-kinematics request may ask for."""
+POSITION_GOAL_TAG: Final = "position_goal"
+"""Validation tag of a goal given as a list, a tool position (dropped from error paths)."""
+OBJECT_GOAL_TAG: Final = "object_goal"
+"""Validation tag of a goal given as an object (dropped from error field paths)."""
 OBSTACLE_KINDS: Final = ("box", "capsule", "cylinder", "sphere")
 """Values of an obstacle's ``type``."""
 UNION_TAGS: Final = frozenset(
@@ -89,6 +97,8 @@ UNION_TAGS: Final = frozenset(
         INLINE_WORLD_TAG,
         NAMED_ROBOT_TAG,
         URDF_ROBOT_TAG,
+        POSITION_GOAL_TAG,
+        OBJECT_GOAL_TAG,
         *(f"{kind}_obstacle" for kind in OBSTACLE_KINDS),
     }
 )
@@ -387,6 +397,81 @@ class UrdfRobotSpec(Message):
         return URDF_ROBOT_PREFIX + PurePath(self.urdf).stem
 
 
+class GoalSpec(Message):
+    """A goal given as an object: a tool pose (either part may be left out) or a configuration.
+
+    ``{"position": [x, y, z], "orientation": [qx, qy, qz, qw]}`` (or ``"rpy"``) fixes the tool
+    frame's pose, a position or an orientation alone leaves the other free;
+    ``{"configuration": [q1, ...]}`` is a joint goal.
+    """
+
+    position: list[Finite] | None = Field(
+        default=None,
+        min_length=2,
+        max_length=3,
+        description="Tool position, task_dim values [m]; any position if omitted.",
+    )
+    orientation: list[Finite] | None = Field(
+        default=None,
+        min_length=4,
+        max_length=4,
+        description="Tool orientation as a quaternion [qx, qy, qz, qw] (normalized).",
+    )
+    rpy: list[Finite] | None = Field(
+        default=None,
+        min_length=3,
+        max_length=3,
+        description="Tool orientation as roll, pitch, yaw about the fixed x, y, z axes [rad].",
+    )
+    configuration: list[Finite] | None = Field(
+        default=None,
+        description="A joint goal, one value per joint [rad] or [m], inside the joint limits.",
+    )
+
+    @model_validator(mode="after")
+    def _one_goal(self) -> GoalSpec:
+        if self.orientation is not None and self.rpy is not None:
+            raise PydanticCustomError(
+                "invalid_goal", "give orientation or rpy, not both", {"field": "orientation"}
+            )
+        pose = (self.position, self.orientation, self.rpy)
+        if self.configuration is not None and any(v is not None for v in pose):
+            raise PydanticCustomError(
+                "invalid_goal",
+                "a configuration goal takes no position, orientation or rpy",
+                {"field": "configuration"},
+            )
+        if self.configuration is None and all(v is None for v in pose):
+            raise PydanticCustomError(
+                "invalid_goal",
+                "goal must give one of position, orientation, rpy (a pose) or configuration",
+                {"field": "position"},
+            )
+        return self
+
+
+def _goal_tag(value: Any) -> str | None:
+    if isinstance(value, list):
+        return POSITION_GOAL_TAG
+    if isinstance(value, dict | GoalSpec):
+        return OBJECT_GOAL_TAG
+    return None
+
+
+GoalField = Annotated[
+    Annotated[list[Finite], Tag(POSITION_GOAL_TAG)] | Annotated[GoalSpec, Tag(OBJECT_GOAL_TAG)],
+    Discriminator(
+        _goal_tag,
+        custom_error_type="invalid_goal",
+        custom_error_message=(
+            "goal must be a tool position [x, y(, z)] or an object with position, "
+            "orientation or rpy, or configuration"
+        ),
+    ),
+]
+"""A goal: a tool position (a list), or a pose or configuration (an object)."""
+
+
 def _robot_tag(value: Any) -> str | None:
     if isinstance(value, str):
         return NAMED_ROBOT_TAG
@@ -413,21 +498,27 @@ RobotField = Annotated[
 class PotentialSpec(Message):
     """Shape and weight of the total potential ``U = U_attr + α Σ U_rep``."""
 
-    shape: ShapeName = Field(default="quadratic", description="Attractive shape.")
+    shape: ShapeName | None = Field(
+        default=None,
+        description=(
+            "Attractive shape; quadratic if omitted, except the CLF-CBF planner's CLF on "
+            "spatial arms, conic (V = |e|, which reaches the goal instead of slowing down "
+            "near it)."
+        ),
+    )
     repulsive_weight: NonNegative = Field(default=1.0, description="Repulsive weight α.")
 
     def params(self) -> planners.PotentialParams:
         """The planners' potential parameters."""
-        return planners.PotentialParams(planners.Shape(self.shape), self.repulsive_weight)
+        shape = planners.Shape(self.shape) if self.shape is not None else planners.Shape.QUADRATIC
+        return planners.PotentialParams(shape, self.repulsive_weight)
 
 
-class PlanRequest(Message):
-    """A plan request.
+class TargetFields(Message):
+    """What plan and IK requests share: the robot, its world, the goal and how close counts.
 
-    ``epsilon`` and ``nb_steps`` default to the classic values of the chosen planner
-    (potential: ε = 0.01, 1000 steps; clfcbf: ε = 0.5, 20 steps, or ε = 0.05, 400 steps on
-    spatial arms). ``c_v``, ``c_h``, ``m``, ``velocity_bound`` and ``joint_limits`` are read by
-    the CLF-CBF planner only.
+    The goal is a tool position (a list), a pose, position or orientation of ``tool_frame``,
+    or a joint configuration (an object); the margin and self-collision keep the robot clear.
     """
 
     version: Literal[1] = Field(default=PROTOCOL_VERSION, description="Protocol version.")
@@ -440,13 +531,119 @@ class PlanRequest(Message):
             "robot on the service's host (when the service allows it)."
         )
     )
+    goal: GoalField = Field(
+        description=(
+            "Tool position, task_dim values (2 for planar) [m]; or an object: "
+            '{"position": [...], "orientation": [qx, qy, qz, qw]} (or "rpy": [r, p, y] [rad]), '
+            'either part may be left out, or {"configuration": [q1, ...]} (a joint goal).'
+        )
+    )
+    tool_frame: str | None = Field(
+        default=None,
+        min_length=1,
+        max_length=256,
+        description=(
+            "Frame of the robot the goal is about (any frame of its model); the robot's tool "
+            "frame if omitted."
+        ),
+    )
+    world: WorldField = Field(
+        default="sphereworld", description="A shipped world by name, or an inline world."
+    )
+    goal_tolerance: Positive | None = Field(
+        default=None,
+        description=(
+            "A stop this close to the goal position is converged [m]; 0.01 on planar robots "
+            f"and {planners.SPATIAL_GOAL_TOLERANCE:g} on spatial arms (whose plans stop at the "
+            "first point within every tolerance) if omitted."
+        ),
+    )
+    orientation_tolerance: Positive = Field(
+        default=0.01, description="A pose or orientation goal is reached within this angle [rad]."
+    )
+    joint_tolerance: Positive = Field(
+        default=1e-3,
+        description="A configuration goal is reached with every joint this close [rad] or [m].",
+    )
+    orientation_weight: Positive = Field(
+        default=goals.DEFAULT_ORIENTATION_WEIGHT,
+        description=(
+            "Weight of the orientation error against the position error in a pose goal's "
+            "error [m/rad]: the default counts a rotation as the displacement of a point "
+            "0.3 m from the frame."
+        ),
+    )
+    margin: NonNegative | None = Field(
+        default=None,
+        description=(
+            "Clearance margin [m]: the barriers keep d - margin >= 0 (the reply's clearances "
+            "stay true distances, and a start closer than the margin is start_in_collision); "
+            f"0 on planar robots and {planners.SPATIAL_MARGIN:g} on spatial arms if omitted."
+        ),
+    )
+    self_collision: bool | None = Field(
+        default=None,
+        description=(
+            "Keep the robot's own collision bodies apart (the pairs its SRDF does not disable, "
+            "adjacent links left out), whole-body protection only; on for spatial arms with "
+            "body protection if omitted."
+        ),
+    )
+    protect: ProtectName | None = Field(
+        default=None,
+        description=(
+            "Keep the tool point or every collision body clear (the point robot's body is its "
+            "point; body is refused, invalid_request, for a robot without collision "
+            "geometry); the robot's default (tool for planar robots and robots without "
+            "collision geometry, body for spatial arms) if omitted."
+        ),
+    )
+
+    @property
+    def robot_name(self) -> str:
+        """The robot's name in the reply: its name, or ``urdf:<stem>`` for a URDF robot."""
+        return self.robot if isinstance(self.robot, str) else self.robot.name
+
+    def margin_for(self, robot: robots.Robot) -> float:
+        """The clearance margin in force on ``robot`` [m]."""
+        if self.margin is not None:
+            return self.margin
+        return planners.SPATIAL_MARGIN if robot.spatial else 0.0
+
+    def target(self, robot: robots.Robot) -> goals.Goal:
+        """The goal of the request on ``robot``.
+
+        Raises:
+            robots.ConfigurationError: A position or configuration the robot cannot take.
+            goals.GoalError: An unknown tool frame, or an orientation on a planar robot.
+        """
+        goal = self.goal
+        if isinstance(goal, list):
+            return goals.Goal.position_goal(robot, goal, self.tool_frame)
+        if goal.configuration is not None:
+            return goals.Goal.configuration_goal(robot, goal.configuration)
+        rotation = None
+        if goal.orientation is not None:
+            rotation = goals.rotation_from_quaternion(goal.orientation)
+        elif goal.rpy is not None:
+            rotation = goals.rotation_from_rpy(goal.rpy)
+        return goals.Goal.pose_goal(
+            robot, goal.position, rotation, self.tool_frame, self.orientation_weight
+        )
+
+
+class PlanRequest(TargetFields):
+    """A plan request.
+
+    ``epsilon`` and ``nb_steps`` default to the classic values of the chosen planner
+    (potential: ε = 0.01, 1000 steps; clfcbf: ε = 0.5, 20 steps, or ε = 0.05, 1000 steps on
+    spatial arms). ``c_v``, ``c_h``, ``m``, ``velocity_bound`` and ``joint_limits`` are read by
+    the CLF-CBF planner only.
+    """
+
     planner: PlannerName = Field(description="Planner.")
     start: list[Finite] = Field(
         description="Start configuration, one value per joint [m] or [rad]."
-    )
-    goal: list[Finite] = Field(description="Tool goal, task_dim values (2 for planar) [m].")
-    world: WorldField = Field(
-        default="sphereworld", description="A shipped world by name, or an inline world."
     )
     potential: PotentialSpec = Field(
         default_factory=PotentialSpec, description="Potential shape and repulsive weight."
@@ -471,9 +668,6 @@ class PlanRequest(Message):
         json_schema_extra={"maximum": MAX_TIME_LIMIT_S},
     )
     tolerance: NonNegative = Field(default=1e-3, description="Stop when |control| < tolerance.")
-    goal_tolerance: Positive = Field(
-        default=0.01, description="A stop this close to the goal is converged [m]."
-    )
     c_v: Positive = Field(default=1.0, description="CLF rate c_V (clfcbf).")
     c_h: Positive = Field(default=1.0, description="CBF rate c_h (clfcbf).")
     m: Positive | None = Field(
@@ -493,13 +687,13 @@ class PlanRequest(Message):
             "and no on planar robots."
         ),
     )
-    protect: ProtectName | None = Field(
-        default=None,
+    ik: bool = Field(
+        default=False,
         description=(
-            "Keep the tool point or every collision body clear (the point robot's body is its "
-            "point; body is refused, invalid_request, for a robot without collision "
-            "geometry); the robot's default (tool for planar robots and robots without "
-            "collision geometry, body for spatial arms) if omitted."
+            "Solve the goal by inverse kinematics first (as the ik key does, the start as the "
+            "first seed, within min(time_limit, 1 s)) and plan in joint space to that "
+            "configuration; a goal no seed reaches ends the plan unreachable (timed_out when "
+            "the solve ran out of time), with the solve's reason."
         ),
     )
     visualize: bool = Field(
@@ -509,11 +703,6 @@ class PlanRequest(Message):
             "viewer_url is the page (served on the worker's host, on 127.0.0.1 only)."
         ),
     )
-
-    @property
-    def robot_name(self) -> str:
-        """The robot's name in the reply: its name, or ``urdf:<stem>`` for a URDF robot."""
-        return self.robot if isinstance(self.robot, str) else self.robot.name
 
     def descent_params(self, defaults: planners.DescentParams) -> planners.DescentParams:
         """Loop parameters, with the planner's defaults where the request has none.
@@ -526,18 +715,56 @@ class PlanRequest(Message):
             nb_steps=self.nb_steps if self.nb_steps is not None else defaults.nb_steps,
             time_limit=self.time_limit if self.time_limit is not None else MAX_TIME_LIMIT_S,
             tolerance=self.tolerance,
-            goal_tolerance=self.goal_tolerance,
+            goal_tolerance=(
+                self.goal_tolerance if self.goal_tolerance is not None else defaults.goal_tolerance
+            ),
+            orientation_tolerance=self.orientation_tolerance,
+            joint_tolerance=self.joint_tolerance,
+            stop_at_goal=defaults.stop_at_goal,
         )
 
     def clfcbf_params(self) -> planners.ClfCbfParams:
         """QP weights of the CLF-CBF planner."""
+        shape = self.potential.shape
         return planners.ClfCbfParams(
             c_v=self.c_v,
             c_h=self.c_h,
             m=self.m,
             velocity_bound=self.velocity_bound,
             joint_limits=self.joint_limits,
+            clf_shape=None if shape is None else planners.Shape(shape),
         )
+
+
+class IkRequest(TargetFields):
+    """An inverse-kinematics request: a configuration that puts ``tool_frame`` at the goal.
+
+    The answer is inside the joint limits and clear of the obstacles and of the robot itself
+    by the margin; it is searched from several seeds (``initial`` first, then random ones
+    from ``seed``) within ``time_limit``.
+    """
+
+    initial: list[Finite] | None = Field(
+        default=None,
+        description=(
+            "A first guess, one value per joint [rad] or [m]; random seeds only if omitted."
+        ),
+    )
+    attempts: int = Field(
+        default=8, ge=1, le=MAX_IK_ATTEMPTS, description="Seeds tried, the initial guess first."
+    )
+    seed: int = Field(default=0, ge=0, description="Seed of the random seeds (reproducible).")
+    time_limit: TimeLimit = Field(
+        default=1.0,
+        description=f"Compute budget of the whole solve [s], at most {MAX_TIME_LIMIT_S:g}.",
+        json_schema_extra={"maximum": MAX_TIME_LIMIT_S},
+    )
+
+    def goal_tolerance_for(self, robot: robots.Robot) -> float:
+        """The position tolerance in force on ``robot`` [m]."""
+        if self.goal_tolerance is not None:
+            return self.goal_tolerance
+        return planners.SPATIAL_GOAL_TOLERANCE if robot.spatial else 0.01
 
 
 Index = Annotated[int, Field(ge=0)]
@@ -672,8 +899,42 @@ class PlanResponse(BaseModel):
     min_clearance: float | None = Field(
         description="Smallest clearance along the path [m] (null without obstacles)."
     )
-    final_distance: float | None = Field(description="Last tool position to goal [m].")
-    goal_reached: bool = Field(description="Whether final_distance <= goal_tolerance.")
+    final_distance: float | None = Field(
+        description=(
+            "Last tool position to the goal position [m] (the goal configuration's tool "
+            "position for a joint goal; null for an orientation goal)."
+        )
+    )
+    final_orientation_error: float | None = Field(
+        default=None,
+        description="Angle from the goal orientation at the end [rad]; null without one.",
+    )
+    final_joint_error: float | None = Field(
+        default=None,
+        description="Largest joint error at the end (joint goals) [rad] or [m]; else null.",
+    )
+    goal_reached: bool = Field(
+        description=(
+            "Whether the end is within every tolerance of the goal (goal_tolerance, "
+            "orientation_tolerance, joint_tolerance)."
+        )
+    )
+    goal_kind: Literal["position", "pose", "orientation", "configuration"] = Field(
+        default="position", description="What the goal fixed."
+    )
+    ik_configuration: list[float] | None = Field(
+        default=None,
+        description=(
+            "With ik: the configuration the plan went to (its joint goal, at which tool_frame "
+            "meets the request's goal; the final errors are those of the joint-space plan); "
+            "else null."
+        ),
+    )
+    tool_frame: str | None = Field(default=None, description="The frame the goal was about.")
+    margin: float = Field(default=0.0, description="Clearance margin in force [m].")
+    self_collision: bool = Field(
+        default=False, description="Whether the robot's own bodies were kept apart."
+    )
     failed_step: int | None = Field(
         description="Point of a collision, divergence or QP failure, else null."
     )
@@ -715,6 +976,7 @@ class PlanResponse(BaseModel):
         viewer_url: str | None = None,
         viewer_error: str | None = None,
         warnings: list[str] | None = None,
+        problem: Problem | None = None,
     ) -> PlanResponse:
         """The reply of ``request`` planned as ``result``.
 
@@ -730,7 +992,9 @@ class PlanResponse(BaseModel):
             viewer_url: Page of the scene that shows the plan, if it was drawn.
             viewer_error: Why the plan could not be drawn, if drawing was asked and failed.
             warnings: Why the goal cannot be reached, one sentence each; none if omitted.
+            problem: What was planned (goal kind, frame, margin, self-collision in force).
         """
+        goal = None if problem is None else problem.goal_spec
         return cls.model_construct(
             id=request.id,
             robot=request.robot_name,
@@ -746,7 +1010,13 @@ class PlanResponse(BaseModel):
             steps=int(result.steps),
             min_clearance=_finite_or_none(float(result.min_clearance)),
             final_distance=_finite_or_none(float(result.final_distance)),
+            final_orientation_error=_finite_or_none(float(result.final_orientation_error)),
+            final_joint_error=_finite_or_none(float(result.final_joint_error)),
             goal_reached=bool(result.goal_reached),
+            goal_kind="position" if goal is None else goal.kind.value,
+            tool_frame=None if goal is None else goal.frame,
+            margin=0.0 if problem is None else float(problem.margin),
+            self_collision=False if problem is None else bool(problem.self_collision),
             failed_step=None if result.failed_step is None else int(result.failed_step),
             planning_time_s=float(planning_time_s),
             worker=worker,
@@ -853,6 +1123,60 @@ class SweepResponse(BaseModel):
         )
 
 
+IkStatusName = Literal["solved", "not_reached", "timed_out", "cancelled"]
+"""How an inverse-kinematics solve ended."""
+
+
+class IkAttemptReply(BaseModel):
+    """One seed's attempt of an inverse-kinematics solve."""
+
+    model_config = ConfigDict(frozen=True)
+
+    status: str = Field(
+        description=(
+            "The descent's plan status, start_in_collision (a seed closer than the margin, "
+            "skipped), verified or unverified (after the polishing steps), or not_run."
+        )
+    )
+    steps: int = Field(description="Descent and polishing steps taken.")
+    position_error: float | None = Field(description="Final position error [m].")
+    orientation_error: float | None = Field(description="Final orientation error [rad].")
+    note: str = Field(description="Why the attempt ended.")
+
+
+class IkResponse(BaseModel):
+    """An inverse-kinematics answer: a verified configuration, or why none was found."""
+
+    model_config = ConfigDict(frozen=True)
+
+    version: Literal[1] = Field(default=PROTOCOL_VERSION, description="Protocol version.")
+    id: str | None = Field(default=None, description="The request's id, if it had one.")
+    robot: str = Field(description="Robot name (urdf:<file stem> for a URDF robot).")
+    status: IkStatusName = Field(description="How the solve ended.")
+    reason: str = Field(description="One sentence on why, with the numbers behind it.")
+    found: bool = Field(description="Whether the status is solved.")
+    configuration: list[float] | None = Field(
+        description=(
+            "The answer, one value per joint, inside the limits and clear by the margin "
+            "(verified by fresh kinematics and distances); null if none."
+        )
+    )
+    tool_position: list[float] | None = Field(
+        description="Position of tool_frame at the answer [m]; null if none."
+    )
+    position_error: float | None = Field(description="Position error at the answer [m].")
+    orientation_error: float | None = Field(description="Orientation error there [rad].")
+    joint_error: float | None = Field(description="Largest joint error (configuration goals).")
+    min_clearance: float | None = Field(
+        description="True smallest distance at the answer, obstacles and self pairs [m]."
+    )
+    margin: float = Field(description="Clearance margin in force [m].")
+    self_collision: bool = Field(description="Whether the robot's own bodies were kept apart.")
+    attempts: list[IkAttemptReply] = Field(description="Every attempt, in order.")
+    planning_time_s: float = Field(description="Time spent solving [s].")
+    worker: str = Field(description="Id of the worker that solved.")
+
+
 class ErrorDetail(BaseModel):
     """What went wrong with a request."""
 
@@ -952,6 +1276,8 @@ def schemas() -> dict[str, Any]:
         "response": PlanResponse.model_json_schema(),
         "sweep_request": SweepRequest.model_json_schema(),
         "sweep_response": SweepResponse.model_json_schema(),
+        "ik_request": IkRequest.model_json_schema(),
+        "ik_response": IkResponse.model_json_schema(),
         "error": ErrorReply.model_json_schema(),
         "robots": RobotsReply.model_json_schema(),
         "health": HealthReply.model_json_schema(),

@@ -140,6 +140,7 @@ class Worker:
         self._planned: dict[Endpoint, Callable[[bytes, CancelFlag], BaseModel]] = {
             Endpoint.PLAN: executor.plan,
             Endpoint.SWEEP: executor.sweep,
+            Endpoint.IK: executor.ik,
         }
         self._cancels = CancelFlags()
         self._static = {

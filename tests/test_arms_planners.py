@@ -21,6 +21,7 @@ from planners import (
 )
 from planners.clfcbf import ClfCbfController
 from planners.descent import evaluate
+from planners.qp import BARRIER_SLOTS
 
 PANDA = robots.load("panda")
 Q_START = np.array([-0.9, 0.2, 0.0, -1.8, 0.0, 2.0, 0.8])
@@ -110,15 +111,17 @@ def test_clfcbf_limit_rows_are_barriers_on_each_joint() -> None:
     params = ClfCbfParams(c_h=2.0, velocity_bound=1.5)
     controller = ClfCbfController(params, 1e4, (PANDA.lower_limits, PANDA.upper_limits))
     data = controller.build(state)
-    n = problem.protection.n_rows
+    n = min(problem.protection.n_rows, BARRIER_SLOTS)  # barrier rows: at most the slots
     assert data.A.shape == (1 + n + 14, 8)
     A = data.A.toarray()
     np.testing.assert_array_equal(A[1 + n : 1 + n + 7, :7], np.eye(7))
     np.testing.assert_allclose(data.lower[1 + n : 1 + n + 7], -2.0 * (q - PANDA.lower_limits))
     np.testing.assert_allclose(data.upper[1 + n : 1 + n + 7], 2.0 * (PANDA.upper_limits - q))
     np.testing.assert_array_equal(data.upper[1 + n + 7 :], 1.5)
-    inactive = ~state.barrier.active
-    assert inactive.any() and np.all(data.lower[1 : 1 + n][inactive] == -np.inf)
+    active = state.barrier.active
+    assert (~active).any()
+    enforced = np.isfinite(data.lower[1 : 1 + n])
+    assert enforced.sum() == min(int(active.sum()), n)
 
 
 def test_infeasible_is_reached_when_a_step_overshoots_a_limit() -> None:

@@ -232,7 +232,7 @@ def test_panda_whole_body_clfcbf_with_limits_runs_compiled_and_equals_python(
     world: World, bound: float | None
 ) -> None:
     problem = Problem.create(PANDA, world, Q_START, PANDA.tool_position(Q_GOAL))
-    qp = ClfCbfParams(velocity_bound=bound)
+    qp = ClfCbfParams(velocity_bound=bound, clf_shape=Shape.QUADRATIC)
     limits = (PANDA.lower_limits, PANDA.upper_limits)
     params = DescentParams(epsilon=0.05, nb_steps=400)
     controller = ClfCbfController(qp, 1e4, limits)
@@ -244,7 +244,7 @@ def test_panda_whole_body_clfcbf_with_limits_runs_compiled_and_equals_python(
     # Riding an obstacle at d ~ 1e-7 m, the repulsion (~1/d²) turns 1e-16 differences of the
     # configuration into 1e-8 relative ones of the potential; the paths agree to 1e-9.
     assert_same(compiled, python, potential_rtol=1e-6)
-    assert_same(ClfCbfPlanner(params, qp).plan(problem), compiled)
+    assert_same(ClfCbfPlanner(params, qp).plan(problem), compiled, potential_rtol=1e-6)
 
 
 @pytest.mark.parametrize("robot", [PANDA, UR5], ids=["panda", "ur5"])

@@ -1,9 +1,10 @@
 """The top-level layout: which package may import which, and no folder holding most of the code.
 
-Layers, from the bottom: ``robots`` ← ``planners`` ← ``service`` ← ``clients`` ← ``cli``;
-``viewer`` and ``figures`` sit above ``planners`` and ``robots`` and below ``cli``. A package
-imports only packages of its own layer or below, and third-party libraries. Every import counts:
-module level, inside functions (lazy imports), under ``TYPE_CHECKING``, and relative imports.
+Layers, from the bottom: ``robots`` ← ``goals`` ← ``planners`` ← ``ik`` ← ``service`` ←
+``clients`` ← ``cli``; ``viewer`` and ``figures`` sit above ``planners`` and below ``cli``. A
+package imports only packages of its own layer or below, and third-party libraries. Every
+import counts: module level, inside functions (lazy imports), under ``TYPE_CHECKING``, and
+relative imports.
 """
 
 from __future__ import annotations
@@ -16,12 +17,16 @@ ROOT = Path(__file__).resolve().parent.parent
 
 ALLOWED: dict[str, frozenset[str]] = {
     "robots": frozenset({"robots"}),
-    "planners": frozenset({"robots", "planners"}),
-    "viewer": frozenset({"robots", "planners", "viewer"}),
-    "figures": frozenset({"robots", "planners", "viewer", "figures"}),
-    "service": frozenset({"robots", "planners", "viewer", "service"}),
-    "clients": frozenset({"robots", "planners", "viewer", "service", "clients"}),
-    "cli": frozenset({"robots", "planners", "viewer", "figures", "service", "clients", "cli"}),
+    "goals": frozenset({"robots", "goals"}),
+    "planners": frozenset({"robots", "goals", "planners"}),
+    "ik": frozenset({"robots", "goals", "planners", "ik"}),
+    "viewer": frozenset({"robots", "goals", "planners", "viewer"}),
+    "figures": frozenset({"robots", "goals", "planners", "viewer", "figures"}),
+    "service": frozenset({"robots", "goals", "planners", "ik", "viewer", "service"}),
+    "clients": frozenset({"robots", "goals", "planners", "ik", "viewer", "service", "clients"}),
+    "cli": frozenset(
+        {"robots", "goals", "planners", "ik", "viewer", "figures", "service", "clients", "cli"}
+    ),
 }
 """Project packages each top-level package may import (anything else is third-party)."""
 

@@ -148,10 +148,13 @@ def test_panda_clfcbf_among_obstacles_equals_the_plan_in_process(plain: PlanClie
         }
     )
     world = planners.World.from_dict({"spheres": [], **BALL_WORLD})
-    problem = planners.Problem.create(panda, world, PANDA_START, goal, protect="body")
-    result = planners.ClfCbfPlanner(
-        planners.DescentParams(0.05, 400), planners.ClfCbfParams()
-    ).plan(problem)
+    problem = planners.Problem.create(
+        panda, world, PANDA_START, goal, protect="body", margin=planners.SPATIAL_MARGIN
+    )
+    params = planners.DescentParams(
+        0.05, 400, goal_tolerance=planners.SPATIAL_GOAL_TOLERANCE, stop_at_goal=True
+    )
+    result = planners.ClfCbfPlanner(params, planners.ClfCbfParams()).plan(problem)
     assert_same_plan(reply, result)
     assert reply.robot == "panda" and reply.goal_reached
     assert reply.min_clearance is not None and reply.min_clearance > 0.0

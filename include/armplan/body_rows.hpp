@@ -1,16 +1,18 @@
-// Whole-body rows: every (collision body, obstacle) pair's signed distance, witness points,
-// normal and gradient d distance / d q at the configuration of the robot's data (after
-// computeJointJacobians). Used by robots._scene (robots.BodyScene) and by the compiled
+// Whole-body rows: every (collision body, obstacle) and (body, body) pair's signed distance,
+// witness points, normal and gradient d distance / d q at the configuration of the robot's data
+// (after computeJointJacobians). Used by robots._scene (robots.BodyScene) and by the compiled
 // whole-body loops of planners._native, on the Python objects of one robots.BodyScene.
 //
-// Rows are ordered obstacle by obstacle, body by body: first the filled obstacles (coal,
-// through pinocchio::computeDistances on the scene's collision pairs), then the enclosures
-// (hollow spheres: the clearance R - max ||x - c|| to each body's farthest point, over the
-// points and swept radius that enclose the body).
+// Rows are ordered: first the scene's collision pairs (coal, through
+// pinocchio::computeDistances): the filled obstacles, obstacle by obstacle and body by body,
+// then the self pairs (two bodies of the robot); then the enclosures, enclosure by enclosure and
+// body by body (hollow spheres: the clearance R - max ||x - c|| to each body's farthest point,
+// over the points and swept radius that enclose the body).
 #pragma once
 
 #include <boost/python.hpp>
 
+#include <algorithm>
 #include <string>
 #include <vector>
 
@@ -26,8 +28,8 @@ namespace armplan_native {
 class BodyRows {
  public:
   // scene: a robots.BodyScene; its robot's model and data, its geometry model and data, and
-  // its compiled description (row_joint, enclosure_center, enclosure_radius, core_points,
-  // core_radius) are read by name. Keeps the Python objects alive.
+  // its compiled description (row_joint, row_joint2, enclosure_center, enclosure_radius,
+  // core_points, core_radius) are read by name. Keeps the Python objects alive.
   explicit BodyRows(const bp::object& scene)
       : keep_(bp::make_tuple(scene.attr("robot").attr("model"), scene.attr("robot").attr("data"),
                              scene.attr("geometry_model"), scene.attr("geometry_data"))),
@@ -35,13 +37,18 @@ class BodyRows {
         data_(extract_ref<Data>(keep_[1], "scene.robot.data")),
         geometry_model_(extract_ref<pinocchio::GeometryModel>(keep_[2], "scene.geometry_model")),
         geometry_data_(extract_ref<pinocchio::GeometryData>(keep_[3], "scene.geometry_data")),
-        jacobian_(6, model_.nv) {
+        jacobians_(static_cast<std::size_t>(model_.njoints),
+                   pinocchio::Data::Matrix6x::Zero(6, model_.nv)),
+        have_jacobian_(static_cast<std::size_t>(model_.njoints), 0) {
     const bp::object rows = scene.attr("rows");
     Array joint(rows.attr("row_joint"), "rows.row_joint", 'i', -1, false);
     row_joint_.assign(joint.i(), joint.i() + joint.size());
-    for (const long long j : row_joint_)
-      if (j < 0 || j >= model_.njoints)
-        raise(PyExc_ValueError, "joint " + std::to_string(j) + " is not a joint of the model");
+    Array joint2(rows.attr("row_joint2"), "rows.row_joint2", 'i', joint.size(), false);
+    row_joint2_.assign(joint2.i(), joint2.i() + joint2.size());
+    for (const std::vector<long long>* joints : {&row_joint_, &row_joint2_})
+      for (const long long j : *joints)
+        if (j < 0 || j >= model_.njoints)
+          raise(PyExc_ValueError, "joint " + std::to_string(j) + " is not a joint of the model");
     n_filled_ = geometry_model_.collisionPairs.size();
     if (geometry_data_.distanceResults.size() != n_filled_)
       raise(PyExc_ValueError, "geometry_data does not belong to geometry_model");
@@ -65,11 +72,14 @@ class BodyRows {
         local.emplace_back(pts.f()[3 * k], pts.f()[3 * k + 1], pts.f()[3 * k + 2]);
       core_local_.push_back(local);
       core_radius_.push_back(core_radius.f()[b]);
-      body_joint_.push_back(row_joint_.empty() ? 0 : row_joint_[b % row_joint_.size()]);
     }
     const std::size_t expected = n_filled_ + enclosure_radius_.size() * n_bodies_;
     if (row_joint_.size() != expected)
       raise(PyExc_ValueError, "rows.row_joint must have " + std::to_string(expected) + " rows");
+    // The first enclosure's rows hold every body's joint, body by body.
+    if (!enclosure_radius_.empty())
+      body_joint_.assign(row_joint_.begin() + static_cast<std::ptrdiff_t>(n_filled_),
+                         row_joint_.begin() + static_cast<std::ptrdiff_t>(n_filled_ + n_bodies_));
   }
 
   std::size_t n_rows() const { return row_joint_.size(); }
@@ -77,12 +87,20 @@ class BodyRows {
   const Model& model() const { return model_; }
   Data& data() const { return data_; }
 
-  // Every row at the configuration of the data: distance (n,), body point p1, obstacle point
-  // p2 and normal (n, 3, row-major) and gradient (n, nv, row-major).
+  // Every row at the configuration of the data: distance (n,), body point p1, obstacle (or
+  // second body) point p2 and normal (n, 3, row-major) and gradient (n, nv, row-major).
   void compute(double* dist, double* p1, double* p2, double* normal, double* gradient) {
     using Row3 = Eigen::Map<Eigen::Vector3d>;
     if (n_filled_) {
       pinocchio::updateGeometryPlacements(model_, data_, geometry_model_, geometry_data_);
+      // Every GJK starts from the same guess (the default direction and support vertices):
+      // the solve writes its result's guess back into the request, and a configuration's
+      // distances would otherwise depend on the configurations computed before it.
+      for (coal::DistanceRequest& request : geometry_data_.distanceRequests) {
+        request.gjk_initial_guess = coal::GJKInitialGuess::CachedGuess;
+        request.cached_gjk_guess = coal::Vec3s(1, 0, 0);
+        request.cached_support_func_guess.setZero();
+      }
       pinocchio::computeDistances(geometry_model_, geometry_data_);
       for (std::size_t k = 0; k < n_filled_; ++k) {
         const coal::DistanceResult& res = geometry_data_.distanceResults[k];
@@ -93,7 +111,7 @@ class BodyRows {
       }
     }
     if (!enclosure_radius_.empty()) enclosures(dist, p1, p2, normal);
-    gradients(p1, normal, gradient);
+    gradients(p1, p2, normal, gradient);
   }
 
  private:
@@ -129,29 +147,46 @@ class BodyRows {
     }
   }
 
-  // gradient[r] = -n_r^T (J_v - [p1_r - o_j]x J_w) for the body joint j of row r (zero for a
-  // body fixed to the universe, j = 0): n the unit normal from the body toward the obstacle,
-  // p1 the witness point on the body, J the joint's Jacobian in LOCAL_WORLD_ALIGNED and o_j its
-  // origin.
-  void gradients(const double* p1, const double* normal, double* gradient) {
-    long long cached = -1;
+  // The Jacobian of joint j in LOCAL_WORLD_ALIGNED, read from the data once per compute()
+  // (zero for the universe, joint 0, which does not move).
+  const pinocchio::Data::Matrix6x& jacobian(long long j) {
+    const auto k = static_cast<std::size_t>(j);
+    if (!have_jacobian_[k]) {
+      if (j > 0)
+        pinocchio::getJointJacobian(model_, data_, static_cast<pinocchio::JointIndex>(j),
+                                    pinocchio::LOCAL_WORLD_ALIGNED, jacobians_[k]);
+      have_jacobian_[k] = 1;
+    }
+    return jacobians_[k];
+  }
+
+  // gradient[r] = -n_r^T v_j1(p1_r) + n_r^T v_j2(p2_r), v_j(p) = J_v - [p - o_j]x J_w the
+  // velocity Jacobian of a point p moving with joint j: j1 the joint of row r's (first) body,
+  // j2 that of its second body (0 for an obstacle: no second term), n the unit normal from the
+  // first object toward the second, p1, p2 the witness points on them, J the joint's Jacobian
+  // in LOCAL_WORLD_ALIGNED and o_j its origin. A body fixed to the universe (j1 = 0) gives a
+  // zero first term.
+  void gradients(const double* p1, const double* p2, const double* normal, double* gradient) {
+    std::fill(have_jacobian_.begin(), have_jacobian_.end(), 0);
     const Py_ssize_t nv = model_.nv;
     for (std::size_t r = 0; r < row_joint_.size(); ++r) {
       const long long j = row_joint_[r];
-      if (j != cached) {
-        jacobian_.setZero();  // the universe (joint 0) does not move
-        if (j > 0)
-          pinocchio::getJointJacobian(model_, data_, static_cast<pinocchio::JointIndex>(j),
-                                      pinocchio::LOCAL_WORLD_ALIGNED, jacobian_);
-        cached = j;
-      }
+      const pinocchio::Data::Matrix6x& jac = jacobian(j);
       const Eigen::Map<const Eigen::Vector3d> nr(normal + 3 * r);
       const Eigen::Vector3d lever = Eigen::Map<const Eigen::Vector3d>(p1 + 3 * r) -
                                     data_.oMi[static_cast<std::size_t>(j)].translation();
       const Eigen::Vector3d turn = nr.cross(lever);
       Eigen::Map<Eigen::RowVectorXd> out(gradient + r * nv, nv);
-      out.noalias() = -nr.transpose() * jacobian_.topRows<3>();
-      out.noalias() += turn.transpose() * jacobian_.bottomRows<3>();
+      out.noalias() = -nr.transpose() * jac.topRows<3>();
+      out.noalias() += turn.transpose() * jac.bottomRows<3>();
+      const long long j2 = row_joint2_[r];
+      if (j2 == 0) continue;
+      const pinocchio::Data::Matrix6x& jac2 = jacobian(j2);
+      const Eigen::Vector3d lever2 = Eigen::Map<const Eigen::Vector3d>(p2 + 3 * r) -
+                                     data_.oMi[static_cast<std::size_t>(j2)].translation();
+      const Eigen::Vector3d turn2 = nr.cross(lever2);
+      out.noalias() += nr.transpose() * jac2.topRows<3>();
+      out.noalias() -= turn2.transpose() * jac2.bottomRows<3>();
     }
   }
 
@@ -160,12 +195,13 @@ class BodyRows {
   Data& data_;
   const pinocchio::GeometryModel& geometry_model_;
   pinocchio::GeometryData& geometry_data_;
-  std::vector<long long> row_joint_, body_joint_;
+  std::vector<long long> row_joint_, row_joint2_, body_joint_;
   std::size_t n_filled_ = 0, n_bodies_ = 0;
   std::vector<double> enclosure_radius_, core_radius_;
   std::vector<Eigen::Vector3d> enclosure_center_;
   std::vector<std::vector<Eigen::Vector3d>> core_local_, world_;
-  pinocchio::Data::Matrix6x jacobian_;
+  std::vector<pinocchio::Data::Matrix6x> jacobians_;  // per joint, valid where have_jacobian_
+  std::vector<char> have_jacobian_;
 };
 
 }  // namespace armplan_native

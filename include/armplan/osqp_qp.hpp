@@ -140,7 +140,10 @@ class OsqpQp {
   }
   OsqpQp(const OsqpQp&) = delete;
   OsqpQp& operator=(const OsqpQp&) = delete;
-  ~OsqpQp() { reset(); }
+  ~OsqpQp() {
+    reset();
+    Py_XDECREF(sink_);  // destroyed from Python, with the GIL held
+  }
 
   OSQPInt rows() const { return rows_; }
   OSQPInt cols() const { return cols_; }
@@ -176,36 +179,94 @@ class OsqpQp {
       reset();
       return failed(out, "OSQP error: OSQP rejected the updated data");
     }
-    api_.solve(solver_);
+    run();
     out.iterations = solver_->info->iter;
     out.exact = exact();
+    bool kept = false;  // a solved (not polished) retry's point, kept in case all else fails
     if (!out.exact) {
       bool found = false;
       for (const OSQPSettings& s : retries_) {
         api_.update_settings(solver_, &s);
-        api_.solve(solver_);
+        run();
         out.iterations += solver_->info->iter;
         if ((found = exact())) break;
+        if (solver_->info->status_val == OSQP_SOLVED) {
+          keep(kept_);
+          kept = true;
+        }
       }
       if (!found) {
         // a cold solve of a fresh problem, which also replaces the warm-start state
         if (!fresh(a, tight_)) return failed(out, "OSQP error: setup failed");
-        api_.solve(solver_);
+        run();
         out.iterations += solver_->info->iter;
       }
       api_.update_settings(solver_, &fast_);
     }
     out.status = solver_->info->status;
     out.found = solver_->info->status_val == OSQP_SOLVED;
+    if (out.found) {
+      keep(x_);
+    } else if (kept) {
+      // the tight solve failed (e.g. its iteration cap on a degenerate active set, rows
+      // of near-equal gradients): the last solved retry's point, within its tolerance
+      x_ = kept_;
+      out.found = true;
+      out.status = "solved (retry)";
+    }
     return out;
   }
 
-  const double* x() const { return solver_->solution->x; }
+  const double* x() const { return x_.data(); }
 
  private:
+  // One OSQP solve with the GIL held and sys.stdout pointed at a sink: OSQP prints some
+  // notices (that a polish found no active set, which our scheme then handles) through
+  // PySys_WriteStdout whatever its verbose setting; that needs the GIL (the compiled loops
+  // call this with it released) and must not reach a user's terminal. No other Python thread
+  // runs while the GIL is held, so none sees the swapped stdout.
+  void run() {
+    const bool held = PyGILState_Check() != 0;
+    PyGILState_STATE state{};
+    if (!held) state = PyGILState_Ensure();
+    PyObject* out = PySys_GetObject("stdout");  // borrowed
+    Py_XINCREF(out);
+    const bool swapped = sink_ != nullptr && PySys_SetObject("stdout", sink_) == 0;
+    api_.solve(solver_);
+    if (swapped) PySys_SetObject("stdout", out);
+    Py_XDECREF(out);
+    if (!held) PyGILState_Release(state);
+  }
+
+  // A Python object whose write() discards what OSQP prints: an instance of a class made once.
+  static PyObject* make_sink() {
+    PyObject* globals = PyDict_New();
+    if (globals == nullptr) return nullptr;
+    PyDict_SetItemString(globals, "__builtins__", PyEval_GetBuiltins());
+    PyObject* done = PyRun_String(
+        "class OsqpNotices:\n"
+        "    def write(self, text):\n"
+        "        return len(text)\n"
+        "    def flush(self):\n"
+        "        pass\n"
+        "sink = OsqpNotices()\n",
+        Py_file_input, globals, globals);
+    PyObject* sink = done != nullptr ? PyDict_GetItemString(globals, "sink") : nullptr;
+    Py_XINCREF(sink);
+    Py_XDECREF(done);
+    Py_DECREF(globals);
+    if (sink == nullptr) PyErr_Clear();
+    return sink;
+  }
+
   static QpOutcome failed(QpOutcome out, const char* why) {
     out.status = why;
     return out;
+  }
+
+  void keep(std::vector<double>& to) const {
+    const double* x = solver_->solution->x;
+    to.assign(x, x + cols_);
   }
 
   bool exact() const {
@@ -241,6 +302,8 @@ class OsqpQp {
   OSQPSettings fast_{}, tight_{};
   std::vector<OSQPSettings> retries_;
   OSQPSolver* solver_ = nullptr;
+  std::vector<double> x_, kept_;  // the solution returned, a solved retry's point
+  PyObject* sink_ = make_sink();  // built with the GIL held (the constructor runs from Python)
 };
 
 }  // namespace armplan_native

@@ -1,0 +1,397 @@
+"""Three Panda problems, P1 to P3, planned by armplan and compared with pink and pyroboplan.
+
+Run ``python benchmarks/arm_problems.py`` in the project's environment (``--runs``, ``--peers``
+for the peers' results, written by ``benchmarks/peers/run_peers.py``). Every path, armplan's
+and the peers', is judged by :mod:`clearance`: within 1 cm of the goal, collision-free and
+inside the joint limits counts as a success.
+
+The module top (problems, outcomes, summaries) imports numpy and :mod:`clearance` only, so the
+peers' runner imports it from its own environment; the project is imported inside
+:func:`run_armplan` and :func:`main` only.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import clearance
+
+TOOL_FRAME = "panda_hand_tcp"
+"""Frame whose origin is the tool point."""
+GOAL_TOLERANCE = 0.01
+"""A final tool position this close to the goal counts as reached [m]."""
+START = (0.0, -0.6, 0.0, -2.2, 0.0, 1.6, 0.8)
+"""Start configuration of every problem [rad]."""
+BALL = clearance.Sphere((0.5, 0.12, 0.5), 0.08)
+"""The sphere of P1 and P3."""
+P2_GOAL = (0.45, 0.40, 0.35)
+"""Goal of P2 [m]."""
+P2_RADIUS = 0.10
+"""Radius of P2's sphere, centred on the straight start–goal tool segment [m]."""
+PEERS_RESULTS = Path(__file__).resolve().parent / "peers" / "results.json"
+"""Where ``benchmarks/peers/run_peers.py`` writes its results by default."""
+
+
+@dataclass(frozen=True)
+class ArmProblem:
+    """A Panda problem: reach a tool position among sphere obstacles.
+
+    Attributes:
+        name: Short name (P1, P2, P3).
+        start: Start configuration [rad].
+        goal: Tool goal position [m].
+        spheres: Sphere obstacles.
+    """
+
+    name: str
+    start: tuple[float, ...]
+    goal: tuple[float, float, float]
+    spheres: tuple[clearance.Sphere, ...]
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """One run of one planner on one problem, judged by :mod:`clearance`.
+
+    Attributes:
+        planner: armplan, pink or pyroboplan.
+        problem: Problem name.
+        seed: Seed of the run.
+        success: Within :data:`GOAL_TOLERANCE`, collision-free and inside the limits.
+        final_error: Last tool position to the goal [m] (nan without a path).
+        obstacle_clearance: Worst obstacle clearance [m] (nan without a path).
+        self_clearance: Worst self clearance [m] (nan without a path).
+        self_pair: Collision bodies of the worst self clearance.
+        within_limits: Whether the path stays inside the joint limits.
+        path_length: Sum of the joint steps' Euclidean norms [rad].
+        time_s: Wall time of the plan [s].
+        points: Points of the path.
+        note: The planner's own word on how it ended.
+    """
+
+    planner: str
+    problem: str
+    seed: int
+    success: bool
+    final_error: float
+    obstacle_clearance: float
+    self_clearance: float
+    self_pair: tuple[str, str]
+    within_limits: bool
+    path_length: float
+    time_s: float
+    points: int
+    note: str = ""
+
+
+@dataclass(frozen=True)
+class Summary:
+    """Runs of one planner on one problem.
+
+    Attributes:
+        planner: Planner name.
+        problem: Problem name.
+        runs: Number of runs.
+        successes: Runs that succeeded.
+        final_error: Median final tool error [m].
+        obstacle_clearance: Worst obstacle clearance over the runs [m].
+        self_clearance: Worst self clearance over the runs [m].
+        path_length: Median joint path length [rad].
+        time_s: Median wall time [s].
+        notes: Distinct notes of the runs.
+    """
+
+    planner: str
+    problem: str
+    runs: int
+    successes: int
+    final_error: float
+    obstacle_clearance: float
+    self_clearance: float
+    path_length: float
+    time_s: float
+    notes: tuple[str, ...] = field(default=())
+
+
+@cache
+def robot_files() -> clearance.RobotFiles:
+    """example-robot-data's Panda, fingers locked, as installed in this environment."""
+    return clearance.panda_files()
+
+
+@cache
+def checker(problem: ArmProblem) -> clearance.ClearanceChecker:
+    """A clearance checker of ``problem``'s spheres."""
+    return clearance.ClearanceChecker(robot_files(), problem.spheres)
+
+
+def tool_position(q: ArrayLike) -> np.ndarray:
+    """Position of :data:`TOOL_FRAME` at ``q`` [m]."""
+    check = checker(ArmProblem("", START, (0.0, 0.0, 0.0), ()))
+    return check.frame_position(np.asarray(q, dtype=float), TOOL_FRAME)
+
+
+@cache
+def problems() -> tuple[ArmProblem, ...]:
+    """P1, P2 and P3."""
+    start_tool = tool_position(START)
+    x, y, z = (float(v) for v in (start_tool + np.asarray(P2_GOAL)) / 2)
+    return (
+        ArmProblem("P1", START, (0.45, 0.25, 0.35), (BALL,)),
+        ArmProblem("P2", START, P2_GOAL, (clearance.Sphere((x, y, z), P2_RADIUS),)),
+        ArmProblem("P3", START, (0.88, -0.15, 0.05), (BALL,)),
+    )
+
+
+def path_length(path: ArrayLike) -> float:
+    """Sum of the Euclidean norms of the steps of ``path`` (N, nq) [rad]."""
+    points = np.atleast_2d(np.asarray(path, dtype=float))
+    return float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
+
+
+def judge(
+    planner: str,
+    problem: ArmProblem,
+    seed: int,
+    path: ArrayLike | None,
+    time_s: float,
+    note: str = "",
+) -> Outcome:
+    """The outcome of ``path`` (N, nq) [rad] on ``problem``, checked by :mod:`clearance`."""
+    points = None if path is None else np.atleast_2d(np.asarray(path, dtype=float))
+    if points is None or points.size == 0:
+        nan = float("nan")
+        return Outcome(
+            planner, problem.name, seed, False, nan, nan, nan, ("", ""), False, nan, time_s, 0,
+            note or "no path",
+        )  # fmt: skip
+    check = checker(problem)
+    error = float(np.linalg.norm(tool_position(points[-1]) - np.asarray(problem.goal)))
+    c = check.check(points)
+    success = error <= GOAL_TOLERANCE and c.collision_free() and c.within_limits
+    return Outcome(
+        planner, problem.name, seed, bool(success), error, c.obstacle, c.self_clearance,
+        c.self_pair, c.within_limits, path_length(points), time_s, len(points), note,
+    )  # fmt: skip
+
+
+def summarize(outcomes: Sequence[Outcome]) -> list[Summary]:
+    """One :class:`Summary` per (planner, problem), in order of first appearance."""
+    groups: dict[tuple[str, str], list[Outcome]] = {}
+    for o in outcomes:
+        groups.setdefault((o.planner, o.problem), []).append(o)
+    out = []
+    for (planner, name), runs in groups.items():
+        with_path = [r for r in runs if r.points > 0]
+
+        def median(values: list[float]) -> float:
+            return float(statistics.median(values)) if values else float("nan")
+
+        def worst(values: list[float]) -> float:
+            return float(min(values)) if values else float("nan")
+
+        out.append(
+            Summary(
+                planner,
+                name,
+                len(runs),
+                sum(r.success for r in runs),
+                median([r.final_error for r in with_path]),
+                worst([r.obstacle_clearance for r in with_path]),
+                worst([r.self_clearance for r in with_path]),
+                median([r.path_length for r in with_path]),
+                median([r.time_s for r in runs]),
+                tuple(dict.fromkeys(r.note for r in runs if r.note)),
+            )
+        )
+    return out
+
+
+def to_json(outcomes: Sequence[Outcome], **extra: Any) -> dict[str, Any]:
+    """Outcomes and their summaries as JSON-ready data (non-finite numbers as null)."""
+
+    def clean(value: Any) -> Any:
+        if isinstance(value, float) and not np.isfinite(value):
+            return None
+        if isinstance(value, dict):
+            return {k: clean(v) for k, v in value.items()}
+        if isinstance(value, list | tuple):
+            return [clean(v) for v in value]
+        return value
+
+    data: dict[str, Any] = clean(
+        {
+            **extra,
+            "summary": [asdict(s) for s in summarize(outcomes)],
+            "runs": [asdict(o) for o in outcomes],
+        }
+    )
+    return data
+
+
+def summaries_from_json(data: dict[str, Any]) -> list[Summary]:
+    """The summaries of a results file written by :func:`to_json`."""
+    out = []
+    for row in data.get("summary", []):
+
+        def number(key: str, row: dict[str, Any] = row) -> float:
+            value = row.get(key)
+            return float("nan") if value is None else float(value)
+
+        out.append(
+            Summary(
+                str(row["planner"]),
+                str(row["problem"]),
+                int(row["runs"]),
+                int(row["successes"]),
+                number("final_error"),
+                number("obstacle_clearance"),
+                number("self_clearance"),
+                number("path_length"),
+                number("time_s"),
+                tuple(row.get("notes") or ()),
+            )
+        )
+    return out
+
+
+def _fmt(value: float, scale: float = 1.0, digits: int = 3) -> str:
+    return "—" if not np.isfinite(value) else f"{value * scale:.{digits}f}"
+
+
+def _clear(value: float) -> str:
+    if not np.isfinite(value):
+        return "—"
+    return f"{value:+.4f}" if abs(value) >= 1e-3 or value == 0 else f"{value:+.1e}"
+
+
+def table(summaries: Sequence[Summary], reference: str = "armplan") -> str:
+    """A text table: one row per planner and problem, with each time's ratio to armplan."""
+    times = {s.problem: s.time_s for s in summaries if s.planner == reference}
+    head = (
+        f"{'problem':7s} {'planner':11s} {'ok':>5s} {'error [mm]':>10s} {'obstacle [m]':>12s} "
+        f"{'self [m]':>9s} {'path [rad]':>10s} {'time [ms]':>10s} {'× armplan':>9s}"
+    )
+    lines = [head, "-" * len(head)]
+    order = {p.name: i for i, p in enumerate(problems())}
+    rank = {"armplan": 0, "pink": 1, "pyroboplan": 2}
+    for s in sorted(summaries, key=lambda s: (order.get(s.problem, 9), rank.get(s.planner, 9))):
+        ref = times.get(s.problem, float("nan"))
+        ratio = s.time_s / ref if s.planner != reference and ref > 0 else float("nan")
+        lines.append(
+            f"{s.problem:7s} {s.planner:11s} {f'{s.successes}/{s.runs}':>5s} "
+            f"{_fmt(s.final_error, 1e3, 1):>10s} {_clear(s.obstacle_clearance):>12s} "
+            f"{_clear(s.self_clearance):>9s} {_fmt(s.path_length, 1, 2):>10s} "
+            f"{_fmt(s.time_s, 1e3, 1):>10s} {_fmt(ratio, 1, 1):>9s}"
+        )
+    return "\n".join(lines)
+
+
+def request(problem: ArmProblem, influence: float = 0.1, **options: Any) -> dict[str, Any]:
+    """The plan request of ``problem`` for the project's service.
+
+    Args:
+        problem: The problem.
+        influence: Distance below which each sphere repels [m].
+        options: Other request keys (``planner``, ``nb_steps``, ``margin``, ...), passed as
+            they are; ``planner`` defaults to clfcbf.
+    """
+    world = {
+        "spheres": [],
+        "obstacles": [
+            {
+                "type": "sphere",
+                "position": list(s.center),
+                "radius": s.radius,
+                "influence": influence,
+            }
+            for s in problem.spheres
+        ],
+    }
+    return {
+        "robot": "panda",
+        "planner": "clfcbf",
+        "start": list(problem.start),
+        "goal": list(problem.goal),
+        "world": world,
+        **options,
+    }
+
+
+_EXECUTOR: list[Any] = []
+
+
+def run_armplan(problem: ArmProblem, seed: int = 0, **request_options: Any) -> Outcome:
+    """Plan ``problem`` with armplan in-process and judge the path with :mod:`clearance`.
+
+    Args:
+        problem: The problem.
+        seed: Number of the run (armplan is deterministic; kept for the outcome).
+        request_options: Extra request keys passed through (``nb_steps``, ``planner``,
+            ``margin``, ``self_collision``, ``influence`` of the spheres, ...).
+
+    Returns:
+        The outcome; its time is the wall time of the executor's plan call [s].
+    """
+    root = Path(__file__).resolve().parent.parent
+    if str(root) not in sys.path:
+        sys.path.insert(0, str(root))
+    from service.planning import PlanExecutor
+
+    if not _EXECUTOR:
+        _EXECUTOR.append(PlanExecutor("arm-problems"))
+    executor = _EXECUTOR[0]
+    payload = json.dumps(request(problem, **request_options)).encode()
+    began = time.perf_counter()
+    reply = executor.plan(payload)
+    elapsed = time.perf_counter() - began
+    path = np.array(reply.path, dtype=float)
+    note = f"{reply.status}" if not reply.succeeded else ""
+    return judge("armplan", problem, seed, path, elapsed, note)
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """Run armplan on P1–P3 and print one table with the peers' results."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=int, default=5, help="runs per problem")
+    parser.add_argument("--peers", type=Path, default=PEERS_RESULTS, help="peers' results.json")
+    parser.add_argument("--nb-steps", type=int, default=None, help="armplan's nb_steps")
+    parser.add_argument("--out", type=Path, default=None, help="also write armplan's JSON here")
+    args = parser.parse_args(argv)
+    options: dict[str, Any] = {} if args.nb_steps is None else {"nb_steps": args.nb_steps}
+    outcomes = []
+    for problem in problems():
+        run_armplan(problem, **options)  # warm-up: first plan builds the world
+        outcomes += [run_armplan(problem, seed, **options) for seed in range(args.runs)]
+    summaries = summarize(outcomes)
+    if args.out is not None:
+        args.out.write_text(json.dumps(to_json(outcomes), indent=1) + "\n")
+    if args.peers.is_file():
+        peers = json.loads(args.peers.read_text())
+        summaries += summaries_from_json(peers)
+        versions = ", ".join(f"{k} {v}" for k, v in peers.get("versions", {}).items())
+        print(f"peers: {args.peers} ({versions})")
+    else:
+        print(f"no peers' results at {args.peers}: run benchmarks/peers/run_peers.py")
+    print(table(summaries))
+    for s in summaries:
+        if s.notes:
+            print(f"{s.problem} {s.planner}: {'; '.join(s.notes)}")
+
+
+if __name__ == "__main__":
+    main()
