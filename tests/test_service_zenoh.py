@@ -86,12 +86,11 @@ PLAN_CASES = {
 }
 VALID = PLAN_CASES["point-clfcbf"]
 SLOW = {
-    **request("two_link", "clfcbf", ARM_STARTS[1], G2, 1.0, 0.05, 3000, tolerance=0.0),
+    **request("two_link", "clfcbf", ARM_STARTS[1], G2, 1.0, 0.05, 20000, tolerance=0.0),
     "velocity_bound": 1e3,
 }
-"""About a fifth of a second of planning: it always uses its 3000 points (tolerance 0), and its
-velocity-bound rows keep the steps in the Python loop (a compiled loop plans the same request
-without them in ~20 ms, too fast for a kill to find requests in flight)."""
+"""About a fifth of a second of planning: it always uses its 20,000 points (tolerance 0, the
+cap), ~9 µs each in the compiled loop, so that a kill finds requests in flight."""
 
 
 def plan_in_process(req: dict[str, Any]) -> planners.PlanResult:
