@@ -364,6 +364,39 @@ def run_armplan(problem: ArmProblem, seed: int = 0, **request_options: Any) -> O
     return judge("armplan", problem, seed, path, elapsed, note)
 
 
+def trajectory_rows(runs: int) -> str:
+    """Time P1–P3's armplan plans into trajectories: cost against planning, duration vs length.
+
+    Every row is the median of ``runs`` warm requests with ``"trajectory": true``: the plan's
+    own time, the time to simplify and parameterize it (the reply's ``trajectory.timing_s``),
+    their ratio, the trajectory's duration and joint-space length against the path's.
+    """
+    root = Path(__file__).resolve().parent.parent
+    if str(root) not in sys.path:
+        sys.path.insert(0, str(root))
+    from service.planning import PlanExecutor
+
+    executor = PlanExecutor("arm-trajectories")
+    lines = [
+        "problem  plan [ms]  timing [ms]  timing/plan  duration [s]  path [rad]  timed [rad]  "
+        "waypoints"
+    ]
+    for problem in problems():
+        payload = json.dumps(request(problem, trajectory=True)).encode()
+        executor.plan(payload)  # warm-up
+        replies = [executor.plan(payload) for _ in range(runs)]
+        plan_ms = statistics.median(r.planning_time_s for r in replies) * 1e3
+        traj = [r.trajectory for r in replies if r.trajectory is not None]
+        timing_ms = statistics.median(t.timing_s for t in traj) * 1e3
+        last = traj[-1]
+        length = path_length(np.array(replies[-1].path, dtype=float))
+        lines.append(
+            f"{problem.name:8} {plan_ms:9.1f}  {timing_ms:11.1f}  {timing_ms / plan_ms:10.2f}×  "
+            f"{last.duration:12.3f}  {length:10.2f}  {last.path_length:11.2f}  {last.waypoints:9d}"
+        )
+    return "\n".join(lines)
+
+
 def main(argv: Sequence[str] | None = None) -> None:
     """Run armplan on P1–P3 and print one table with the peers' results."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -371,7 +404,13 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--peers", type=Path, default=PEERS_RESULTS, help="peers' results.json")
     parser.add_argument("--nb-steps", type=int, default=None, help="armplan's nb_steps")
     parser.add_argument("--out", type=Path, default=None, help="also write armplan's JSON here")
+    parser.add_argument(
+        "--trajectories", action="store_true", help="only time the plans into trajectories"
+    )
     args = parser.parse_args(argv)
+    if args.trajectories:
+        print(trajectory_rows(args.runs))
+        return
     options: dict[str, Any] = {} if args.nb_steps is None else {"nb_steps": args.nb_steps}
     outcomes = []
     for problem in problems():

@@ -52,7 +52,11 @@ def scenario_request(scenario: Scenario, world: World, robot: robots.Robot) -> P
         c_v=clfcbf.c_v,
         c_h=clfcbf.c_h,
         m=clfcbf.m,
-        velocity_bound=clfcbf.velocity_bound,
+        velocity_bound=(
+            list(clfcbf.velocity_bound)
+            if isinstance(clfcbf.velocity_bound, tuple)
+            else clfcbf.velocity_bound
+        ),
         joint_limits=clfcbf.joint_limits,
     )
 

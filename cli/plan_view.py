@@ -20,6 +20,7 @@ import robots
 from service.planning import build_world, parse_request
 from service.protocol import PlanResponse, UrdfRobotSpec
 from viewer.meshcat_server import MeshcatServer, wait_for_interrupt
+from viewer.motion import TimedMotion
 from viewer.scene import draw_plan, export_html, finite_prefix
 
 FloatArray = NDArray[np.float64]
@@ -48,6 +49,7 @@ class ReplyView:
         goal: Tool goal, shape (3,) [m].
         path: Configurations, (K, nq): the reply's path up to its last finite point.
         tool_path: Tool positions, (K, task_dim) [m].
+        timed: The reply's trajectory, which the animation then follows at its own time.
     """
 
     robot: robots.Robot
@@ -55,6 +57,7 @@ class ReplyView:
     goal: FloatArray
     path: FloatArray
     tool_path: FloatArray
+    timed: TimedMotion | None = None
 
     @classmethod
     def create(cls, payload: bytes, reply: PlanResponse) -> ReplyView:
@@ -77,7 +80,14 @@ class ReplyView:
         given = target.position
         goal = given if given is not None else robot.tool_position(request.start)
         path, tool_path = finite_prefix(reply.array("path"), reply.array("tool_path"))
-        return cls(robot, world, goal, path, tool_path)
+        timed = None
+        if reply.trajectory is not None and reply.trajectory.points:
+            points = reply.trajectory.points
+            timed = TimedMotion(
+                np.array([p.time_from_start for p in points]),
+                np.array([p.positions for p in points]),
+            )
+        return cls(robot, world, goal, path, tool_path, timed)
 
 
 def show_reply(view: ReplyView, html: Path | None, live: bool, out: TextIO) -> None:
@@ -98,13 +108,13 @@ def show_reply(view: ReplyView, html: Path | None, live: bool, out: TextIO) -> N
     drawn = (view.robot, view.world, view.goal, view.path, view.tool_path)
     if not live:
         if html is not None:
-            out.write(f"wrote {export_html(html, *drawn)}\n")
+            out.write(f"wrote {export_html(html, *drawn, timed=view.timed)}\n")
         return
     with MeshcatServer() as server:
         if html is not None:
-            out.write(f"wrote {export_html(html, *drawn, server=server)}\n")
+            out.write(f"wrote {export_html(html, *drawn, server=server, timed=view.timed)}\n")
         else:
-            draw_plan(server.visualizer, *drawn)
+            draw_plan(server.visualizer, *drawn, timed=view.timed)
 
         def announce() -> None:
             out.write(f"meshcat: {server.url}  (Ctrl-C to stop)\n")

@@ -4,7 +4,9 @@
 // A field evaluates a configuration into a Point: the same Pinocchio kinematics as
 // robots.Robot.kinematics, the protected rows (the tool point against the coal objects of
 // planners.world.DistanceField, or every body through the rows of robots.BodyScene, both taken
-// from Python, not rebuilt) and the potentials of planners/potentials.py. GradientLoop and
+// from Python, not rebuilt, with the margin taken off as barrier values h = d - margin), the
+// goal's attractive term (a tool position, or include/armplan/goal.hpp's pose, orientation and
+// configuration goals) and the potentials of planners/potentials.py. GradientLoop and
 // ClfCbfLoop run the descent loop of planners/descent.py over a field; ClfCbfLoop fills the QP
 // of planners/qp.py block by block, as the layout's blocks say, and solves it with the scheme of
 // include/armplan/osqp_qp.hpp. The loops stop at the first point where any stopping rule of the
@@ -13,7 +15,8 @@
 // sweep_point_spheres runs the batched sweep of planners/sweep.py over every cell at once,
 // with the closed-form distances of a point to spheres; its Stop codes are exported.
 //
-// The loops release the GIL while they step.
+// The loops release the GIL while they step (each OSQP solve takes it back: see
+// include/armplan/osqp_qp.hpp).
 
 #include <Python.h>
 

@@ -71,7 +71,7 @@ class ClfCbfController(Controller):
             self.params.c_h,
             self.slack_weight,
             limits=self.limits,
-            velocity_bound=self.params.velocity_bound,
+            velocity_bound=self.params.velocity_bounds(nv),
         )
 
     def _fill(self, state: StepState) -> QpBuilder:

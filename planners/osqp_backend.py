@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
+from typing import Final
 
 import coal  # noqa: F401  (loads libcoal before the extension that links it)
 import numpy as np
@@ -76,7 +77,7 @@ class SolveScheme:
         return OSQP_INFTY
 
 
-DEFAULT_SCHEME = SolveScheme()
+DEFAULT_SCHEME: Final[SolveScheme] = SolveScheme()
 """The scheme of every plan."""
 
 

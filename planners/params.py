@@ -83,7 +83,8 @@ class ClfCbfParams:
         c_h: CBF rate ``c_h``.
         m: Slack weight; ``None`` means the repulsive weight ``α`` (the classic choice) for
             planar robots and :data:`SPATIAL_SLACK_WEIGHT` for spatial arms.
-        velocity_bound: Bound on every joint velocity ``|u_i|`` [rad/s] or [m/s]; ``None``
+        velocity_bound: Bound on each joint velocity ``|u_i|`` [rad/s] or [m/s]: one value for
+            every joint, or one per joint (e.g. the URDF's velocity limits); ``None``
             for none.
         joint_limits: Add the joint position limits as barrier rows; ``None`` means yes for
             spatial arms and no for planar robots. Staying inside them is guaranteed for
@@ -97,7 +98,7 @@ class ClfCbfParams:
     c_v: float = 1.0
     c_h: float = 1.0
     m: float | None = None
-    velocity_bound: float | None = None
+    velocity_bound: float | tuple[float, ...] | None = None
     joint_limits: bool | None = None
     clf_shape: Shape | None = None
 
@@ -106,8 +107,31 @@ class ClfCbfParams:
         _positive("c_h", self.c_h)
         if self.m is not None:
             _positive("m", self.m)
-        if self.velocity_bound is not None:
-            _positive("velocity_bound", self.velocity_bound)
+        bound = self.velocity_bound
+        if isinstance(bound, list | tuple):
+            for i, value in enumerate(bound):
+                _positive(f"velocity_bound[{i}]", value)
+            if not bound:
+                raise InvalidParameterError("velocity_bound", bound, "one number > 0 per joint")
+            object.__setattr__(self, "velocity_bound", tuple(float(v) for v in bound))
+        elif bound is not None:
+            _positive("velocity_bound", bound)
+
+    def velocity_bounds(self, nv: int) -> tuple[float, ...] | None:
+        """The bound of each of ``nv`` joints [rad/s], or ``None`` for none.
+
+        Raises:
+            InvalidParameterError: Per-joint bounds that are not ``nv`` values.
+        """
+        bound = self.velocity_bound
+        if bound is None:
+            return None
+        if isinstance(bound, tuple):
+            if len(bound) != nv:
+                allowed = f"one number > 0, or {nv} of them (one per joint)"
+                raise InvalidParameterError("velocity_bound", list(bound), allowed)
+            return bound
+        return (float(bound),) * nv
         if self.clf_shape is not None:
             object.__setattr__(self, "clf_shape", Shape.parse(self.clf_shape))
 

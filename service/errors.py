@@ -12,6 +12,7 @@ from pydantic_core import ErrorDetails
 import goals
 import planners
 import robots
+import trajectories
 from service.protocol import (
     MAX_JSON_DEPTH,
     MAX_SWEEP_CELLS,
@@ -269,6 +270,8 @@ def error_detail(exc: BaseException) -> ErrorDetail:
                 field=exc.field,
                 allowed=list(exc.choices),
             )
+        case trajectories.InvalidLimitError():
+            return ErrorDetail(code=ErrorCode.INVALID_REQUEST, message=str(exc), field=exc.field)
         case goals.UnknownGoalFrameError():
             return ErrorDetail(
                 code=ErrorCode.INVALID_REQUEST,

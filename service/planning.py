@@ -39,11 +39,14 @@ from service.protocol import (
     RobotsReply,
     SweepRequest,
     SweepResponse,
+    TrajectoryReply,
     UrdfRobotSpec,
     WorldSpec,
 )
 from service.urdf_robots import UrdfAccess, UrdfRobots
 from service.worker_view import WorkerView
+from trajectories import JointLimits, Trajectory, time_path
+from viewer.motion import TimedMotion
 
 LOG = logging.getLogger(__name__)
 
@@ -518,6 +521,7 @@ class PlanExecutor:
         """
         request = parse_request(payload)
         problem = self.problem(request)
+        limits = self.limits(request, problem.robot) if request.trajectory else None
         check_start(problem)
         began = time.perf_counter()
         solved: NDArray[np.float64] | None = None
@@ -538,11 +542,29 @@ class PlanExecutor:
         planner = kind.configured(descent, request.clfcbf_params())
         result = planner.plan(problem, cancel)
         elapsed = time.perf_counter() - began
-        if solved is not None:
-            response = self._respond(request, problem, result, elapsed, warnings)
-            update = {"ik_configuration": solved.tolist(), "tool_frame": asked.frame}
-            return response.model_copy(update=update)
-        return self._respond(request, problem, result, elapsed, warnings)
+        timed = None
+        if limits is not None:
+            timed = time_path(problem, result.path, limits, rate=request.trajectory_rate)
+        response = self._respond(request, problem, result, elapsed, warnings, timed)
+        if solved is None:
+            return response
+        update = {"ik_configuration": solved.tolist(), "tool_frame": asked.frame}
+        return response.model_copy(update=update)
+
+    @staticmethod
+    def limits(request: PlanRequest, robot: robots.Robot) -> JointLimits:
+        """The joint limits a request's trajectory keeps.
+
+        Raises:
+            trajectories.InvalidLimitError: A limit <= 0 or of the wrong size.
+        """
+        return JointLimits.for_robot(
+            robot,
+            velocity_scale=request.velocity_scale,
+            acceleration_scale=request.acceleration_scale,
+            velocity=request.velocity_limits,
+            acceleration=request.acceleration_limits,
+        )
 
     def _respond(
         self,
@@ -551,23 +573,34 @@ class PlanExecutor:
         result: planners.PlanResult,
         elapsed: float,
         warnings: list[str],
+        timed: Trajectory | None = None,
     ) -> PlanResponse:
-        """The reply of a plan, drawn in the worker's scene if the request asks for it."""
+        """The reply of a plan, with its trajectory if it was timed.
+
+        A request with ``visualize`` is drawn in the worker's scene, at the trajectory's own
+        time if there is one.
+        """
+        trajectory = None if timed is None else TrajectoryReply.from_trajectory(timed)
         if not request.visualize:
-            return PlanResponse.from_result(
+            response = PlanResponse.from_result(
                 result, request, self.worker_id, elapsed, warnings=warnings, problem=problem
             )
-        shown = self.view.draw(problem, result)
-        return PlanResponse.from_result(
-            result,
-            request,
-            self.worker_id,
-            elapsed,
-            viewer_url=shown.url,
-            viewer_error=shown.error,
-            warnings=warnings,
-            problem=problem,
-        )
+        else:
+            motion = None if timed is None else TimedMotion(timed.times, timed.positions)
+            shown = self.view.draw(problem, result, motion)
+            response = PlanResponse.from_result(
+                result,
+                request,
+                self.worker_id,
+                elapsed,
+                viewer_url=shown.url,
+                viewer_error=shown.error,
+                warnings=warnings,
+                problem=problem,
+            )
+        if trajectory is None:
+            return response
+        return response.model_copy(update={"trajectory": trajectory})
 
     def ik(self, payload: bytes, cancel: planners.CancelFlag | None = None) -> IkResponse:
         """Validate and answer one inverse-kinematics request.

@@ -49,6 +49,7 @@ import robots
 from planners import PlanResult, Problem, Status
 from planners.sweep import SweepGrid, SweepResult
 from service.cancel import CancelReply, CancelRequest
+from trajectories import Trajectory
 
 PROTOCOL_VERSION: Final = 1
 """Version of the messages described here."""
@@ -83,6 +84,8 @@ URDF_ROBOT_PREFIX: Final = "urdf:"
 """Prefix of the name of a URDF robot in replies, e.g. ``urdf:two_link``."""
 MAX_PACKAGE_DIRS: Final = 16
 """Most ``package_dirs`` a URDF robot may have."""
+MAX_RATE_HZ: Final = 1000.0
+"""Highest sampling rate of a trajectory's points [Hz]."""
 MAX_IK_ATTEMPTS: Final = 64
 """Most seeds an inverse-kinematics request may ask for."""
 POSITION_GOAL_TAG: Final = "position_goal"
@@ -199,6 +202,10 @@ NbSteps = Annotated[int, Field(ge=1), AfterValidator(_cap_nb_steps)]
 """A number of path points, 1 to :data:`MAX_NB_STEPS`."""
 TimeLimit = Annotated[Positive, AfterValidator(_cap_time_limit)]
 """A compute deadline [s], > 0 and at most :data:`MAX_TIME_LIMIT_S`."""
+ScaleField = Annotated[float, Field(gt=0.0, le=1.0), BeforeValidator(_reject_non_finite)]
+"""A scale of limits, in (0, 1]."""
+TrajectoryRate = Annotated[float, Field(gt=0.0, le=1000.0), BeforeValidator(_reject_non_finite)]
+"""A sampling rate [Hz], in (0, :data:`MAX_RATE_HZ`]."""
 
 
 class Message(BaseModel):
@@ -677,8 +684,12 @@ class PlanRequest(TargetFields):
             f"and {planners.SPATIAL_SLACK_WEIGHT:g} on spatial arms."
         ),
     )
-    velocity_bound: Positive | None = Field(
-        default=None, description="Bound on every joint velocity (clfcbf) [rad/s] or [m/s]."
+    velocity_bound: Positive | list[Positive] | None = Field(
+        default=None,
+        description=(
+            "Bound on each joint velocity (clfcbf) [rad/s] or [m/s]: one number for every "
+            "joint, or one per joint (e.g. the URDF's limits, from the robots key)."
+        ),
     )
     joint_limits: bool | None = Field(
         default=None,
@@ -686,6 +697,41 @@ class PlanRequest(TargetFields):
             "Add the joint limits as barrier rows (clfcbf); if omitted, yes on spatial arms "
             "and no on planar robots."
         ),
+    )
+    trajectory: bool = Field(
+        default=False,
+        description=(
+            "Also time the plan: its path simplified with certified shortcuts, a curve "
+            "fitted through what is left and checked clear by the margin, then timed "
+            "optimally with TOPP-RA within the joint velocity and acceleration limits; the "
+            "reply's trajectory. Off by default: on the Panda it costs more than the plan."
+        ),
+    )
+    velocity_scale: ScaleField = Field(
+        default=1.0, description="Multiplies every joint velocity limit (trajectory), (0, 1]."
+    )
+    acceleration_scale: ScaleField = Field(
+        default=1.0,
+        description="Multiplies every joint acceleration limit (trajectory), (0, 1].",
+    )
+    velocity_limits: list[Positive] | None = Field(
+        default=None,
+        description=(
+            "Joint velocity limits of the trajectory, one per joint [rad/s] or [m/s]; the "
+            "URDF's if omitted."
+        ),
+    )
+    acceleration_limits: list[Positive] | None = Field(
+        default=None,
+        description=(
+            "Joint acceleration limits of the trajectory, one per joint [rad/s²]; the robot's "
+            "documented defaults if omitted (the Panda's from Franka's datasheet)."
+        ),
+    )
+    trajectory_rate: TrajectoryRate = Field(
+        default=100.0,
+        description=f"Samples per second of the trajectory's points [Hz], at most {MAX_RATE_HZ:g}.",
+        json_schema_extra={"maximum": MAX_RATE_HZ},
     )
     ik: bool = Field(
         default=False,
@@ -730,7 +776,11 @@ class PlanRequest(TargetFields):
             c_v=self.c_v,
             c_h=self.c_h,
             m=self.m,
-            velocity_bound=self.velocity_bound,
+            velocity_bound=(
+                tuple(self.velocity_bound)
+                if isinstance(self.velocity_bound, list)
+                else self.velocity_bound
+            ),
             joint_limits=self.joint_limits,
             clf_shape=None if shape is None else planners.Shape(shape),
         )
@@ -872,6 +922,81 @@ def _finite_or_none(value: float) -> float | None:
     return value if math.isfinite(value) else None
 
 
+class TrajectoryPoint(BaseModel):
+    """One point of a trajectory, as ROS's ``trajectory_msgs/JointTrajectoryPoint``."""
+
+    model_config = ConfigDict(frozen=True)
+
+    positions: list[float] = Field(description="Joint positions [rad] or [m].")
+    velocities: list[float] = Field(description="Joint velocities [rad/s] or [m/s].")
+    accelerations: list[float] = Field(description="Joint accelerations [rad/s²].")
+    time_from_start: float = Field(description="Time of the point from the start [s].")
+
+
+class TrajectoryReply(BaseModel):
+    """A plan timed within joint limits, as ROS's ``trajectory_msgs/JointTrajectory``."""
+
+    model_config = ConfigDict(frozen=True)
+
+    status: Literal["optimal", "polyline", "path_not_clear", "still"] = Field(
+        description=(
+            "optimal: TOPP-RA on the certified curve; polyline: the certified straight "
+            "segments, rest to rest at each corner; path_not_clear: only the path's certified "
+            "prefix is timed; still: the path does not move."
+        )
+    )
+    reason: str = Field(description="One sentence on how it was timed, with the numbers.")
+    joint_names: list[str] = Field(description="Joints, in the order of every point's values.")
+    points: list[TrajectoryPoint] = Field(
+        description="Points at the request's trajectory_rate, and the exact end point."
+    )
+    duration: float = Field(description="Time of the last point [s].")
+    path_length: float = Field(description="Joint-space length of the timed curve [rad].")
+    peak_velocity: list[float] = Field(description="Largest |velocity| per joint [rad/s].")
+    peak_acceleration: list[float] = Field(description="Largest |acceleration| per joint [rad/s²].")
+    velocity_limits: list[float] = Field(description="The velocity limits used [rad/s].")
+    acceleration_limits: list[float] = Field(description="The acceleration limits used [rad/s²].")
+    min_clearance: float | None = Field(
+        description=(
+            "Smallest true distance along the timed curve, obstacles and self pairs, from "
+            "its certified check [m] (null without obstacles)."
+        )
+    )
+    waypoints: int = Field(description="Points of the simplified path the curve goes through.")
+    timing_s: float = Field(description="Time spent simplifying and timing [s].")
+
+    @classmethod
+    def from_trajectory(cls, trajectory: Trajectory) -> TrajectoryReply:
+        """The reply of a computed trajectory."""
+        t = trajectory
+        points = [
+            TrajectoryPoint.model_construct(
+                positions=p.tolist(),
+                velocities=v.tolist(),
+                accelerations=a.tolist(),
+                time_from_start=float(time),
+            )
+            for time, p, v, a in zip(
+                t.times, t.positions, t.velocities, t.accelerations, strict=True
+            )
+        ]
+        return cls.model_construct(
+            status=t.status.value,
+            reason=t.reason,
+            joint_names=list(t.joint_names),
+            points=points,
+            duration=float(t.duration),
+            path_length=float(t.path_length),
+            peak_velocity=[float(v) for v in t.peak_velocity],
+            peak_acceleration=[float(v) for v in t.peak_acceleration],
+            velocity_limits=[float(v) for v in t.limits.velocity],
+            acceleration_limits=[float(v) for v in t.limits.acceleration],
+            min_clearance=_finite_or_none(float(t.min_clearance)),
+            waypoints=len(t.waypoints),
+            timing_s=float(t.timings.total),
+        )
+
+
 class PlanResponse(BaseModel):
     """A plan: the path and how it ended, with who planned it and how long it took."""
 
@@ -921,6 +1046,9 @@ class PlanResponse(BaseModel):
     )
     goal_kind: Literal["position", "pose", "orientation", "configuration"] = Field(
         default="position", description="What the goal fixed."
+    )
+    trajectory: TrajectoryReply | None = Field(
+        default=None, description="With trajectory: the plan timed within the limits."
     )
     ik_configuration: list[float] | None = Field(
         default=None,

@@ -15,6 +15,7 @@ from typing import Final
 
 from planners import PlanResult, Problem
 from viewer.meshcat_server import START_TIMEOUT, MeshcatServer
+from viewer.motion import TimedMotion
 
 LOG = logging.getLogger(__name__)
 
@@ -57,7 +58,9 @@ class WorkerView:
         server = self._server
         return server.pid if server is not None and server.running else None
 
-    def draw(self, problem: Problem, result: PlanResult) -> ViewOutcome:
+    def draw(
+        self, problem: Problem, result: PlanResult, timed: TimedMotion | None = None
+    ) -> ViewOutcome:
         """Draw a plan (world, goal, tool path, robot and its animated motion).
 
         Never raises: any failure is reported in the outcome, so that the plan is not lost.
@@ -65,6 +68,7 @@ class WorkerView:
         Args:
             problem: What was planned (robot, world, goal).
             result: The plan; a diverged plan is shown up to its last finite point.
+            timed: The plan's trajectory: the motion then plays at its own time.
 
         Returns:
             The page of the scene, or why the plan could not be drawn.
@@ -78,7 +82,9 @@ class WorkerView:
                 server = self._running_server()
                 path, tool_path = finite_prefix(result.path, result.tool_path)
                 robot, world = problem.robot, problem.world
-                draw_plan(server.visualizer, robot, world, problem.goal, path, tool_path)
+                draw_plan(
+                    server.visualizer, robot, world, problem.goal, path, tool_path, timed=timed
+                )
             except Exception as exc:  # any drawing failure leaves the plan intact
                 LOG.warning("could not draw the plan in meshcat", exc_info=True)
                 self._discard()

@@ -1,10 +1,10 @@
 """The top-level layout: which package may import which, and no folder holding most of the code.
 
-Layers, from the bottom: ``robots`` ← ``goals`` ← ``planners`` ← ``ik`` ← ``service`` ←
-``clients`` ← ``cli``; ``viewer`` and ``figures`` sit above ``planners`` and below ``cli``. A
-package imports only packages of its own layer or below, and third-party libraries. Every
-import counts: module level, inside functions (lazy imports), under ``TYPE_CHECKING``, and
-relative imports.
+Layers, from the bottom: ``robots`` ← ``goals`` ← ``planners`` ← ``ik`` and ``trajectories``
+← ``service`` ← ``clients`` ← ``cli``; ``viewer`` and ``figures`` sit above ``planners`` and
+below ``cli``. A package imports only packages of its own layer or below, and third-party
+libraries. Every import counts: module level, inside functions (lazy imports), under
+``TYPE_CHECKING``, and relative imports.
 """
 
 from __future__ import annotations
@@ -22,10 +22,26 @@ ALLOWED: dict[str, frozenset[str]] = {
     "ik": frozenset({"robots", "goals", "planners", "ik"}),
     "viewer": frozenset({"robots", "goals", "planners", "viewer"}),
     "figures": frozenset({"robots", "goals", "planners", "viewer", "figures"}),
-    "service": frozenset({"robots", "goals", "planners", "ik", "viewer", "service"}),
-    "clients": frozenset({"robots", "goals", "planners", "ik", "viewer", "service", "clients"}),
+    "trajectories": frozenset({"robots", "goals", "planners", "trajectories"}),
+    "service": frozenset(
+        {"robots", "goals", "planners", "ik", "viewer", "trajectories", "service"}
+    ),
+    "clients": frozenset(
+        {"robots", "goals", "planners", "ik", "viewer", "trajectories", "service", "clients"}
+    ),
     "cli": frozenset(
-        {"robots", "goals", "planners", "ik", "viewer", "figures", "service", "clients", "cli"}
+        {
+            "robots",
+            "goals",
+            "planners",
+            "ik",
+            "viewer",
+            "figures",
+            "trajectories",
+            "service",
+            "clients",
+            "cli",
+        }
     ),
 }
 """Project packages each top-level package may import (anything else is third-party)."""

@@ -18,6 +18,7 @@ from planners import GradientPlanner, PlanResult, Problem, load_world
 from planners.classic import ARM_GRADIENT, POINT_GRADIENT
 from planners.sampling import arclength_indices, frame_indices
 from viewer.meshcat_server import MeshcatServer
+from viewer.motion import FRAME_RATE, TimedMotion
 from viewer.scene import PlanArrays, draw_plan, export_html
 
 __all__ = ["meshcat_server"]
@@ -231,3 +232,23 @@ def test_exported_page_draws_posed_solids_and_scales_the_view(tmp_path: Path) ->
     assert 0.005 < goal_radius < 0.1  # scaled to a metre-sized scene, not the 10 m world's 0.3
     (camera,) = [c for c in commands if c["path"] == "/Cameras/default/rotated/<object>"]
     assert 0.5 < float(np.linalg.norm(camera["value"])) < 5.0
+
+
+def test_a_timed_motion_plays_at_its_own_time(meshcat_server: MeshcatServer) -> None:
+    # a point robot moving 1.5 m in 2.5 s, faster at first: 30 frames a second of its own time
+    times = np.array([0.0, 0.5, 2.5])
+    positions = np.array([[-7.5, 1.5], [-6.5, 1.5], [-6.0, 1.0]])
+    timed = TimedMotion(times, positions)
+    path = np.linspace(positions[0], positions[-1], 30)
+    draw_plan(meshcat_server.visualizer, POINT, WORLD, GOAL[:2], path, timed=timed)
+    anim = _animation(scene_commands(meshcat_server.visualizer.static_html()))
+    (body,) = _tracks(anim).values()
+    keys = body[".position"]
+    assert len(keys) == round(2.5 * FRAME_RATE) + 1
+    (clip,) = {a["clip"]["fps"] for a in anim["animations"]}
+    assert clip == FRAME_RATE  # frame k is at k / 30 s of the trajectory's time
+    at_half = keys[round(0.5 * FRAME_RATE)]
+    np.testing.assert_allclose(at_half["value"], [-6.5, 1.5, 0.0], atol=1e-6)
+    np.testing.assert_allclose(keys[-1]["value"], [-6.0, 1.0, 0.0], atol=1e-6)
+    with pytest.raises(ValueError, match="start at 0 and increase"):
+        TimedMotion(np.array([0.0, 0.0]), positions[:2])

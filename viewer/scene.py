@@ -29,6 +29,7 @@ from planners.sampling import arclength_indices
 from planners.world import World
 from robots import Robot
 from viewer.meshcat_server import MeshcatServer
+from viewer.motion import FRAME_RATE, TimedMotion
 
 FloatArray = NDArray[np.float64]
 
@@ -393,6 +394,28 @@ class PlanScene:
         self.visualizer.set_animation(anim, play=play, repetitions=repetitions)
         return len(indices)
 
+    def animate_timed(
+        self,
+        motion: TimedMotion,
+        rate: float = FRAME_RATE,
+        play: bool = True,
+        repetitions: int = 1,
+    ) -> int:
+        """Animate the robot along a timed motion, at its own pace (one frame per ``1/rate``).
+
+        Returns:
+            The number of frames.
+        """
+        frames = motion.frames(rate)
+        anim = Animation(default_framerate=rate)
+        for frame, q in enumerate(frames):
+            with anim.at_frame(self.visualizer, frame) as at:
+                for name, tf in self.link_transforms(q).items():
+                    at[name].set_transform(tf)
+        self.display(frames[0])
+        self.visualizer.set_animation(anim, play=play, repetitions=repetitions)
+        return len(frames)
+
 
 def scene_extent(world: World, tool_path: ArrayLike) -> float:
     """How far the scene reaches from the origin [m]: obstacles, and the tool's path.
@@ -417,6 +440,7 @@ def draw_plan(
     animate: bool = True,
     duration: float = 6.0,
     repetitions: int = 1,
+    timed: TimedMotion | None = None,
 ) -> PlanScene:
     """Draw a plan into a meshcat visualizer: world, goal, tool path, robot and its motion.
 
@@ -429,8 +453,9 @@ def draw_plan(
         tool_path: Tool positions (N, 2 or 3) [m]; taken from ``plan`` or computed if omitted.
         root: Scene node of the view (one per plan if several are shown side by side).
         animate: Animate the motion; otherwise show the robot at the path's last point.
-        duration: Length of the animation [s].
+        duration: Length of the animation [s] (of an untimed plan).
         repetitions: How many times the animation plays.
+        timed: The plan's trajectory: the motion plays at its own time, not ``duration``.
 
     Returns:
         The scene, to redraw or animate again.
@@ -448,7 +473,9 @@ def draw_plan(
     scene.draw_world(world)
     scene.draw_goal(goal, GOAL_RADIUS * scale)
     scene.draw_tool_path(arrays.tool_path)
-    if animate:
+    if animate and timed is not None:
+        scene.animate_timed(timed, repetitions=repetitions)
+    elif animate:
         scene.animate(arrays.path, duration=duration, repetitions=repetitions)
     else:
         scene.display(arrays.path[-1])
@@ -465,6 +492,7 @@ def plan_html(
     duration: float = 6.0,
     repetitions: int = 1,
     server: MeshcatServer | None = None,
+    timed: TimedMotion | None = None,
 ) -> str:
     """A standalone HTML page of the animated plan (about 1 MB for the two-link arm).
 
@@ -478,6 +506,7 @@ def plan_html(
         repetitions: How many times the animation plays.
         server: A running server to draw into (its whole scene goes into the page); a private
             one is started and stopped if omitted.
+        timed: The plan's trajectory: the motion plays at its own time, not ``duration``.
     """
     if server is None:
         with MeshcatServer() as own:
@@ -490,9 +519,20 @@ def plan_html(
                 duration=duration,
                 repetitions=repetitions,
                 server=own,
+                timed=timed,
             )
     vis = server.visualizer
-    draw_plan(vis, robot, world, goal, plan, tool_path, duration=duration, repetitions=repetitions)
+    draw_plan(
+        vis,
+        robot,
+        world,
+        goal,
+        plan,
+        tool_path,
+        duration=duration,
+        repetitions=repetitions,
+        timed=timed,
+    )
     return str(vis.static_html())
 
 
@@ -507,6 +547,7 @@ def export_html(
     duration: float = 6.0,
     repetitions: int = 1,
     server: MeshcatServer | None = None,
+    timed: TimedMotion | None = None,
 ) -> Path:
     """Write :func:`plan_html`'s page to ``file``; it plays from ``file://``.
 
@@ -520,6 +561,7 @@ def export_html(
         duration: Length of the animation [s].
         repetitions: How many times the animation plays.
         server: A running server to draw into; a private one is started and stopped if omitted.
+        timed: The plan's trajectory: the motion plays at its own time, not ``duration``.
 
     Returns:
         The path written.
@@ -533,6 +575,7 @@ def export_html(
         duration=duration,
         repetitions=repetitions,
         server=server,
+        timed=timed,
     )
     out = Path(file)
     out.write_text(html, encoding="utf-8")
