@@ -45,7 +45,7 @@ from service.protocol import (
 )
 from service.urdf_robots import UrdfAccess, UrdfRobots
 from service.worker_view import WorkerView
-from trajectories import JointLimits, Trajectory, time_path
+from trajectories import JointLimits, Trajectory, TrajectoryError, time_path
 from viewer.motion import TimedMotion
 
 LOG = logging.getLogger(__name__)
@@ -542,14 +542,19 @@ class PlanExecutor:
         planner = kind.configured(descent, request.clfcbf_params())
         result = planner.plan(problem, cancel)
         elapsed = time.perf_counter() - began
-        timed = None
+        timed, untimed = None, None
         if limits is not None:
-            timed = time_path(problem, result.path, limits, rate=request.trajectory_rate)
+            try:
+                timed = time_path(problem, result.path, limits, rate=request.trajectory_rate)
+            except TrajectoryError as exc:  # the plan is answered all the same
+                untimed = f"the path could not be timed: {exc}"
         response = self._respond(request, problem, result, elapsed, warnings, timed)
-        if solved is None:
-            return response
-        update = {"ik_configuration": solved.tolist(), "tool_frame": asked.frame}
-        return response.model_copy(update=update)
+        update: dict[str, object] = {}
+        if untimed is not None:
+            update["trajectory_error"] = untimed
+        if solved is not None:
+            update.update(ik_configuration=solved.tolist(), tool_frame=asked.frame)
+        return response.model_copy(update=update) if update else response
 
     @staticmethod
     def limits(request: PlanRequest, robot: robots.Robot) -> JointLimits:

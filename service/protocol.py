@@ -1050,6 +1050,13 @@ class PlanResponse(BaseModel):
     trajectory: TrajectoryReply | None = Field(
         default=None, description="With trajectory: the plan timed within the limits."
     )
+    trajectory_error: str | None = Field(
+        default=None,
+        description=(
+            "With trajectory: why the plan's path could not be timed (e.g. it left the joint "
+            "limits), the plan itself being in this reply; else null."
+        ),
+    )
     ik_configuration: list[float] | None = Field(
         default=None,
         description=(

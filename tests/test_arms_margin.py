@@ -3,17 +3,14 @@ reply's distances, starts closer than the margin, and the gradient planner's con
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
-import sys
 from functools import cache
-from pathlib import Path
-from types import ModuleType
 from typing import Any
 
 import numpy as np
 import pytest
+from benchmark_modules import load as load_benchmark
 
 import robots
 from planners import (
@@ -31,24 +28,11 @@ from service.errors import StartInCollisionError, error_detail
 from service.planning import PlanExecutor
 from service.protocol import ErrorCode, PlanResponse
 
-ROOT = Path(__file__).resolve().parent.parent
 PROBLEMS = ["P1", "P2", "P3"]
 
 
-def load_module(name: str) -> ModuleType:
-    """A module of ``benchmarks/`` loaded by path (once)."""
-    if name in sys.modules:
-        return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, ROOT / "benchmarks" / f"{name}.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-CLEARANCE = load_module("clearance")
-ARM_PROBLEMS = load_module("arm_problems")
+CLEARANCE = load_benchmark("clearance")
+ARM_PROBLEMS = load_benchmark("arm_problems")
 
 
 def problem(name: str) -> Any:

@@ -3,17 +3,14 @@ independent clearance checker, and the self-collision rows in the CLF-CBF QP."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import re
-import sys
 from functools import cache
-from pathlib import Path
-from types import ModuleType
 from typing import Any
 
 import numpy as np
 import pytest
+from benchmark_modules import load as load_benchmark
 from numpy.typing import NDArray
 
 import robots
@@ -22,7 +19,6 @@ from planners.qp import BARRIER_SLOTS, BarrierRows, build_qp, enforced_rows
 from service.planning import PlanExecutor
 from service.protocol import PlanResponse
 
-ROOT = Path(__file__).resolve().parent.parent
 PANDA = robots.load("panda")
 START = [0.0, -0.6, 0.0, -2.2, 0.0, 1.6, 0.8]
 FOLD = [0.0, -0.6, 0.0, -2.2, 0.0, float(PANDA.lower_limits[5]), 0.8]
@@ -31,20 +27,10 @@ PAIR = re.compile(r"panda_link5_\d / panda_(left|right)finger_\d")
 """How a reason names a self pair of link 5 and a finger."""
 
 
-def load_module(name: str) -> ModuleType:
-    """A module of ``benchmarks/`` loaded by path."""
-    spec = importlib.util.spec_from_file_location(name, ROOT / "benchmarks" / f"{name}.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules.setdefault(name, module)
-    spec.loader.exec_module(module)
-    return module
-
-
 @cache
 def checker() -> Any:
     """The independent checker of the Panda, without obstacles."""
-    clearance = load_module("clearance")
+    clearance = load_benchmark("clearance")
     return clearance.ClearanceChecker(clearance.panda_files(), [])
 
 

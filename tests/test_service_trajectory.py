@@ -2,38 +2,24 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
-import sys
-from pathlib import Path
-from types import ModuleType
 from typing import Any
 
 import numpy as np
 import pytest
+from benchmark_modules import load as load_benchmark
 
 import robots
 from service.errors import error_detail
 from service.planning import PlanExecutor
 from service.protocol import ErrorCode, PlanResponse, schemas
 
-ROOT = Path(__file__).resolve().parent.parent
 PANDA = robots.load("panda")
 FRANKA_ACCELERATION = [15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0]
 """The Panda's joint acceleration limits in Franka's datasheet [rad/s²]."""
 
 
-def _load(name: str) -> ModuleType:
-    spec = importlib.util.spec_from_file_location(name, ROOT / "benchmarks" / f"{name}.py")
-    if spec is None or spec.loader is None:
-        raise ImportError(name)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-ARM_PROBLEMS = _load("arm_problems")
+ARM_PROBLEMS = load_benchmark("arm_problems")
 
 
 @pytest.fixture(scope="module")
@@ -142,3 +128,27 @@ def test_a_plan_without_trajectory_has_none_and_the_schema_names_the_fields(
     ):
         assert name in request, name
     assert "trajectory" in schemas()["response"]["properties"]
+
+
+def test_a_path_that_cannot_be_timed_keeps_its_plan_and_says_why(executor: PlanExecutor) -> None:
+    # ε = 50 throws the point robot far outside its joint limits (the classic world has none)
+    request = {
+        "robot": "point",
+        "planner": "potential",
+        "start": [-7.5, 1.5],
+        "goal": [8.25, 0.0],
+        "epsilon": 50.0,
+        "nb_steps": 30,
+        "trajectory": True,
+    }
+    reply = executor.plan(json.dumps(request).encode())
+    assert reply.status == "collision" and reply.trajectory is None
+    assert reply.trajectory_error is not None
+    assert "outside its limits" in reply.trajectory_error and "joint_x" in reply.trajectory_error
+
+
+def test_a_one_point_plan_is_a_still_trajectory(executor: PlanExecutor) -> None:
+    reply = plan(executor, trajectory=True, nb_steps=1)
+    assert reply.trajectory is not None and reply.trajectory.status == "still"
+    assert reply.trajectory.duration == 0.0 and len(reply.trajectory.points) == 1
+    np.testing.assert_array_equal(reply.trajectory.points[0].positions, reply.path[0])

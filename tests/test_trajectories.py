@@ -2,13 +2,9 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
-import sys
 from dataclasses import replace
 from functools import cache
-from pathlib import Path
-from types import ModuleType
 from typing import Any
 
 import numpy as np
@@ -16,6 +12,7 @@ import pytest
 import toppra
 import toppra.algorithm
 import toppra.constraint
+from benchmark_modules import load as load_benchmark
 
 import robots
 from planners import Problem
@@ -33,26 +30,13 @@ from trajectories import (
 )
 from trajectories.limits import PANDA_ACCELERATION, UR5_ACCELERATION
 
-ROOT = Path(__file__).resolve().parent.parent
 UR5_START = [0.0, -1.2, 1.2, -1.5, -1.5, 0.0]
 UR5_GOAL = [0.27797286, 0.4512332, 0.39463961]
 UR5_SPHERE = [0.4564, 0.2831, 0.4457]
 
 
-def _load(name: str) -> ModuleType:
-    if name in sys.modules:
-        return sys.modules[name]
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    spec = importlib.util.spec_from_file_location(name, ROOT / "benchmarks" / f"{name}.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-AP = _load("arm_problems")
-CL = _load("clearance")
+AP = load_benchmark("arm_problems")
+CL = load_benchmark("clearance")
 
 
 @cache

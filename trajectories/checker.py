@@ -408,7 +408,8 @@ class SegmentChecker:
         pts = np.atleast_2d(np.asarray(points, dtype=float))
         breaks = np.arange(len(pts), dtype=float)
         if len(pts) == 1:
-            return self.check_curve(lambda _: pts[0], np.array([0.0, 0.0]), np.zeros((1, 1)))
+            still = np.zeros((1, pts.shape[1]))
+            return self.check_curve(lambda _: pts[0], np.array([0.0, 0.0]), still)
 
         def position(u: float) -> FloatArray:
             k = min(int(u), len(pts) - 2)
