@@ -27,7 +27,7 @@ from __future__ import annotations
 import math
 from enum import StrEnum
 from pathlib import PurePath
-from typing import Annotated, Any, Final, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Final, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -49,7 +49,9 @@ import robots
 from planners import PlanResult, Problem, Status
 from planners.sweep import SweepGrid, SweepResult
 from service.cancel import CancelReply, CancelRequest
-from trajectories import Trajectory
+
+if TYPE_CHECKING:  # a reply is built from one; importing it loads TOPP-RA and matplotlib
+    from trajectories import Trajectory
 
 PROTOCOL_VERSION: Final = 1
 """Version of the messages described here."""

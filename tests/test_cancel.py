@@ -263,6 +263,17 @@ def _short_plan_time(endpoint: str) -> float:
     return took
 
 
+def _wait_until_planning(endpoint: str, bound: float = 30.0) -> None:
+    """Wait until a worker of ``endpoint`` holds a request (its health says so)."""
+    deadline = time.monotonic() + bound
+    with PlanClient(endpoint, discovery_timeout=30.0) as client:
+        while time.monotonic() < deadline:
+            if any(h.pending >= 1 for h in client.health(timeout=2.0)):
+                return
+            time.sleep(0.05)
+    raise AssertionError(f"no worker of {endpoint} took the request within {bound} s")
+
+
 def test_a_client_that_stops_waiting_cancels_its_plan(service: RunningProcess) -> None:
     with (
         PlanClient(service.listening, attempts=1, discovery_timeout=30.0) as client,
@@ -309,7 +320,7 @@ def test_ctrl_c_of_armplan_plan_exits_130_and_frees_the_worker(
             command, stdin=stdin, stdout=subprocess.PIPE, stderr=subprocess.PIPE
         )
     try:
-        time.sleep(2.0)  # connected, and waiting for the long plan
+        _wait_until_planning(service.listening)  # the command sent it and waits for the reply
         assert process.poll() is None
         process.send_signal(signal.SIGINT)
         out, err = process.communicate(timeout=10.0)
