@@ -15,7 +15,6 @@ the verified answers do not sit on their edge.
 
 from __future__ import annotations
 
-import copy
 import math
 import time
 from dataclasses import dataclass
@@ -206,13 +205,6 @@ def _readonly(q: FloatArray) -> FloatArray:
     out = np.array(q, dtype=float)
     out.setflags(write=False)
     return out
-
-
-def _restarted(problem: Problem, start: FloatArray) -> Problem:
-    """``problem`` from another start, sharing its barrier rows (as ``with_potential`` does)."""
-    other = copy.copy(problem)
-    object.__setattr__(other, "start", _readonly(start))
-    return other
 
 
 def _measure(problem: Problem, goal: Goal, q: FloatArray) -> _Check:
@@ -480,7 +472,7 @@ def solve_ik(
             time_limit=left,
             stop_at_goal=True,
         )
-        plan = ClfCbfPlanner(descent, clfcbf).plan(_restarted(base, seed), cancel)
+        plan = ClfCbfPlanner(descent, clfcbf).plan(base.with_start(seed), cancel)
         status, steps, note = plan.status.value, plan.steps, plan.reason
         last = plan.path[-1]
         if plan.status.value in ("collision", "diverged") and plan.steps > 0:

@@ -81,8 +81,24 @@ class Problem:
 
     def with_potential(self, potential: PotentialParams) -> Problem:
         """The same problem (sharing its barrier rows) with another potential."""
+        return self._sharing_rows(potential=potential)
+
+    def with_start(self, start: ArrayLike) -> Problem:
+        """The same problem (sharing its barrier rows) from another start.
+
+        Raises:
+            robots.ConfigurationError: ``start`` has the wrong size, a non-finite value, or is
+                outside the joint limits.
+        """
+        q0 = self.robot.check_configuration(start, "start")
+        q0.setflags(write=False)
+        return self._sharing_rows(start=q0)
+
+    def _sharing_rows(self, **changes: object) -> Problem:
+        """A shallow copy with ``changes``: the barrier rows (and their scene) are shared."""
         other = copy.copy(self)
-        object.__setattr__(other, "potential", potential)
+        for name, value in changes.items():
+            object.__setattr__(other, name, value)
         return other
 
     @property
