@@ -1,7 +1,8 @@
 """Build of the compiled extensions against Pinocchio, coal and Boost.Python.
 
 ``planners._native`` runs the planners' step loops and the QP solve scheme; ``robots._scene``
-the per-step work of the whole-body distances. Their shared C++ lives in ``include/``.
+the per-step work of the whole-body distances; ``trajectories._advance`` the conservative
+advancement that certifies trajectories. Their shared C++ lives in ``include/``.
 
 The headers and libraries come from the ``pin`` wheel's ``cmeel.prefix`` (a build requirement
 in ``pyproject.toml``); at run time the same libraries are already loaded by ``import
@@ -94,5 +95,8 @@ LIBRARIES = ["pinocchio_collision", "pinocchio_default"]
 
 native = _extension("planners._native", "planners/_native.cpp", [*LIBRARIES, "dl"], COLLISION)
 scene = _extension("robots._scene", "robots/_scene.cpp", [*LIBRARIES, "dl"], COLLISION)
+advance = _extension(
+    "trajectories._advance", "trajectories/_advance.cpp", [*LIBRARIES, "dl"], COLLISION
+)
 
-setup(ext_modules=[native, scene])
+setup(ext_modules=[native, scene, advance])

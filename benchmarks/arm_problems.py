@@ -308,7 +308,8 @@ def request(problem: ArmProblem, influence: float = 0.1, **options: Any) -> dict
         problem: The problem.
         influence: Distance below which each sphere repels [m].
         options: Other request keys (``planner``, ``nb_steps``, ``margin``, ...), passed as
-            they are; ``planner`` defaults to clfcbf.
+            they are; ``planner`` defaults to clfcbf and ``trajectory`` to false (the peers'
+            plans are compared untimed).
     """
     world = {
         "spheres": [],
@@ -325,6 +326,7 @@ def request(problem: ArmProblem, influence: float = 0.1, **options: Any) -> dict
     return {
         "robot": "panda",
         "planner": "clfcbf",
+        "trajectory": False,
         "start": list(problem.start),
         "goal": list(problem.goal),
         "world": world,

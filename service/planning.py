@@ -521,7 +521,9 @@ class PlanExecutor:
         """
         request = parse_request(payload)
         problem = self.problem(request)
-        limits = self.limits(request, problem.robot) if request.trajectory else None
+        limits = (
+            self.limits(request, problem.robot) if request.trajectory_for(problem.robot) else None
+        )
         check_start(problem)
         began = time.perf_counter()
         solved: NDArray[np.float64] | None = None

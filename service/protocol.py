@@ -700,13 +700,13 @@ class PlanRequest(TargetFields):
             "and no on planar robots."
         ),
     )
-    trajectory: bool = Field(
-        default=False,
+    trajectory: bool | None = Field(
+        default=None,
         description=(
             "Also time the plan: its path simplified with certified shortcuts, a curve "
             "fitted through what is left and checked clear by the margin, then timed "
             "optimally with TOPP-RA within the joint velocity and acceleration limits; the "
-            "reply's trajectory. Off by default: on the Panda it costs more than the plan."
+            "reply's trajectory. On for spatial arms and off for planar robots if omitted."
         ),
     )
     velocity_scale: ScaleField = Field(
@@ -751,6 +751,10 @@ class PlanRequest(TargetFields):
             "viewer_url is the page (served on the worker's host, on 127.0.0.1 only)."
         ),
     )
+
+    def trajectory_for(self, robot: robots.Robot) -> bool:
+        """Whether the plan is timed: ``trajectory``, else yes on spatial arms."""
+        return robot.spatial if self.trajectory is None else self.trajectory
 
     def descent_params(self, defaults: planners.DescentParams) -> planners.DescentParams:
         """Loop parameters, with the planner's defaults where the request has none.

@@ -15,8 +15,12 @@ from service.planning import PlanExecutor
 from service.protocol import JSON_ENCODING, ErrorDetail, ErrorReply, PlanResponse
 from service.session import SessionSettings
 
-VOLATILE_FIELDS = frozenset({"worker", "planning_time_s"})
-"""Fields of a plan reply that differ between two computations of the same plan."""
+VOLATILE_FIELDS: dict[str, Any] = {
+    "worker": True,
+    "planning_time_s": True,
+    "trajectory": {"timing_s"},
+}
+"""Fields of a plan reply that differ between two computations of the same plan (wall times)."""
 
 
 @dataclass(frozen=True)
@@ -64,7 +68,7 @@ def ask(
 
 def comparable(reply: PlanResponse) -> dict[str, Any]:
     """A plan reply without the fields that differ between computations of the same plan."""
-    return reply.model_dump(exclude=set(VOLATILE_FIELDS))
+    return reply.model_dump(exclude=VOLATILE_FIELDS)
 
 
 def plan_locally(executor: PlanExecutor, payload: bytes) -> PlanResponse | ErrorDetail:

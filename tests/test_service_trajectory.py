@@ -113,10 +113,22 @@ def test_bad_limits_are_invalid_requests_naming_the_field(
     assert detail.field is not None and detail.field.startswith(field), detail
 
 
+def test_spatial_plans_are_timed_by_default_and_planar_ones_are_not(
+    executor: PlanExecutor,
+) -> None:
+    default = plan(executor)
+    assert default.trajectory is not None and default.trajectory.status == "optimal"
+    assert plan(executor, trajectory=False).trajectory is None
+    planar = {"robot": "point", "planner": "potential", "start": [-7.5, 1.5], "goal": [8.25, 0.0]}
+    assert executor.plan(json.dumps(planar).encode()).trajectory is None
+    timed = executor.plan(json.dumps({**planar, "trajectory": True}).encode())
+    assert timed.trajectory is not None and timed.trajectory.points
+
+
 def test_a_plan_without_trajectory_has_none_and_the_schema_names_the_fields(
     executor: PlanExecutor,
 ) -> None:
-    assert plan(executor).trajectory is None
+    assert plan(executor, trajectory=False).trajectory is None
     request = schemas()["request"]["properties"]
     for name in (
         "trajectory",

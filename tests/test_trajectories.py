@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-from dataclasses import replace
 from functools import cache
 from typing import Any
 
@@ -320,7 +319,7 @@ def test_self_rows_are_certified_on_their_own() -> None:
         hs, ds = selves.evaluate(q)
         return hs - shift, ds - shift
 
-    checker.groups = (obstacles, replace(selves, evaluate=closer))
+    checker.groups = (obstacles, RowGroup.of_function(selves.rows, selves.weights, closer))
     result = checker.check_segment(path[0], path[1])
     assert not result.clear
     assert result.row is not None and problem.protection.is_self(result.row)
@@ -340,7 +339,7 @@ def test_a_long_step_is_certified_only_if_its_ends_cover_its_motion(share: float
         h = np.array([abs(float(q[0]) - 0.5) - 0.001])
         return h, h + problem.margin
 
-    checker.groups = (RowGroup(np.array([0]), weights, barrier),)
+    checker.groups = (RowGroup.of_function(np.array([0]), weights, barrier, share=share),)
     qa, qb = np.zeros(7), np.zeros(7)
     qb[0] = 1.0
     result = checker.check_segment(qa, qb)
@@ -349,3 +348,22 @@ def test_a_long_step_is_certified_only_if_its_ends_cover_its_motion(share: float
     assert result.certified <= 0.5
     qb[0] = 0.4  # ends 0.499 and 0.099 cover the motion 0.4: clear
     assert checker.check_segment(qa, qb).clear
+
+
+def test_a_kept_segment_of_the_path_that_is_not_clear_times_only_the_certified_prefix() -> None:
+    # The path QA → QB goes through the sphere and nothing shortcuts it: its own segment is
+    # kept, certified then, refused, and only the part before the sphere is timed.
+    robot = robots.load("panda")
+    sphere = (tuple(float(v) for v in robot.tool_position((QA + QB) / 2)), 0.04)
+    problem = problem_of(sphere_request("panda", QA.tolist(), [0.3, 0.3, 0.5], [sphere]))
+    independent = CL.ClearanceChecker(AP.robot_files(), [CL.Sphere(*sphere)])
+    path = np.array([QA, QB])
+    assert independent.check(path).obstacle < 0.0
+    traj = time_path(problem, path, JointLimits.for_robot(robot))
+    assert traj.status is TimingStatus.PATH_NOT_CLEAR
+    assert "certified prefix" in traj.reason and "sphere" in traj.reason
+    np.testing.assert_array_equal(traj.positions[0], QA)
+    q, v, _ = traj.sample(np.linspace(0, traj.duration, 2000))
+    assert independent.check(q, max_step=0.004).obstacle >= problem.margin - 1e-6
+    assert np.linalg.norm(q[-1] - QA) > 0.1  # it does move, up to the sphere
+    np.testing.assert_allclose(v[-1], 0.0, atol=1e-9)

@@ -27,10 +27,11 @@ evaluations of the whole scene.
 
 from __future__ import annotations
 
-import bisect
 import math
+import weakref
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -38,7 +39,8 @@ from scipy.interpolate import CubicSpline
 
 from planners import Problem
 from planners.protection import BodyProtection, ToolProtection
-from robots import Robot
+from robots import BodyScene, Robot
+from trajectories import _advance  # type: ignore[attr-defined]
 from trajectories.exceptions import UnsupportedRobotError
 
 FloatArray = NDArray[np.float64]
@@ -157,11 +159,21 @@ class MotionBound:
 
     @classmethod
     def of(cls, problem: Problem) -> MotionBound:
-        """The bound of every row of ``problem``'s protection.
+        """The bound of every row of ``problem``'s protection (kept per whole-body scene).
 
         Raises:
             UnsupportedRobotError: A joint the bound does not cover.
         """
+        protection = problem.protection
+        if isinstance(protection, BodyProtection):
+            known = _BOUNDS.get(protection.scene)
+            if known is None:
+                known = _BOUNDS[protection.scene] = cls._of(problem)
+            return known
+        return cls._of(problem)
+
+    @classmethod
+    def _of(cls, problem: Problem) -> MotionBound:
         robot = problem.robot
         protection = problem.protection
         if isinstance(protection, BodyProtection):
@@ -195,6 +207,10 @@ class MotionBound:
         weights.setflags(write=False)
         radius.setflags(write=False)
         return cls(weights, radius)
+
+
+_BOUNDS: weakref.WeakKeyDictionary[BodyScene, MotionBound] = weakref.WeakKeyDictionary()
+"""The bounds of the whole-body scenes in use (a scene's bodies, obstacles and pairs are fixed)."""
 
 
 @dataclass(frozen=True)
@@ -235,23 +251,129 @@ def _probes(delta: FloatArray) -> list[float]:
     return [k / 2**level for level in range(1, depth + 1) for k in range(1, 2**level, 2)]
 
 
-PositionFn = Callable[[float], FloatArray]
 Evaluator = Callable[[FloatArray], tuple[FloatArray, FloatArray]]
+
+
+def segment_curve(qa: FloatArray, qb: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The straight segment ``qa → qb`` over ``s`` ∈ [0, 1]: coefficients, breaks and speed.
+
+    Returns:
+        ``coef`` (4, 1, nq) of ``qa + s (qb − qa)`` in the layout of a cubic piecewise
+        polynomial (``c0 s³ + c1 s² + c2 s + c3``), ``breaks`` (2,) and ``speed`` (1, nq).
+    """
+    delta = qb - qa
+    coef = np.zeros((4, 1, qa.size))
+    coef[2, 0], coef[3, 0] = delta, qa
+    return coef, np.array([0.0, 1.0]), np.abs(delta)[None, :]
+
+
+def polyline_curve(points: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The polyline through ``points`` (m, nq) over ``index + s``: coefficients, breaks, speed."""
+    delta = np.diff(points, axis=0)
+    coef = np.zeros((4, len(delta), points.shape[1]))
+    coef[2], coef[3] = delta, points[:-1]
+    return coef, np.arange(len(points), dtype=float), np.abs(delta)
 
 
 @dataclass(frozen=True)
 class RowGroup:
-    """Rows certified together, by one evaluation of only them.
+    """Rows certified together, by one compiled advancement over evaluations of only them.
 
     Attributes:
         rows: The group's rows among the protection's, (k,).
         weights: Their motion bounds, (k, nv).
-        evaluate: ``h`` and true distances of the group's rows at a configuration [m].
+        advancer: The compiled advancement (``trajectories._advance.Advancer``) of the rows.
+        robot: The robot whose data a scene's evaluations move (``None`` for a function).
     """
 
     rows: NDArray[np.int64]
     weights: FloatArray
-    evaluate: Evaluator
+    advancer: Any
+    robot: Robot | None = None
+
+    @classmethod
+    def of_scene(
+        cls,
+        scene: BodyScene,
+        scene_rows: NDArray[np.int64],
+        rows: NDArray[np.int64],
+        weights: FloatArray,
+        margin: float,
+        share: float,
+        resolution: float,
+    ) -> RowGroup:
+        """Rows ``scene_rows`` of a whole-body scene (``rows`` among the protection's)."""
+        advancer = _advance.Advancer(
+            scene, np.ascontiguousarray(scene_rows, dtype=np.int64),
+            np.ascontiguousarray(weights, dtype=float), scene.robot.nq, float(margin), share,
+            GROWTH, MAX_SHARE, resolution, CACHE_SIZE,
+        )  # fmt: skip
+        return cls(np.asarray(rows, dtype=np.int64), weights, advancer, scene.robot)
+
+    @classmethod
+    def of_function(
+        cls,
+        rows: NDArray[np.int64],
+        weights: FloatArray,
+        evaluate: Evaluator,
+        share: float = SHARE,
+        resolution: float = RESOLUTION,
+    ) -> RowGroup:
+        """Rows whose ``h`` and true distances a Python function gives at a configuration."""
+        n = len(rows)
+
+        def call(q: list[float]) -> tuple[FloatArray, FloatArray]:
+            h, d = evaluate(np.array(q, dtype=float))
+            return np.ascontiguousarray(h, dtype=float), np.ascontiguousarray(d, dtype=float)
+
+        advancer = _advance.Advancer(
+            call, np.arange(n, dtype=np.int64), np.ascontiguousarray(weights, dtype=float),
+            int(np.shape(weights)[1]), 0.0, share, GROWTH, MAX_SHARE, resolution, CACHE_SIZE,
+        )  # fmt: skip
+        return cls(np.asarray(rows, dtype=np.int64), weights, advancer)
+
+    def evaluate(self, q: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """``h`` and true distances of the group's rows at ``q`` [m] (kept per configuration)."""
+        n = len(self.rows)
+        h, d = np.empty(n), np.empty(n)
+        self.advancer.evaluate(np.ascontiguousarray(q, dtype=float), h, d)
+        self._moved()
+        return h, d
+
+    def advance(
+        self,
+        curve: tuple[FloatArray, FloatArray, FloatArray],
+        seeds: Sequence[float],
+        max_evaluations: int,
+    ) -> tuple[Any, ...]:
+        """The compiled advancement along ``curve`` (coefficients, breaks, speed)."""
+        coef, breaks, speed = (np.ascontiguousarray(a, dtype=float) for a in curve)
+        out = self.advancer.advance(
+            coef, breaks, speed, np.asarray(seeds, dtype=float), int(max_evaluations)
+        )
+        self._moved()
+        return tuple(out)
+
+    def probe(
+        self,
+        curve: tuple[FloatArray, FloatArray, FloatArray],
+        params: Sequence[float],
+        clear: float,
+    ) -> tuple[Any, ...]:
+        """The first of ``params`` along ``curve`` whose smallest ``h`` is ≤ ``clear``."""
+        coef, breaks, _ = (np.ascontiguousarray(a, dtype=float) for a in curve)
+        out = self.advancer.probe(coef, breaks, np.asarray(params, dtype=float), float(clear))
+        self._moved()
+        return tuple(out)
+
+    @property
+    def evaluations(self) -> int:
+        """Configurations this group evaluated."""
+        return int(self.advancer.evaluations)
+
+    def _moved(self) -> None:
+        if self.robot is not None:  # the compiled evaluations moved the robot's data
+            self.robot.data_changed()
 
 
 class SegmentChecker:
@@ -262,7 +384,8 @@ class SegmentChecker:
     protection and self pairs, the obstacle rows and the self rows are certified separately:
     the obstacle rows by a scene of the same bodies and obstacles without the self pairs (a
     fraction of the cost of an evaluation), the self rows (mostly far, so on long steps) by the
-    whole scene.
+    whole scene. Whole-body rows are advanced in compiled code (``trajectories._advance``);
+    other protections' rows by the same compiled advancement over their Python barrier.
 
     Args:
         problem: The problem: robot, obstacles, margin and self pairs of its protection.
@@ -285,50 +408,45 @@ class SegmentChecker:
         self.bound = MotionBound.of(problem)
         self.share = share
         self.resolution = resolution
-        self.evaluations = 0
+        self._own_evaluations = 0
         self._cache: dict[bytes, tuple[FloatArray, FloatArray]] = {}
-        self._partial: dict[bytes, tuple[FloatArray, FloatArray]] = {}
         self.groups = self._row_groups()
+
+    @property
+    def evaluations(self) -> int:
+        """Configurations evaluated so far, by every group and by :meth:`h`."""
+        return self._own_evaluations + sum(g.evaluations for g in self.groups)
 
     def _row_groups(self) -> tuple[RowGroup, ...]:
         """The obstacle rows and the self rows, or all rows as one group."""
         protection = self.problem.protection
         weights = self.bound.weights
         every = np.arange(weights.shape[0], dtype=np.int64)
-        if not isinstance(protection, BodyProtection) or not protection.scene.n_self_pairs:
-            return (RowGroup(every, weights, self.h),)
+        margin, share, res = self.problem.margin, self.share, self.resolution
+        if not isinstance(protection, BodyProtection):
+            return (RowGroup.of_function(every, weights, self._barrier, share, res),)
         scene = protection.scene
+        whole = (RowGroup.of_scene(scene, every, every, weights, margin, share, res),)
+        if not scene.n_self_pairs:
+            return whole
         self_rows = every[scene.self_rows]
         others = np.setdiff1d(every, self_rows)
         if not others.size:
-            return (RowGroup(every, weights, self.h),)
-        reduced = BodyProtection(self.robot, protection.world, protection.margin)
-        if reduced.n_rows != others.size:  # pragma: no cover - the same bodies and obstacles
-            return (RowGroup(every, weights, self.h),)
-
-        def obstacles(q: FloatArray) -> tuple[FloatArray, FloatArray]:
-            key = np.ascontiguousarray(q, dtype=np.float64).tobytes()
-            hit = self._cache.get(key)
-            if hit is not None:
-                return hit[0][others], hit[1][others]
-            part = self._partial.get(key)
-            if part is None:
-                self.evaluations += 1
-                barrier = reduced.barrier(self.robot.kinematics(q))
-                part = (np.asarray(barrier.h, dtype=float), np.asarray(barrier.distance, float))
-                if len(self._partial) >= CACHE_SIZE:
-                    self._partial.clear()
-                self._partial[key] = part
-            return part
-
-        def selves(q: FloatArray) -> tuple[FloatArray, FloatArray]:
-            h, d = self.h(q)
-            return h[self_rows], d[self_rows]
-
+            return whole
+        reduced = BodyProtection(self.robot, protection.world, protection.margin).scene
+        if reduced.n_pairs != others.size:  # pragma: no cover - the same bodies and obstacles
+            return whole
         return (
-            RowGroup(others, weights[others], obstacles),
-            RowGroup(self_rows, weights[self_rows], selves),
+            RowGroup.of_scene(
+                reduced, np.arange(others.size), others, weights[others], margin, share, res
+            ),
+            RowGroup.of_scene(scene, self_rows, self_rows, weights[self_rows], margin, share, res),
         )
+
+    def _barrier(self, q: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Barrier values and true distances of every row at ``q``, evaluated [m]."""
+        barrier = self.problem.protection.barrier(self.robot.kinematics(q))
+        return np.asarray(barrier.h, dtype=float), np.asarray(barrier.distance, dtype=float)
 
     def h(self, q: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Barrier values ``d − margin`` and true distances of every row at ``q`` [m]."""
@@ -336,9 +454,8 @@ class SegmentChecker:
         hit = self._cache.get(key)
         if hit is not None:
             return hit
-        self.evaluations += 1
-        barrier = self.problem.protection.barrier(self.robot.kinematics(q))
-        out = (np.asarray(barrier.h, dtype=float), np.asarray(barrier.distance, dtype=float))
+        self._own_evaluations += 1
+        out = self._barrier(q)
         if len(self._cache) >= CACHE_SIZE:
             self._cache.clear()
         self._cache[key] = out
@@ -351,13 +468,9 @@ class SegmentChecker:
         group, coarse to fine down to :data:`PROBE_STEP`), which then finds them evaluated.
         """
         a = np.asarray(qa, dtype=float)
-        delta = np.asarray(qb, dtype=float) - a
-        group = self.groups[0]
-        for s in _probes(delta):
-            h, _ = group.evaluate(a + s * delta)
-            if h.size and float(h.min()) <= clearance:
-                return False
-        return True
+        b = np.asarray(qb, dtype=float)
+        clear = self.groups[0].probe(segment_curve(a, b), _probes(b - a), clearance)[0]
+        return bool(clear)
 
     def check_segment(
         self,
@@ -380,72 +493,35 @@ class SegmentChecker:
         """
         a = np.asarray(qa, dtype=float)
         b = np.asarray(qb, dtype=float)
-        delta = b - a
+        curve = segment_curve(a, b)
         seeds: list[float] = []
         before = self.evaluations
         if probe:
             group = self.groups[0]
-            for s in _probes(delta):
-                h, d = group.evaluate(a + s * delta)
-                seeds.append(s)
-                row = int(np.argmin(h)) if h.size else -1
-                if h.size and h[row] <= 0.0:
-                    return self._fail(
-                        s, 0.0, int(group.rows[row]), float(d[row]), float(d.min()),
-                        self.evaluations - before,
-                    )  # fmt: skip
-        check = self.check_curve(
-            lambda s: a + s * delta,
-            np.array([0.0, 1.0]),
-            np.abs(delta)[None, :],
-            seeds=seeds,
-            max_evaluations=max_evaluations,
-        )
+            seeds = _probes(b - a)
+            clear, s, _, row, d, min_d, _, _ = group.probe(curve, seeds, 0.0)
+            if not clear:
+                return self._fail(s, 0.0, int(group.rows[row]), d, min_d, self.evaluations - before)
+        check = self.check_curve(curve, seeds=seeds, max_evaluations=max_evaluations)
         return replace(check, evaluations=self.evaluations - before)
 
     def check_polyline(self, points: ArrayLike) -> CurveCheck:
         """Whether the polyline through ``points`` (m, nq) is clear; parameter = index + s."""
         pts = np.atleast_2d(np.asarray(points, dtype=float))
-        breaks = np.arange(len(pts), dtype=float)
         if len(pts) == 1:
-            still = np.zeros((1, pts.shape[1]))
-            return self.check_curve(lambda _: pts[0], np.array([0.0, 0.0]), still)
-
-        def position(u: float) -> FloatArray:
-            k = min(int(u), len(pts) - 2)
-            s = u - k
-            out: FloatArray
-            if s == 0.0:  # the vertices themselves, so that checks sharing them share them
-                out = pts[k]
-            elif s == 1.0:
-                out = pts[k + 1]
-            else:
-                out = pts[k] + s * (pts[k + 1] - pts[k])
-            return out
-
-        return self.check_curve(position, breaks, np.abs(np.diff(pts, axis=0)))
+            pts = np.vstack([pts, pts])
+            coef, _, speed = polyline_curve(pts)
+            return self.check_curve((coef, np.array([0.0, 0.0]), speed))
+        return self.check_curve(polyline_curve(pts))
 
     def check_spline(self, spline: CubicSpline) -> CurveCheck:
         """Whether a cubic spline (scipy's, over its own knots) is clear, as it is."""
-        knots = np.asarray(spline.x, dtype=float)
         coef = np.asarray(spline.c, dtype=float)  # (4, m, nq): c0 t³ + c1 t² + c2 t + c3
-        starts = [float(x) for x in knots[:-1]]
-        last = len(starts) - 1
-
-        def position(u: float) -> FloatArray:
-            """The spline at ``u`` (its own piece polynomial, as scipy evaluates it)."""
-            k = min(max(bisect.bisect_right(starts, u) - 1, 0), last)
-            t = u - starts[k]
-            out: FloatArray = ((coef[0, k] * t + coef[1, k]) * t + coef[2, k]) * t + coef[3, k]
-            return out
-
-        return self.check_curve(position, knots, spline_speed(spline))
+        return self.check_curve((coef, np.asarray(spline.x, dtype=float), spline_speed(spline)))
 
     def check_curve(
         self,
-        position: PositionFn,
-        breaks: FloatArray,
-        speed: FloatArray,
+        curve: tuple[FloatArray, FloatArray, FloatArray],
         *,
         seeds: Sequence[float] = (),
         max_evaluations: int | None = None,
@@ -455,23 +531,35 @@ class SegmentChecker:
         The curve is clear if every group certifies all of it; otherwise the outcome is the
         failure nearest the start, certified up to the smallest certified parameter.
 
+        Each joint's path length from the curve's start is bounded with ``speed``. A stretch
+        ``[u, v]`` whose rows' motion bounds are ``M`` is certified clear when
+        ``h(u) + h(v) > M`` for every row; steps are proposed where the motion bound reaches a
+        share of ``h(u)`` (the share grows after a step certified at once, see :data:`GROWTH`);
+        a stretch that is not certified is bisected.
+
         Args:
-            position: The configuration at a parameter value, (nq,).
-            breaks: Parameter values of the pieces' ends, (m + 1,), increasing.
-            speed: Bound on ``|dq_j/du|`` over each piece, (m, nv) [rad per unit parameter].
+            curve: Piecewise cubic ``coef`` (4, m, nq) (``c0 t³ + c1 t² + c2 t + c3`` over each
+                piece, ``t`` from the piece's start), ``breaks`` (m + 1,) increasing, and
+                ``speed`` (m, nv): a bound on ``|dq_j/du|`` over each piece.
             seeds: Parameter values the first group evaluates on the way (e.g. probes).
             max_evaluations: Evaluations after which a group's check stops, not certified
                 (default: the checker's).
         """
+        cap = self.max_evaluations if max_evaluations is None else max_evaluations
         before = self.evaluations
         checks = []
         for g, group in enumerate(self.groups):
-            check = self._advance(
-                group, position, breaks, speed, seeds if g == 0 else (), max_evaluations
+            clear, u, certified, row, d, min_d, evals, capped = group.advance(
+                curve, seeds if g == 0 else (), cap
             )
+            if clear:
+                checks.append(
+                    CurveCheck(True, u, certified, None, "", math.nan, min_d, evals, "clear")
+                )
+                continue
+            check = self._fail(u, certified, int(group.rows[row]), d, min_d, evals, capped=capped)
             checks.append(check)
-            if not check.clear:
-                break  # the rest of the curve is not certified anyway
+            break  # the rest of the curve is not certified anyway
         evals = self.evaluations - before
         min_d = min(c.min_distance for c in checks)
         failed = [c for c in checks if not c.clear]
@@ -483,132 +571,6 @@ class SegmentChecker:
         first = min(failed, key=lambda c: c.parameter)
         certified = min(c.certified for c in checks)
         return replace(first, certified=certified, min_distance=min_d, evaluations=evals)
-
-    def _advance(
-        self,
-        group: RowGroup,
-        position: PositionFn,
-        breaks: FloatArray,
-        speed: FloatArray,
-        seeds: Sequence[float],
-        max_evaluations: int | None,
-    ) -> CurveCheck:
-        """Conservative advancement of one row group, certified between evaluated points.
-
-        Each joint's path length ``L`` from the curve's start is bounded with ``speed``. A
-        stretch ``[u, v]`` whose rows' motion bounds are ``M = W · L(u, v)`` is certified
-        clear when ``h(u) + h(v) > M`` for every row: a point at motion ``m`` from ``u`` has
-        ``h ≥ max(h(u) − m, h(v) − (M − m)) > 0``. Steps are proposed where the motion bound
-        reaches a share of ``h(u)`` (the share grows after a step certified at once); a
-        stretch that is not certified is bisected.
-        """
-        cap = self.max_evaluations if max_evaluations is None else max_evaluations
-        speed = np.asarray(speed, dtype=float)
-        rates = speed @ group.weights.T  # (m, k): each row's motion bound per unit parameter
-        lengths = np.diff(breaks)[:, None]
-        # Each row's motion bound from the curve's start to each break, (m + 1, k).
-        travel = np.vstack([np.zeros((1, rates.shape[1])), np.cumsum(rates * lengths, axis=0)])
-        start, end = float(breaks[0]), float(breaks[-1])
-        last_piece = len(speed) - 1
-        knots = [float(b) for b in breaks]
-        began = self.evaluations
-
-        def moved(u: float) -> tuple[FloatArray, int]:
-            """Each row's motion bound from the curve's start to ``u``, and ``u``'s piece."""
-            k = min(max(bisect.bisect_right(knots, u) - 1, 0), last_piece) if last_piece else 0
-            return travel[k] + (u - knots[k]) * rates[k], k
-
-        def passes(k: int, target: FloatArray) -> bool:
-            """Whether some row's bound at the end of piece ``k`` passes ``target``."""
-            return bool((travel[k + 1] > target).any())
-
-        def ahead(u: float, at: FloatArray, piece: int, allow: FloatArray) -> float:
-            """The farthest ``v`` ≥ ``u`` whose motion bound from ``u`` stays in ``allow``."""
-            target = at + allow
-            k = piece
-            if not passes(k, target):
-                # Galloping search for the first piece whose end passes the target.
-                lo, step = k + 1, 1
-                while True:
-                    hi = lo + step - 1
-                    if hi >= last_piece:
-                        hi = last_piece
-                        if lo > hi or not passes(hi, target):
-                            return end
-                        break
-                    if passes(hi, target):
-                        break
-                    lo, step = hi + 1, step * 2
-                while lo < hi:
-                    mid = (lo + hi) // 2
-                    if passes(mid, target):
-                        hi = mid
-                    else:
-                        lo = mid + 1
-                k = lo
-            base, first = (at, u) if k == piece else (travel[k], knots[k])
-            rate = rates[k]
-            moving = rate > 0.0
-            du = float(((target[moving] - base[moving]) / rate[moving]).min())
-            return min(knots[k + 1], first + max(du, 0.0))
-
-        Point = tuple[float, FloatArray, FloatArray, FloatArray, int]
-
-        def point(s: float) -> Point:
-            """Parameter, ``h``, distances, motion bounds from the start and piece at ``s``."""
-            hs, ds = group.evaluate(position(s))
-            at, k = moved(s)
-            return s, hs, ds, at, k
-
-        def fail(
-            u: float, certified: float, row: int, d: float, min_d: float, capped: bool = False
-        ) -> CurveCheck:
-            return self._fail(
-                u, certified, int(group.rows[row]), d, min_d, self.evaluations - began,
-                capped=capped,
-            )  # fmt: skip
-
-        u, hu, du_, at_u, piece_u = point(start)
-        if not hu.size:
-            return CurveCheck(True, end, end, None, "", math.nan, math.inf, 0, "no rows")
-        min_d = float(du_.min())
-        row = int(np.argmin(hu))
-        if hu[row] < self.resolution:
-            return fail(u, u, row, float(du_[row]), min_d)
-        pending: list[Point] = [
-            point(s) for s in sorted({float(v) for v in seeds if start < v < end}, reverse=True)
-        ]
-        share = self.share
-        while u < end:
-            fresh = not pending
-            if fresh:
-                v = ahead(u, at_u, piece_u, share * hu)
-                if v <= u:  # no progress possible in floating point
-                    return fail(u, u, row, float(du_[row]), min_d)
-                pending.append(point(v))
-            v, hv, dv, at_v, piece_v = pending[-1]
-            min_d = min(min_d, float(dv.min()))
-            row_v = int(hv.argmin())
-            if hv[row_v] < self.resolution:
-                return fail(v, u, row_v, float(dv[row_v]), min_d)
-            if (hu + hv > at_v - at_u).all():
-                pending.pop()
-                u, hu, du_, at_u, piece_u, row = v, hv, dv, at_v, piece_v, row_v
-                if fresh:
-                    share = min(share * GROWTH, MAX_SHARE)
-                continue
-            if self.evaluations - began >= cap:
-                return fail(u, u, row, float(du_[row]), min_d, capped=True)
-            share = max(share / 2.0, self.share / 4.0)
-            mid = 0.5 * (u + v)
-            if not u < mid < v:
-                return fail(u, u, row, float(du_[row]), min_d)
-            pending.append(point(mid))
-        evals = self.evaluations - began
-        return CurveCheck(
-            True, end, end, None, "", math.nan, min_d, evals,
-            f"certified clear in {evals} evaluations; smallest distance {min_d:.4g} m",
-        )  # fmt: skip
 
     def _fail(
         self,

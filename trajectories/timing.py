@@ -1,8 +1,9 @@
 """Time-optimal, certified-clear trajectories through a planned path.
 
-:func:`time_path` certifies the path's own segments (a path that is not clear is timed up to
-its last certified configuration, with status ``path_not_clear``), simplifies it
-(:mod:`trajectories.simplify`), fits a cubic spline with zero end velocities through the kept
+:func:`time_path` simplifies the path (:mod:`trajectories.simplify`: certified chords and
+shortcuts) and certifies the path's own segments that the simplification keeps (a path that is
+not clear there is timed up to its last certified configuration, with status
+``path_not_clear``), fits a cubic spline with zero end velocities through the kept
 points over their normalized chord-length parameter (``scipy``'s ``CubicSpline``, the same
 ``toppra.SplineInterpolator`` builds with ``bc_type="clamped"``), certifies the spline as it
 is (:meth:`~trajectories.checker.SegmentChecker.check_spline`; joint limits from its exact
@@ -20,6 +21,7 @@ time is stretched uniformly by the smallest factor that brings it back (velociti
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 import time
@@ -74,7 +76,7 @@ class Timings:
     """Wall times of the stages [s].
 
     Attributes:
-        check: Certifying the input path.
+        check: Certifying the input path's segments the simplification keeps.
         simplify: Simplifying it.
         fit: Fitting and certifying the spline.
         parameterize: TOPP-RA and sampling.
@@ -228,6 +230,21 @@ def _fit(
     return None, polyline, None, f"no certified spline after {REFITS} refits ({why})"
 
 
+@functools.lru_cache(maxsize=64)
+def _constraints(velocity: bytes, acceleration: bytes) -> tuple[Any, Any]:
+    """TOPP-RA's joint velocity and acceleration constraints of the limits' bytes.
+
+    Kept per limits: the constraints depend on the limits only, and building them formats
+    their descriptions (about a millisecond).
+    """
+    v = np.frombuffer(velocity, dtype=np.float64)
+    a = np.frombuffer(acceleration, dtype=np.float64)
+    return (
+        toppra.constraint.JointVelocityConstraint(np.c_[-v, v]),
+        toppra.constraint.JointAccelerationConstraint(np.c_[-a, a]),
+    )
+
+
 def _toppra(knots: FloatArray, points: FloatArray, limits: JointLimits) -> Any:
     """TOPP-RA's time-optimal trajectory along the spline, at rest at both ends.
 
@@ -235,10 +252,7 @@ def _toppra(knots: FloatArray, points: FloatArray, limits: JointLimits) -> Any:
         RuntimeError: TOPP-RA found no parameterization.
     """
     path = toppra.SplineInterpolator(knots, points, bc_type="clamped")
-    vel = toppra.constraint.JointVelocityConstraint(np.c_[-limits.velocity, limits.velocity])
-    acc = toppra.constraint.JointAccelerationConstraint(
-        np.c_[-limits.acceleration, limits.acceleration]
-    )
+    vel, acc = _constraints(limits.velocity.tobytes(), limits.acceleration.tobytes())
     grid = np.unique(np.concatenate([np.linspace(0.0, 1.0, GRIDPOINTS), knots]))
     algo = toppra.algorithm.TOPPRA(
         [vel, acc], path, gridpoints=grid, parametrizer="ParametrizeConstAccel"
@@ -376,10 +390,12 @@ def time_path(
         raise InvalidLimitError("rate", rate, "a finite number > 0 [Hz]")
     pts = _check_path(problem, path)
     checker = SegmentChecker(problem)
-    began = time.perf_counter()
     status, notes = TimingStatus.OPTIMAL, []
-    raw = checker.check_polyline(pts)
-    if not raw.clear:
+    simple = simplify(checker, pts, tolerance=tolerance, shortcuts=shortcuts, seed=seed)
+    began = time.perf_counter()
+    kept = simple.points
+    if not all(checker.check_segment(kept[k], kept[k + 1]).clear for k in simple.raw_segments):
+        raw = checker.check_polyline(pts)  # where the path itself is not clear
         last = min(int(raw.certified), len(pts) - 1)
         s = raw.certified - last
         prefix = [*pts[: last + 1]]
@@ -388,9 +404,9 @@ def time_path(
         pts = np.array(prefix)
         status = TimingStatus.PATH_NOT_CLEAR
         notes.append(f"the path is {raw.reason}; its certified prefix is timed")
-    t_check = time.perf_counter() - began
-    simple = simplify(checker, pts, tolerance=tolerance, shortcuts=shortcuts, seed=seed)
+        simple = simplify(checker, pts, tolerance=tolerance, shortcuts=shortcuts, seed=seed)
     points = np.array(simple.points)
+    t_check = time.perf_counter() - began
     t_simplify = simple.seconds
     began = time.perf_counter()
     if len(points) < 2:

@@ -88,7 +88,8 @@ class BodyRows {
   Data& data() const { return data_; }
 
   // Every row at the configuration of the data: distance (n,), body point p1, obstacle (or
-  // second body) point p2 and normal (n, 3, row-major) and gradient (n, nv, row-major).
+  // second body) point p2 and normal (n, 3, row-major) and gradient (n, nv, row-major; left
+  // out when null: then only the joint placements of the data need to be current).
   void compute(double* dist, double* p1, double* p2, double* normal, double* gradient) {
     using Row3 = Eigen::Map<Eigen::Vector3d>;
     if (n_filled_) {
@@ -111,7 +112,7 @@ class BodyRows {
       }
     }
     if (!enclosure_radius_.empty()) enclosures(dist, p1, p2, normal);
-    gradients(p1, p2, normal, gradient);
+    if (gradient != nullptr) gradients(p1, p2, normal, gradient);
   }
 
  private:
