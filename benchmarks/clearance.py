@@ -88,23 +88,43 @@ class Clearance:
         return self.obstacle > 0.0 and self.self_clearance > 0.0
 
 
-def panda_files() -> RobotFiles:
-    """example-robot-data's ``panda_collision.urdf`` and ``panda.srdf``, fingers locked.
+def robot_files(
+    description: str, urdf: str, srdf: str, locked_joints: tuple[str, ...] = ()
+) -> RobotFiles:
+    """example-robot-data's ``<description>/urdf/<urdf>`` and ``<description>/srdf/<srdf>``.
 
     Raises:
-        FileNotFoundError: example-robot-data is not installed or has no Panda.
+        FileNotFoundError: example-robot-data is not installed or has no such robot.
     """
     try:
         dist = importlib.metadata.distribution(ERD_DISTRIBUTION)
     except importlib.metadata.PackageNotFoundError:
         raise FileNotFoundError(f"{ERD_DISTRIBUTION!r} is not installed") from None
     for file in dist.files or ():
-        if file.name == "panda_collision.urdf" and "panda_description" in file.parts:
-            urdf = Path(str(dist.locate_file(file))).resolve()
-            description = urdf.parent.parent
-            share = description.parent.parent.parent
-            return RobotFiles(urdf, (share,), description / "srdf" / "panda.srdf", PANDA_FINGERS)
-    raise FileNotFoundError(f"{ERD_DISTRIBUTION!r} ships no panda_collision.urdf")
+        if file.name == urdf and description in file.parts:
+            path = Path(str(dist.locate_file(file))).resolve()
+            root = path.parent.parent
+            share = root.parent.parent.parent
+            return RobotFiles(path, (share,), root / "srdf" / srdf, locked_joints)
+    raise FileNotFoundError(f"{ERD_DISTRIBUTION!r} ships no {description}/urdf/{urdf}")
+
+
+def panda_files() -> RobotFiles:
+    """example-robot-data's ``panda_collision.urdf`` and ``panda.srdf``, fingers locked.
+
+    Raises:
+        FileNotFoundError: example-robot-data is not installed or has no Panda.
+    """
+    return robot_files("panda_description", "panda_collision.urdf", "panda.srdf", PANDA_FINGERS)
+
+
+def ur5_files() -> RobotFiles:
+    """example-robot-data's ``ur5_robot.urdf`` and ``ur5.srdf``.
+
+    Raises:
+        FileNotFoundError: example-robot-data is not installed or has no UR5.
+    """
+    return robot_files("ur_description", "ur5_robot.urdf", "ur5.srdf")
 
 
 def load(files: RobotFiles) -> tuple[pin.Model, pin.GeometryModel]:

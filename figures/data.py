@@ -27,6 +27,7 @@ from planners.sampling import arclength_indices
 from planners.sweep import SweepGrid, SweepResult, sweep
 from planners.world import Sphere, World
 from robots.outlines import link1_outline, link2_outline
+from rrt import RrtConnectPlanner, RrtParams
 
 FloatArray = NDArray[np.float64]
 
@@ -320,6 +321,27 @@ def path_set(
     return PathSet(describe(params, planner), tuple(runs))
 
 
+FALLBACK_SEED = 0
+"""Seed of figure 19's fallback plans."""
+
+
+def fallback_paths(world: World, robot: robots.Robot) -> tuple[PathSet, PathSet]:
+    """Figure 19: the gradient planner's plans to g1 at α = 50, and the fallback's.
+
+    The same five problems (:data:`QUADRATIC_STRONG`, every start to g1): first as the
+    gradient planner ends them (stalled before g1), then as RRT-Connect plans them
+    (seed :data:`FALLBACK_SEED`), which is what a request with ``"fallback": "rrtconnect"``
+    answers.
+    """
+    local = path_set(world, robot, QUADRATIC_STRONG, goals=(0,))
+    planner = RrtConnectPlanner(RrtParams(seed=FALLBACK_SEED))
+    runs = tuple(
+        PathRun(run.scenario, planner.plan(run.scenario.problem(world, robot)))
+        for run in local.runs
+    )
+    return local, PathSet(f"RRT-Connect fallback, seed {FALLBACK_SEED}", runs)
+
+
 def control_field(
     world: World,
     robot: robots.Robot,
@@ -401,6 +423,7 @@ __all__ = [
     "ARM_GRADIENT",
     "CONIC_COARSE",
     "CONIC_FINE",
+    "FALLBACK_SEED",
     "POINT_CLFCBF",
     "POINT_GRADIENT",
     "QUADRATIC_STRONG",

@@ -358,6 +358,23 @@ def draw_arm(fig: Figure, inputs: Inputs, data: tuple[fd.ArmPanel, ...]) -> None
         ax.set_visible(False)
 
 
+def draw_fallback(fig: Figure, inputs: Inputs, data: tuple[fd.PathSet, fd.PathSet]) -> None:
+    """Figure 19: the stalled local plans to g1 beside the fallback's plans from the same starts."""
+    axes = fig.subplots(1, 2, squeeze=False)[0]
+    for ax, pset in zip(axes, data, strict=True):
+        _world_axes(ax, inputs.world)
+        for run in pset.runs:
+            s = run.scenario.start
+            color = START_COLORS[s % len(START_COLORS)]
+            res = run.result
+            label = f"s{s + 1}: {res.status.value}, {res.final_distance:.3g} m from g1"
+            ax.plot(*res.tool_path.T, "-", color=color, linewidth=1.3, label=label)
+            ax.plot(*res.tool_path[0], "o", color=color, markersize=5)
+            ax.plot(*res.tool_path[-1], "s", color=color, markersize=4)
+        ax.set_title(pset.label, fontsize=9)
+        ax.legend(fontsize=7, loc="lower left")
+
+
 def draw_success_map(fig: Figure, inputs: Inputs, data: fd.SuccessMap) -> None:
     """Figure 18: per shape, the α × ε cells colored by the fraction of plans that arrive."""
     grid = data.sweep.grid
@@ -430,6 +447,10 @@ def _success_map(inputs: Inputs) -> fd.SuccessMap:
 
 def _sign(inputs: Inputs) -> tuple[fd.SignSample, ...]:
     return fd.sign_samples()
+
+
+def _fallback(inputs: Inputs) -> tuple[fd.PathSet, fd.PathSet]:
+    return fd.fallback_paths(inputs.world, inputs.point)
 
 
 def _world(inputs: Inputs) -> World:
@@ -583,8 +604,17 @@ FIGURES: tuple[FigureSpec[Any], ...] = (
         draw_success_map,
         (12.0, 5.5),
     ),
+    FigureSpec(
+        19,
+        "fallback_alpha50",
+        f"{_PATHS.replace(' and g2', '')} at α = 50: stalled before g1 (left); the same "
+        "requests with fallback, answered by RRT-Connect (right)",
+        _fallback,
+        draw_fallback,
+        (13.0, 6.5),
+    ),
 )
-"""Figures 1–18 of the report, in order."""
+"""Figures 1–19 of the report, in order."""
 
 
 def figure(number: int) -> FigureSpec[Any]:

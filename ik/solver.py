@@ -236,6 +236,8 @@ def _polish_step(problem: Problem, check: _Check) -> FloatArray | None:
     """One damped Gauss-Newton step under the barrier rows and the limits, or ``None``."""
     robot = problem.robot
     q = check.q
+    if not np.all((robot.lower_limits <= q) & (q <= robot.upper_limits)):
+        return None  # no step within the limits from outside them
     state = robot.kinematics(q)
     res = residual(problem.goal_spec, robot, state)
     barrier = problem.protection.barrier(state)
@@ -437,7 +439,8 @@ def solve_ik(
     base = Problem.create(
         robot, world, seeds[0], goal, protect=protect, margin=margin, self_collision=self_collision
     )
-    clfcbf = ClfCbfParams(c_v=params.c_v, c_h=params.c_h)
+    # The answer must be inside the joint limits: the descent keeps them on every robot.
+    clfcbf = ClfCbfParams(c_v=params.c_v, c_h=params.c_h, joint_limits=True)
     attempts: list[IkAttempt] = []
     best: _Check | None = None
     stop: IkStatus | None = None

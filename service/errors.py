@@ -12,6 +12,7 @@ from pydantic_core import ErrorDetails
 import goals
 import planners
 import robots
+import rrt
 import trajectories
 from service.protocol import (
     MAX_JSON_DEPTH,
@@ -270,7 +271,7 @@ def error_detail(exc: BaseException) -> ErrorDetail:
                 field=exc.field,
                 allowed=list(exc.choices),
             )
-        case trajectories.InvalidLimitError():
+        case trajectories.InvalidLimitError() | rrt.InvalidRrtParameterError():
             return ErrorDetail(code=ErrorCode.INVALID_REQUEST, message=str(exc), field=exc.field)
         case goals.UnknownGoalFrameError():
             return ErrorDetail(

@@ -18,6 +18,8 @@ import planners
 import robots
 from ik import IkParams, IkResult, IkStatus, solve_ik
 from planners.sweep import sweep, sweep_pairs
+from rrt import RrtConnectPlanner, RrtParams
+from rrt.params import TIME_LIMIT as RRT_TIME_LIMIT
 from service.errors import (
     MalformedJsonError,
     NestingTooDeepError,
@@ -33,6 +35,7 @@ from service.protocol import (
     IkRequest,
     IkResponse,
     JointInfo,
+    LocalAttempt,
     PlanRequest,
     PlanResponse,
     RobotInfo,
@@ -304,14 +307,18 @@ def _finite(value: float) -> float | None:
     return float(value) if np.isfinite(value) else None
 
 
+def _goal_tolerance(request: PlanRequest, robot: robots.Robot) -> float:
+    """The request's goal tolerance, else the robot's default [m]."""
+    if request.goal_tolerance is not None:
+        return request.goal_tolerance
+    return planners.SPATIAL_GOAL_TOLERANCE if robot.spatial else 0.01
+
+
 def _plan_ik(
     request: PlanRequest, problem: planners.Problem, cancel: planners.CancelFlag | None
 ) -> IkResult:
     """The inverse kinematics of a plan request's goal, its start the first seed."""
-    robot = problem.robot
-    tolerance = request.goal_tolerance
-    if tolerance is None:
-        tolerance = planners.SPATIAL_GOAL_TOLERANCE if robot.spatial else 0.01
+    tolerance = _goal_tolerance(request, problem.robot)
     budget = IkParams().time_limit
     if request.time_limit is not None:
         budget = min(budget, request.time_limit)
@@ -322,7 +329,7 @@ def _plan_ik(
         joint=request.joint_tolerance,
     )
     return solve_ik(
-        robot,
+        problem.robot,
         problem.world,
         problem.goal_spec,
         params=params,
@@ -332,6 +339,44 @@ def _plan_ik(
         protect=problem.protect,
         cancel=cancel,
     )
+
+
+FALLBACK_STATUSES: Final = frozenset(
+    {
+        planners.Status.STALLED,
+        planners.Status.COLLISION,
+        planners.Status.INFEASIBLE,
+        planners.Status.DIVERGED,
+        planners.Status.MAX_STEPS,
+    }
+)
+"""How a local plan ends when the fallback plans again (``max_steps`` only short of the goal)."""
+
+
+def _falls_back(result: planners.PlanResult) -> bool:
+    """Whether a local plan failed in a way a sampling-based plan may fix."""
+    return result.status in FALLBACK_STATUSES and not result.goal_reached
+
+
+def _plan_rrt(
+    request: PlanRequest,
+    problem: planners.Problem,
+    cancel: planners.CancelFlag | None,
+    began: float,
+) -> planners.PlanResult:
+    """RRT-Connect on ``problem``, within what is left of the request's time limit.
+
+    The budget is the request's ``time_limit`` (or :data:`rrt.params.TIME_LIMIT`) less the
+    time since ``began``; the goal tolerances are the request's (the robot's defaults).
+    """
+    tolerance = _goal_tolerance(request, problem.robot)
+    budget = request.time_limit if request.time_limit is not None else RRT_TIME_LIMIT
+    left = budget - (time.perf_counter() - began)
+    planner = RrtConnectPlanner(
+        RrtParams(seed=request.seed, time_limit=max(left, 1e-3)),
+        goals.GoalTolerance(tolerance, request.orientation_tolerance, request.joint_tolerance),
+    )
+    return planner.plan(problem, cancel)
 
 
 def _unreachable(problem: planners.Problem, answer: IkResult) -> planners.PlanResult:
@@ -539,10 +584,18 @@ class PlanExecutor:
             target = goals.Goal.configuration_goal(problem.robot, solved)
             problem = self.problem(request, target)
         warnings = goal_warnings(problem)
-        kind = planners.PLANNERS[request.planner]
-        descent = request.descent_params(kind.default_descent(problem.robot))
-        planner = kind.configured(descent, request.clfcbf_params())
-        result = planner.plan(problem, cancel)
+        local: LocalAttempt | None = None
+        name = request.planner
+        if name == "rrtconnect":
+            result = _plan_rrt(request, problem, cancel, began)
+        else:
+            kind = planners.PLANNERS[name]
+            descent = request.descent_params(kind.default_descent(problem.robot))
+            planner = kind.configured(descent, request.clfcbf_params())
+            result = planner.plan(problem, cancel)
+            if request.fallback_for(problem.robot) and _falls_back(result):
+                local = LocalAttempt.of(name, result, time.perf_counter() - began)
+                result = _plan_rrt(request, problem, cancel, began)
         elapsed = time.perf_counter() - began
         timed, untimed = None, None
         if limits is not None:
@@ -554,6 +607,8 @@ class PlanExecutor:
         update: dict[str, object] = {}
         if untimed is not None:
             update["trajectory_error"] = untimed
+        if local is not None:
+            update.update(planner_used=RrtConnectPlanner.name, local_attempt=local)
         if solved is not None:
             update.update(ik_configuration=solved.tolist(), tool_frame=asked.frame)
         return response.model_copy(update=update) if update else response

@@ -109,8 +109,14 @@ UNION_TAGS: Final = frozenset(
 )
 """Every validation tag that may appear in a pydantic error location."""
 
-PlannerName = Literal["potential", "clfcbf"]
-"""Name of a planner in a request."""
+LocalPlannerName = Literal["potential", "clfcbf"]
+"""Name of a local (descent) planner: the planners of a sweep."""
+PlannerName = Literal["potential", "clfcbf", "rrtconnect"]
+"""Name of a planner in a request: a local planner, or the sampling-based RRT-Connect."""
+FallbackName = Literal["rrtconnect", "none"]
+"""What a local plan that fails falls back to."""
+MAX_SEED: Final = 2**31 - 2
+"""Largest seed of a plan's sampling-based search."""
 ShapeName = Literal["conic", "quadratic"]
 """Shape of the attractive potential in a request."""
 ProtectName = Literal["tool", "body"]
@@ -735,6 +741,24 @@ class PlanRequest(TargetFields):
         description=f"Samples per second of the trajectory's points [Hz], at most {MAX_RATE_HZ:g}.",
         json_schema_extra={"maximum": MAX_RATE_HZ},
     )
+    fallback: FallbackName | None = Field(
+        default=None,
+        description=(
+            "When a potential or clfcbf plan ends stalled, collision, infeasible, diverged or "
+            "max_steps short of the goal, plan again with RRT-Connect (within what is left of "
+            "time_limit) and answer that plan; the reply's planner_used and local_attempt say "
+            "so. On (rrtconnect) for spatial arms and off (none) for planar robots if omitted."
+        ),
+    )
+    seed: int = Field(
+        default=0,
+        ge=0,
+        le=MAX_SEED,
+        description=(
+            "Seed of RRT-Connect (planner rrtconnect or the fallback) and of its "
+            "inverse-kinematics seeds: the same seed gives the same plan."
+        ),
+    )
     ik: bool = Field(
         default=False,
         description=(
@@ -755,6 +779,12 @@ class PlanRequest(TargetFields):
     def trajectory_for(self, robot: robots.Robot) -> bool:
         """Whether the plan is timed: ``trajectory``, else yes on spatial arms."""
         return robot.spatial if self.trajectory is None else self.trajectory
+
+    def fallback_for(self, robot: robots.Robot) -> bool:
+        """Whether a failed local plan falls back to RRT-Connect: else yes on spatial arms."""
+        if self.fallback is None:
+            return robot.spatial
+        return self.fallback == "rrtconnect"
 
     def descent_params(self, defaults: planners.DescentParams) -> planners.DescentParams:
         """Loop parameters, with the planner's defaults where the request has none.
@@ -827,7 +857,7 @@ Index = Annotated[int, Field(ge=0)]
 """An index into a world's starts or goals."""
 
 
-def _default_planners() -> list[PlannerName]:
+def _default_planners() -> list[LocalPlannerName]:
     return ["potential"]
 
 
@@ -854,7 +884,7 @@ class SweepRequest(Message):
             "A shipped world by name, or an inline world (its starts and goals are planned)."
         ),
     )
-    planner: list[PlannerName] = Field(
+    planner: list[LocalPlannerName] = Field(
         default_factory=_default_planners, min_length=1, description="Planners to cross."
     )
     shape: list[ShapeName] = Field(
@@ -1003,6 +1033,34 @@ class TrajectoryReply(BaseModel):
         )
 
 
+class LocalAttempt(BaseModel):
+    """The local plan that failed before a fallback answered, as it ended."""
+
+    model_config = ConfigDict(frozen=True)
+
+    planner: LocalPlannerName = Field(description="The local planner.")
+    status: Status = Field(description="Why it stopped.")
+    reason: str = Field(description="Its reason, with the numbers behind it.")
+    steps: int = Field(description="Steps it took.")
+    failed_step: int | None = Field(description="The step that failed, if one did.")
+    final_distance: float | None = Field(description="Its last tool position to the goal [m].")
+    planning_time_s: float = Field(description="Time it took [s].")
+
+    @classmethod
+    def of(cls, planner: LocalPlannerName, result: PlanResult, seconds: float) -> LocalAttempt:
+        """The attempt of ``planner`` that ended as ``result`` after ``seconds`` [s]."""
+        final = float(result.final_distance)
+        return cls(
+            planner=planner,
+            status=Status(result.status),
+            reason=str(result.reason),
+            steps=int(result.steps),
+            failed_step=None if result.failed_step is None else int(result.failed_step),
+            final_distance=final if math.isfinite(final) else None,
+            planning_time_s=float(seconds),
+        )
+
+
 class PlanResponse(BaseModel):
     """A plan: the path and how it ended, with who planned it and how long it took."""
 
@@ -1062,6 +1120,17 @@ class PlanResponse(BaseModel):
             "With trajectory: why the plan's path could not be timed (e.g. it left the joint "
             "limits), the plan itself being in this reply; else null."
         ),
+    )
+    planner_used: PlannerName | None = Field(
+        default=None,
+        description=(
+            "The planner whose plan this is: the request's, or rrtconnect when the fallback "
+            "answered."
+        ),
+    )
+    local_attempt: LocalAttempt | None = Field(
+        default=None,
+        description="When the fallback answered: the local plan that failed, as it ended.",
     )
     ik_configuration: list[float] | None = Field(
         default=None,
@@ -1140,6 +1209,7 @@ class PlanResponse(BaseModel):
             id=request.id,
             robot=request.robot_name,
             planner=request.planner,
+            planner_used=request.planner,
             status=Status(result.status),
             reason=str(result.reason),
             succeeded=bool(result.succeeded),
@@ -1186,7 +1256,7 @@ class SweepRow(BaseModel):
 
     model_config = ConfigDict(frozen=True)
 
-    planner: PlannerName = Field(description="Planner.")
+    planner: LocalPlannerName = Field(description="Planner.")
     shape: ShapeName = Field(description="Attractive shape.")
     repulsive_weight: float = Field(description="Repulsive weight α.")
     epsilon: float = Field(description="Step size ε.")

@@ -1,4 +1,4 @@
-"""``armplan figures``: all 18 files, and the data behind each equals the planners' output.
+"""``armplan figures``: all 19 files, and the data behind each equals the planners' output.
 
 The expected parameters of each figure are written out here from the classic report, apart
 from :mod:`figures.drawing`, so that a figure drawn with the wrong parameters fails.
@@ -33,6 +33,7 @@ from planners import (
     load_world,
 )
 from planners.sweep import SweepGrid, sweep
+from rrt import RrtConnectPlanner, RrtParams
 
 WORLD = load_world("sphereworld")
 POINT = robots.load("point")
@@ -79,24 +80,24 @@ def data() -> dict[int, Any]:
     return {spec.number: spec.compute(inputs) for spec in FIGURES}
 
 
-def test_command_writes_all_18_figures(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_command_writes_all_19_figures(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "figures"
     code = main(["figures", "--out", str(out), "--grid", "21", "--control-grid", "5"])
     files = sorted(out.iterdir())
 
     assert code == 0
-    assert [f.name[:5] for f in files] == [f"fig{n:02d}" for n in range(1, 19)]
+    assert [f.name[:5] for f in files] == [f"fig{n:02d}" for n in range(1, 20)]
     assert [f.name for f in files] == sorted(spec.filename for spec in FIGURES)
     for f in files:
         with Image.open(f) as img:
             assert img.format == "PNG" and img.width >= 600 and img.height >= 400
             assert np.asarray(img.convert("L")).std() > 10.0  # not a blank page
-    assert f"wrote 18 figures to {out}" in capsys.readouterr().err
+    assert f"wrote 19 figures to {out}" in capsys.readouterr().err
 
 
 def test_every_figure_has_data_and_a_titled_spec(data: dict[int, Any]) -> None:
-    assert sorted(data) == list(range(1, 19))
-    assert set(PATH_FIGURES) | set(FIELD_FIGURES) | {1, 2, 16, 17, 18} == set(data)
+    assert sorted(data) == list(range(1, 20))
+    assert set(PATH_FIGURES) | set(FIELD_FIGURES) | {1, 2, 16, 17, 18, 19} == set(data)
     for spec in FIGURES:
         assert spec.title and spec.filename.endswith(".png")
     assert "α = 50" in FIGURES[12].title and "ε = 0.02" in FIGURES[9].title
@@ -244,3 +245,22 @@ def test_figure_18_fractions_equal_the_sweep(data: dict[int, Any]) -> None:
                 assert len(cells) == pairs
                 assert success.fraction[i, j, k] == sum(arrived) / pairs
     assert success.fraction.min() < 0.5 < success.fraction.max()
+
+
+def test_figure_19_shows_the_stalled_plans_and_the_fallback_s_from_the_same_starts(
+    data: dict[int, Any],
+) -> None:
+    local, fallback = data[19]
+    expected = fd.path_set(WORLD, POINT, fd.QUADRATIC_STRONG, goals=(0,))
+    assert [r.scenario for r in local.runs] == [r.scenario for r in expected.runs]
+    assert len(local.runs) == len(fallback.runs) == 5
+    for run, other in zip(local.runs, expected.runs, strict=True):
+        assert run.result.status == other.result.status == "stalled"
+        np.testing.assert_array_equal(run.result.path, other.result.path)
+    planner = RrtConnectPlanner(RrtParams(seed=fd.FALLBACK_SEED))
+    goal = WORLD.goals[0, :2]
+    for run in fallback.runs:
+        assert run.result.status == "converged" and run.result.goal_reached
+        assert np.linalg.norm(run.result.path[-1] - goal) <= 0.01
+        again = planner.plan(run.scenario.problem(WORLD, POINT))
+        np.testing.assert_array_equal(run.result.path, again.path)

@@ -21,13 +21,26 @@ ALLOWED: dict[str, frozenset[str]] = {
     "planners": frozenset({"robots", "goals", "planners"}),
     "ik": frozenset({"robots", "goals", "planners", "ik"}),
     "viewer": frozenset({"robots", "goals", "planners", "viewer"}),
-    "figures": frozenset({"robots", "goals", "planners", "viewer", "figures"}),
+    "figures": frozenset(
+        {"robots", "goals", "planners", "ik", "trajectories", "rrt", "viewer", "figures"}
+    ),
     "trajectories": frozenset({"robots", "goals", "planners", "trajectories"}),
+    "rrt": frozenset({"robots", "goals", "planners", "ik", "trajectories", "rrt"}),
     "service": frozenset(
-        {"robots", "goals", "planners", "ik", "viewer", "trajectories", "service"}
+        {"robots", "goals", "planners", "ik", "viewer", "trajectories", "rrt", "service"}
     ),
     "clients": frozenset(
-        {"robots", "goals", "planners", "ik", "viewer", "trajectories", "service", "clients"}
+        {
+            "robots",
+            "goals",
+            "planners",
+            "ik",
+            "viewer",
+            "trajectories",
+            "rrt",
+            "service",
+            "clients",
+        }
     ),
     "cli": frozenset(
         {
@@ -38,6 +51,7 @@ ALLOWED: dict[str, frozenset[str]] = {
             "viewer",
             "figures",
             "trajectories",
+            "rrt",
             "service",
             "clients",
             "cli",

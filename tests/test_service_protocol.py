@@ -14,6 +14,7 @@ import planners
 import robots
 from clients import encode_request
 from clients.discovery import WorkerRegistry
+from rrt import RrtConnectPlanner
 from service.errors import error_detail, field_path
 from service.keys import Endpoint, InvalidPrefixError, Keys
 from service.planning import WORLD_CACHE_SIZE, PlanExecutor, parse_request
@@ -26,6 +27,7 @@ from service.protocol import (
     MAX_SWEEP_CELLS,
     MAX_TIME_LIMIT_S,
     ErrorCode,
+    LocalPlannerName,
     PlannerName,
     PlanRequest,
     PlanResponse,
@@ -140,7 +142,8 @@ def test_messages_name_what_is_allowed(executor: PlanExecutor) -> None:
         with pytest.raises(Exception) as caught:
             executor.plan(payload)
         details[name] = error_detail(caught.value)
-    assert "'potential' or 'clfcbf'" in details["planner"].message
+    assert "'potential', 'clfcbf' or 'rrtconnect'" in details["planner"].message
+    assert details["planner"].allowed == ["potential", "clfcbf", "rrtconnect"]
     assert details["robot"].allowed == robots.names()
     assert details["world"].allowed == planners.shipped_worlds()
     assert details["field"].field == "potential.alpha"
@@ -342,7 +345,8 @@ def test_defaults_are_the_planners_classic_ones(
 
 
 def test_the_request_names_the_planners_of_the_registry() -> None:
-    assert set(get_args(PlannerName)) == set(planners.PLANNER_NAMES)
+    assert set(get_args(LocalPlannerName)) == set(planners.PLANNER_NAMES)
+    assert set(get_args(PlannerName)) == {*planners.PLANNER_NAMES, RrtConnectPlanner.name}
 
 
 def test_schemas_describe_the_messages() -> None:

@@ -461,6 +461,24 @@ class SegmentChecker:
         self._cache[key] = out
         return out
 
+    def clear_at(self, q: ArrayLike) -> bool:
+        """Whether ``q`` is inside the joint limits with every barrier value ≥ the resolution.
+
+        The configurations a certified segment may start or end at; each group is evaluated
+        once (kept for the checks that meet ``q`` again), the next only if the first passes.
+        """
+        x = np.asarray(q, dtype=float)
+        robot = self.robot
+        if not (np.all(np.isfinite(x)) and np.all(robot.lower_limits <= x)):
+            return False
+        if not np.all(x <= robot.upper_limits):
+            return False
+        for group in self.groups:
+            h, _ = group.evaluate(x)
+            if h.size and not float(h.min()) >= self.resolution:
+                return False
+        return True
+
     def probe_segment(self, qa: ArrayLike, qb: ArrayLike, clearance: float = 0.0) -> bool:
         """Whether the probes of ``qa → qb`` all have ``h > clearance`` [m] (no certification).
 

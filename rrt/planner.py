@@ -1,0 +1,211 @@
+"""RRT-Connect as a planner of the service: a :class:`planners.PlanResult` for a problem.
+
+The search (:func:`rrt.search.connect`) runs in the box of the joint limits. A configuration is
+valid when :meth:`trajectories.SegmentChecker.clear_at` says so (every obstacle, whole-body and
+self row at least its resolution beyond the margin: the problem's own protection, in compiled
+code), a motion when :meth:`~trajectories.SegmentChecker.check_segment` certifies it by
+conservative advancement (its resolution follows the clearance, it is not a fixed step). The
+goals are the goal configuration, or several inverse-kinematics solutions of a position or
+pose goal (:func:`rrt.targets.find_targets`). The path found is simplified by certified
+shortcuts (:func:`trajectories.simplify`) and sampled every :attr:`RrtParams.step` along its
+straight certified segments; every point is then evaluated like a descent's (tool position,
+potential, clearance).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+
+import numpy as np
+from numpy.typing import NDArray
+
+from goals import GoalTolerance, residual
+from planners import CancelFlag, PlanResult, Problem, Status
+from planners.descent import evaluate
+from rrt.params import IK_SHARE, RrtParams
+from rrt.search import SearchStatus, connect
+from rrt.targets import TargetStatus, find_targets
+from trajectories import SegmentChecker, simplify
+
+FloatArray = NDArray[np.float64]
+
+_TARGET_STATUS = {
+    TargetStatus.UNREACHABLE: Status.UNREACHABLE,
+    TargetStatus.TIMED_OUT: Status.TIMED_OUT,
+    TargetStatus.CANCELLED: Status.CANCELLED,
+}
+_SEARCH_STATUS = {
+    SearchStatus.TIMED_OUT: Status.TIMED_OUT,
+    SearchStatus.CANCELLED: Status.CANCELLED,
+    SearchStatus.INVALID_START: Status.COLLISION,
+    SearchStatus.INVALID_GOAL: Status.UNREACHABLE,
+}
+
+
+class RrtConnectPlanner:
+    """OMPL's RRT-Connect with the problem's world, protection, self pairs and margin.
+
+    Args:
+        params: Seed, budget, goal configurations, range and output step.
+        tolerance: When the goal counts as reached (also the IK's tolerance).
+    """
+
+    name = "rrtconnect"
+
+    def __init__(
+        self, params: RrtParams | None = None, tolerance: GoalTolerance | None = None
+    ) -> None:
+        self.params = params if params is not None else RrtParams()
+        self.tolerance = tolerance if tolerance is not None else GoalTolerance()
+
+    def plan(self, problem: Problem, cancel: CancelFlag | None = None) -> PlanResult:
+        """A certified path from the problem's start to its goal, or why there is none."""
+        params = self.params
+        began = time.perf_counter()
+        checker = SegmentChecker(problem)
+        start = np.array(problem.start, dtype=float)
+        if not checker.clear_at(start):
+            return self._stopped(problem, Status.COLLISION, _not_clear(problem, checker, start))
+        targets = find_targets(
+            problem, checker, self.tolerance, count=params.goal_configurations,
+            seed=params.seed, time_limit=IK_SHARE * params.time_limit, cancel=cancel,
+        )  # fmt: skip
+        if not targets.configurations:
+            return self._stopped(problem, _TARGET_STATUS[targets.status], targets.reason)
+        left = params.time_limit - (time.perf_counter() - began)
+        if left <= 0.0:
+            return self._stopped(
+                problem, Status.TIMED_OUT, f"{targets.reason}; no time left for the search"
+            )
+        robot = problem.robot
+        search = connect(
+            robot.lower_limits, robot.upper_limits, start, targets.configurations,
+            checker.clear_at,
+            lambda a, b: checker.check_segment(a, b, probe=True).clear,
+            seed=params.seed + 1, time_limit=left, step=params.range,
+            stop=(lambda: cancel.is_set) if cancel is not None else None,
+        )  # fmt: skip
+        tried = (
+            f"{search.states_checked} states and {search.motions_checked} motions checked in "
+            f"{search.seconds:.3g} s (seed {params.seed})"
+        )
+        n_goals = len(targets.configurations)
+        if search.path is None:
+            status = _SEARCH_STATUS[search.status]
+            what = "the search was cancelled" if status is Status.CANCELLED else "no path found"
+            reason = (
+                f"RRT-Connect: {what} from the start to the {n_goals} goal configuration"
+                f"{'s' if n_goals > 1 else ''} ({targets.reason}); {tried}"
+            )
+            return self._stopped(problem, status, reason)
+        kept = simplify(checker, search.path)
+        path = _sampled(np.asarray(kept.points), params.step)
+        return self._result(problem, path, len(kept.points), search.goal, n_goals, tried)
+
+    def _result(
+        self,
+        problem: Problem,
+        path: FloatArray,
+        waypoints: int,
+        goal: int | None,
+        n_goals: int,
+        tried: str,
+    ) -> PlanResult:
+        """The plan along ``path``, every point evaluated."""
+        robot = problem.robot
+        potential = problem.total_potential()
+        n, dim = len(path), robot.task_dim
+        tool_path = np.empty((n, dim))
+        values = np.empty(n)
+        clearance = np.empty(n)
+        state = None
+        for k, q in enumerate(path):
+            state = evaluate(problem, potential, q)
+            tool_path[k] = state.tool.position[:dim]
+            values[k] = state.joint_total.value
+            clearance[k] = state.barrier.minimum
+        if state is None:  # pragma: no cover - a path has its start
+            raise RuntimeError("an empty path")
+        res = residual(problem.goal_spec, robot, state.tool)
+        reached = self.tolerance.reached(res)
+        final = (
+            float(np.linalg.norm(state.tool.position - problem.goal))
+            if math.isnan(res.position_error)
+            else res.position_error
+        )
+        where = f"goal configuration {(goal or 0) + 1} of {n_goals}"
+        reason = (
+            f"RRT-Connect reached {where} ({tried}); {waypoints} waypoints after certified "
+            f"shortcuts, {n} points at most {self.params.step:g} apart; {_goal_text(res)}"
+        )
+        return PlanResult(
+            status=Status.CONVERGED if reached else Status.UNREACHABLE,
+            reason=reason if reached else f"{reason}: outside the goal tolerance",
+            path=path,
+            tool_path=tool_path,
+            potential=values,
+            clearance=clearance,
+            steps=n - 1,
+            min_clearance=float(clearance.min()),
+            final_distance=final,
+            goal_reached=bool(reached),
+            final_orientation_error=res.orientation_error,
+            final_joint_error=res.joint_error,
+        )
+
+    def _stopped(self, problem: Problem, status: Status, reason: str) -> PlanResult:
+        """A plan that stays at the start, with why."""
+        result = self._result(problem, np.array([problem.start], dtype=float), 1, None, 1, "")
+        failed = 0 if status in (Status.COLLISION, Status.TIMED_OUT, Status.CANCELLED) else None
+        return PlanResult(
+            status=status,
+            reason=reason,
+            path=result.path,
+            tool_path=result.tool_path,
+            potential=result.potential,
+            clearance=result.clearance,
+            steps=0,
+            min_clearance=result.min_clearance,
+            final_distance=result.final_distance,
+            goal_reached=False,
+            failed_step=failed,
+            final_orientation_error=result.final_orientation_error,
+            final_joint_error=result.final_joint_error,
+        )
+
+
+def _sampled(points: FloatArray, step: float) -> FloatArray:
+    """The polyline through ``points`` sampled at most ``step`` apart (every vertex kept)."""
+    rows = [points[:1]]
+    for a, b in itertools.pairwise(points):
+        pieces = max(1, math.ceil(float(np.abs(b - a).max()) / step))
+        s = np.arange(1, pieces + 1)[:, None] / pieces
+        rows.append(a + s * (b - a))
+        rows[-1][-1] = b
+    out: FloatArray = np.concatenate(rows)
+    return out
+
+
+def _goal_text(res: object) -> str:
+    """How far the goal is: position, orientation and joint errors that apply."""
+    parts = []
+    for name, unit in (("position_error", "m"), ("orientation_error", "rad"), ("joint_error", "")):
+        value = float(getattr(res, name))
+        if not math.isnan(value):
+            parts.append(f"{value:.3g}{' ' + unit if unit else ''}")
+    return " and ".join(parts) + " from the goal" if parts else "at the goal"
+
+
+def _not_clear(problem: Problem, checker: SegmentChecker, q: FloatArray) -> str:
+    """Why ``q`` is not a valid configuration."""
+    robot = problem.robot
+    if not (np.all(robot.lower_limits <= q) and np.all(q <= robot.upper_limits)):
+        return "the start is outside the joint limits"
+    h, d = checker.h(q)
+    row = int(np.argmin(h))
+    return (
+        f"the start is {d[row]:.4g} m from {problem.protection.label(row)} "
+        f"(margin {problem.margin:g} m)"
+    )
