@@ -60,7 +60,8 @@ test: lint system
 	if [ $$rc -eq 5 ]; then echo "pytest collected no tests" >&2; exit 1; fi; exit $$rc
 
 # pink and pyroboplan on the Panda problems P1–P3 (their own environment benchmarks/peers/.venv,
-# made once by setup_env.sh), then armplan on the same problems and one table of all three.
+# made once by setup_env.sh), then armplan on the same problems and one table of all three;
+# then RRT-Connect on P1–P4 (P4: a wall) beside pyroboplan's.
 PEERS := benchmarks/peers
 .PHONY: bench-peers
 # The project's environment from `make demo` or `make setup` will do; without either, it is made.
@@ -71,3 +72,8 @@ bench-peers:
 	$(PEERS)/.venv/bin/python $(PEERS)/run_peers.py --out $(PEERS)/results.json
 	@echo "==> running armplan on P1–P3 and comparing (benchmarks/arm_problems.py)"
 	$(BIN)/python benchmarks/arm_problems.py --peers $(PEERS)/results.json
+	@echo "==> running pyroboplan on the wall P4 ($(PEERS)/run_peers.py --problem P4)"
+	$(PEERS)/.venv/bin/python $(PEERS)/run_peers.py --peer pyroboplan --problem P4 \
+	  --out $(PEERS)/results_wall.json
+	@echo "==> RRT-Connect on P1–P4 beside pyroboplan's (benchmarks/arm_problems.py --rrt)"
+	$(BIN)/python benchmarks/arm_problems.py --rrt --peers $(PEERS)/results.json

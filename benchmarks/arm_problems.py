@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import statistics
 import sys
 import time
@@ -155,6 +156,29 @@ def problems() -> tuple[ArmProblem, ...]:
         ArmProblem("P2", START, P2_GOAL, (clearance.Sphere((x, y, z), P2_RADIUS),)),
         ArmProblem("P3", START, (0.88, -0.15, 0.05), (BALL,)),
     )
+
+
+WALL_GOAL = (0.62, 0.0, 0.3)
+"""Goal of P4, behind the wall [m]."""
+WALL_RADIUS = 0.05
+"""Radius of each of P4's 16 spheres [m]."""
+PEERS_WALL_RESULTS = Path(__file__).resolve().parent / "peers" / "results_wall.json"
+"""Where ``run_peers.py --problem P4`` writes its results."""
+
+
+@cache
+def wall_problem() -> ArmProblem:
+    """P4: the goal behind a wall of 4 × 4 spheres between it and the tool.
+
+    The CLF-CBF planner stalls in front of the wall (a local minimum ~0.19 m from the goal);
+    a sampling-based planner goes around it.
+    """
+    wall = tuple(
+        clearance.Sphere((0.5, y, z), WALL_RADIUS)
+        for y in (-0.15, -0.05, 0.05, 0.15)
+        for z in (0.15, 0.25, 0.35, 0.45)
+    )
+    return ArmProblem("P4", START, WALL_GOAL, wall)
 
 
 def path_length(path: ArrayLike) -> float:
@@ -337,14 +361,15 @@ def request(problem: ArmProblem, influence: float = 0.1, **options: Any) -> dict
 _EXECUTOR: list[Any] = []
 
 
-def run_armplan(problem: ArmProblem, seed: int = 0, **request_options: Any) -> Outcome:
+def run_armplan(problem: ArmProblem, run: int = 0, **request_options: Any) -> Outcome:
     """Plan ``problem`` with armplan in-process and judge the path with :mod:`clearance`.
 
     Args:
         problem: The problem.
-        seed: Number of the run (armplan is deterministic; kept for the outcome).
+        run: Number of the run, kept for the outcome (the local planners are deterministic;
+            a ``seed`` request key varies RRT-Connect).
         request_options: Extra request keys passed through (``nb_steps``, ``planner``,
-            ``margin``, ``self_collision``, ``influence`` of the spheres, ...).
+            ``margin``, ``self_collision``, ``influence`` of the spheres, ``seed``, ...).
 
     Returns:
         The outcome; its time is the wall time of the executor's plan call [s].
@@ -363,7 +388,7 @@ def run_armplan(problem: ArmProblem, seed: int = 0, **request_options: Any) -> O
     elapsed = time.perf_counter() - began
     path = np.array(reply.path, dtype=float)
     note = f"{reply.status}" if not reply.succeeded else ""
-    return judge("armplan", problem, seed, path, elapsed, note)
+    return judge("armplan", problem, run, path, elapsed, note)
 
 
 def trajectory_rows(runs: int) -> str:
@@ -399,6 +424,77 @@ def trajectory_rows(runs: int) -> str:
     return "\n".join(lines)
 
 
+@dataclass(frozen=True)
+class RrtRow:
+    """One row of :func:`rrt_rows`.
+
+    Attributes:
+        problem: Problem name.
+        label: Planner and options (``armplan rrtconnect``, ``pyroboplan RRT-Connect``, ...).
+        summary: Its runs.
+        ratio: Its median time over armplan RRT-Connect's on the same problem.
+    """
+
+    problem: str
+    label: str
+    summary: Summary
+    ratio: float
+
+
+def rrt_summaries(runs: int, peers: Sequence[Path]) -> list[RrtRow]:
+    """RRT-Connect on P1–P4: armplan's ``rrtconnect`` beside pyroboplan's RRT-Connect.
+
+    armplan: ``runs`` warm requests per problem (seeds 0 … runs − 1), the wall time of the
+    executor's plan call (IK of the goal included, the trajectory left out), judged by
+    :mod:`clearance`; on P4 also CLF-CBF alone and CLF-CBF with its fallback. pyroboplan: its
+    runs in ``peers`` (``run_peers.py``), its IK included.
+    """
+    found: dict[tuple[str, str], Summary] = {}
+    for path in peers:
+        if path.is_file():
+            for summary in summaries_from_json(json.loads(path.read_text())):
+                found[(summary.problem, summary.planner)] = summary
+    rows = []
+    for problem in (*problems(), wall_problem()):
+        kinds: list[tuple[str, dict[str, Any]]] = [
+            ("armplan rrtconnect", {"planner": "rrtconnect"})
+        ]
+        if problem.name == "P4":
+            kinds += [
+                ("armplan clfcbf", {"fallback": "none"}),
+                ("armplan clfcbf + fallback", {"fallback": "rrtconnect"}),
+            ]
+        reference = math.nan
+        for label, options in kinds:
+            run_armplan(problem, 0, **options)  # warm-up
+            outcomes = [run_armplan(problem, s, **options, seed=s) for s in range(runs)]
+            summary = summarize(outcomes)[0]
+            if math.isnan(reference):
+                reference = summary.time_s
+            rows.append(RrtRow(problem.name, label, summary, summary.time_s / reference))
+        peer = found.get((problem.name, "pyroboplan"))
+        if peer is not None:
+            rows.append(
+                RrtRow(problem.name, "pyroboplan RRT-Connect", peer, peer.time_s / reference)
+            )
+    return rows
+
+
+def rrt_rows(runs: int, peers: Sequence[Path]) -> str:
+    """The table of :func:`rrt_summaries`."""
+    lines = [
+        "problem  planner                     ok   median [ms]   ratio   worst obstacle [m]  "
+        "worst self [m]"
+    ]
+    for row in rrt_summaries(runs, peers):
+        s = row.summary
+        lines.append(
+            f"{row.problem:8} {row.label:27} {s.successes}/{s.runs}  {s.time_s * 1e3:11.1f}  "
+            f"{row.ratio:6.1f}×  {s.obstacle_clearance:+18.4f}  {s.self_clearance:+14.4f}"
+        )
+    return "\n".join(lines)
+
+
 def main(argv: Sequence[str] | None = None) -> None:
     """Run armplan on P1–P3 and print one table with the peers' results."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -409,9 +505,15 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument(
         "--trajectories", action="store_true", help="only time the plans into trajectories"
     )
+    parser.add_argument(
+        "--rrt", action="store_true", help="only RRT-Connect on P1–P4, beside pyroboplan's"
+    )
     args = parser.parse_args(argv)
     if args.trajectories:
         print(trajectory_rows(args.runs))
+        return
+    if args.rrt:
+        print(rrt_rows(args.runs, (args.peers, PEERS_WALL_RESULTS)))
         return
     options: dict[str, Any] = {} if args.nb_steps is None else {"nb_steps": args.nb_steps}
     outcomes = []

@@ -18,6 +18,8 @@ FloatArray = NDArray[np.float64]
 
 DISTINCT = 1e-2
 """Largest joint difference below which two IK solutions count as one [rad]."""
+EXTRA_SHARE = 2.0
+"""The further solutions may take this many times the first one's time, together [-]."""
 
 
 class TargetStatus(StrEnum):
@@ -64,7 +66,9 @@ def find_targets(
 
     The IK (:func:`ik.solve_ik`, the problem's margin, protection and self pairs) runs from
     ``seed``, ``seed + 1``, …, the start the first solve's first seed, until ``count`` distinct
-    solutions or ``time_limit`` [s]; each solution is checked clear by ``checker``.
+    solutions, ``2 count`` solves or ``time_limit`` [s]; once the first solution is found, the
+    others get :data:`EXTRA_SHARE` times its time together. Each solution is checked clear by
+    ``checker``.
     """
     began = time.perf_counter()
     goal = problem.goal_spec
@@ -84,8 +88,9 @@ def find_targets(
     found: list[FloatArray] = []
     last: IkResult | None = None
     attempt = 0
+    budget = time_limit
     while len(found) < count:
-        left = time_limit - (time.perf_counter() - began)
+        left = budget - (time.perf_counter() - began)
         if cancel is not None and cancel.is_set:
             return Targets(TargetStatus.CANCELLED, tuple(found), "cancelled", _since(began))
         if left <= 0.0:
@@ -109,6 +114,8 @@ def find_targets(
             q = np.array(last.configuration, dtype=float)
             if checker.clear_at(q) and all(np.abs(q - f).max() > DISTINCT for f in found):
                 found.append(q)
+                if len(found) == 1:  # the others may take EXTRA_SHARE times as long, no more
+                    budget = min(time_limit, (1.0 + EXTRA_SHARE) * (time.perf_counter() - began))
         elif last.status in (IkStatus.TIMED_OUT, IkStatus.CANCELLED):
             break
         if attempt >= 2 * count:  # e.g. a goal with fewer solutions than asked for

@@ -1,12 +1,12 @@
 """Hypothesis strategies of plan request payloads: valid-ish requests, mutated and mangled.
 
-A valid-ish request has the right fields for one robot with a small ``nb_steps`` (so that the
-plans are quick), and then zero to three mutations: a field dropped, a field added, a value
-replaced by one of another type, an infinite, NaN, huge or negative number, a deeply nested
-array or object, or a lone surrogate escape. A few payloads are then mangled as bytes:
-truncated, given bytes that are not UTF-8, padded above the size cap, or replaced by other
-JSON or by random bytes.
-"""
+A valid-ish request has the right fields for one robot with a small ``nb_steps`` and
+``"fallback": "none"`` (so that the plans are quick: a short plan of a spatial arm would
+otherwise be planned again by RRT-Connect), and then zero to three mutations: a field
+dropped, a field added, a value replaced by one of another type, an infinite, NaN, huge or
+negative number, a deeply nested array or object, or a lone surrogate escape. A few payloads
+are then mangled as bytes: truncated, given bytes that are not UTF-8, padded above the size
+cap, or replaced by other JSON or by random bytes."""
 
 from __future__ import annotations
 
@@ -196,9 +196,11 @@ def valid_ish(draw: st.DrawFn) -> dict[str, Any]:
                 "start": start,
                 "goal": st.lists(coordinates, min_size=dim, max_size=dim),
                 "nb_steps": small_nb_steps,
+                "fallback": st.just("none"),
             },
             optional={
                 "version": st.just(1),
+                "seed": st.integers(0, 1000),
                 "id": st.text(max_size=20),
                 "world": worlds,
                 "potential": st.fixed_dictionaries(
@@ -244,7 +246,7 @@ def _mutate(draw: st.DrawFn, request: dict[str, Any], mutation: str) -> None:
     """Apply one mutation to ``request`` in place."""
     keys = sorted(k for k in request if k != "nb_steps")
     if mutation == "drop" and keys:
-        del request[draw(st.sampled_from(keys))]
+        del request[draw(st.sampled_from([k for k in keys if k != "fallback"]))]
     elif mutation == "add":
         name = draw(st.text(min_size=1, max_size=12) | st.sampled_from(["alpha", "Robot", "steps"]))
         if name not in request and name not in NEVER_ADDED:

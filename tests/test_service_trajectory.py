@@ -116,7 +116,9 @@ def test_bad_limits_are_invalid_requests_naming_the_field(
 def test_spatial_plans_are_timed_by_default_and_planar_ones_are_not(
     executor: PlanExecutor,
 ) -> None:
-    default = plan(executor)
+    request = ARM_PROBLEMS.request(ARM_PROBLEMS.problems()[0])
+    del request["trajectory"]  # the benchmark's requests leave it out; the default is on
+    default = executor.plan(json.dumps(request).encode())
     assert default.trajectory is not None and default.trajectory.status == "optimal"
     assert plan(executor, trajectory=False).trajectory is None
     planar = {"robot": "point", "planner": "potential", "start": [-7.5, 1.5], "goal": [8.25, 0.0]}
@@ -160,7 +162,7 @@ def test_a_path_that_cannot_be_timed_keeps_its_plan_and_says_why(executor: PlanE
 
 
 def test_a_one_point_plan_is_a_still_trajectory(executor: PlanExecutor) -> None:
-    reply = plan(executor, trajectory=True, nb_steps=1)
+    reply = plan(executor, trajectory=True, nb_steps=1, fallback="none")
     assert reply.trajectory is not None and reply.trajectory.status == "still"
     assert reply.trajectory.duration == 0.0 and len(reply.trajectory.points) == 1
     np.testing.assert_array_equal(reply.trajectory.points[0].positions, reply.path[0])

@@ -15,7 +15,6 @@ from benchmark_modules import load as load_benchmark
 
 import robots
 from planners import Problem
-from robots import erd
 from service.planning import PlanExecutor, parse_request
 from trajectories import (
     InvalidLimitError,
@@ -62,6 +61,7 @@ def sphere_request(robot: str, start: list[float], goal: list[float], spheres: l
 def ur5_request(planner: str) -> Any:
     req = sphere_request("ur5", UR5_START, UR5_GOAL, [(UR5_SPHERE, 0.06)])
     req["planner"] = planner
+    req["fallback"] = "none"  # the local plan itself is what these tests time
     return req
 
 
@@ -74,26 +74,17 @@ def planned(key: str) -> tuple[Problem, np.ndarray, float, Any]:
     """(problem, path, planning time, independent checker) of a named plan."""
     if key.startswith("ur5"):
         request = ur5_request(key.split("-")[1])
-        checker = CL.ClearanceChecker(ur5_files(), [CL.Sphere(tuple(UR5_SPHERE), 0.06)])
+        checker = CL.ClearanceChecker(CL.ur5_files(), [CL.Sphere(tuple(UR5_SPHERE), 0.06)])
     else:
         name, planner = key.split("-")
         problem = next(p for p in AP.problems() if p.name == name)
-        options: dict[str, Any] = {"planner": planner}
+        options: dict[str, Any] = {"planner": planner, "fallback": "none"}
         if name == "P2" and planner == "potential":
             options.update(epsilon=0.0003, nb_steps=1000)
         request = AP.request(problem, **options)
         checker = AP.checker(problem)
     reply = executor().plan(json.dumps(request).encode())
     return problem_of(request), np.array(reply.path, dtype=float), reply.planning_time_s, checker
-
-
-def ur5_files() -> Any:
-    robots_dir = erd.share_dir() / erd.PACKAGE / "robots"
-    return CL.RobotFiles(
-        robots_dir / "ur_description/urdf/ur5_robot.urdf",
-        (erd.share_dir(),),
-        robots_dir / "ur_description/srdf/ur5.srdf",
-    )
 
 
 @cache

@@ -1,7 +1,8 @@
-"""pink and pyroboplan on the Panda problems P1–P3 of ``benchmarks/arm_problems.py``.
+"""pink and pyroboplan on the Panda problems P1–P4 of ``benchmarks/arm_problems.py``.
 
 Run in the peers' environment (``benchmarks/peers/setup_env.sh`` makes it):
-``benchmarks/peers/.venv/bin/python benchmarks/peers/run_peers.py [--quick] [--out FILE]``.
+``benchmarks/peers/.venv/bin/python benchmarks/peers/run_peers.py [--quick] [--out FILE]``
+(P1–P3; the wall, P4: ``--problem P4 --out benchmarks/peers/results_wall.json``).
 Every path is judged by ``benchmarks/clearance.py``, not by the peer: within 1 cm of the goal,
 collision-free (every collision body against the spheres, the SRDF's enabled self pairs) and
 inside the joint limits is a success.
@@ -258,14 +259,23 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--runs", type=int, default=None, help="runs per peer and problem")
     parser.add_argument("--out", type=Path, default=OUT, help="results JSON file")
     parser.add_argument("--peer", choices=("pink", "pyroboplan"), action="append")
+    parser.add_argument(
+        "--problem",
+        choices=("P1", "P2", "P3", "P4"),
+        action="append",
+        help="problems to run (default P1–P3; P4 is the wall of arm_problems.wall_problem)",
+    )
     args = parser.parse_args(argv)
+    chosen = args.problem or ["P1", "P2", "P3"]
+    every = {p.name: p for p in (*ap.problems(), ap.wall_problem())}
+    selected = [every[name] for name in chosen]
     runs = args.runs if args.runs is not None else (1 if args.quick else 5)
     pink_steps = PINK_STEPS_QUICK if args.quick else PINK_STEPS
     rrt_time = RRT_TIME_QUICK if args.quick else RRT_TIME
     peers = args.peer or ["pink", "pyroboplan"]
     outcomes: list[ap.Outcome] = []
     raw: list[dict[str, Any]] = []
-    for problem in ap.problems():
+    for problem in selected:
         for peer in peers:
             for seed in range(runs):
                 if peer == "pink":
