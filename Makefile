@@ -72,8 +72,8 @@ bench-peers:
 	$(PEERS)/.venv/bin/python $(PEERS)/run_peers.py --out $(PEERS)/results.json
 	@echo "==> running armplan on P1–P3 and comparing (benchmarks/arm_problems.py)"
 	$(BIN)/python benchmarks/arm_problems.py --peers $(PEERS)/results.json
-	@echo "==> running pyroboplan on the wall P4 ($(PEERS)/run_peers.py --problem P4)"
-	$(PEERS)/.venv/bin/python $(PEERS)/run_peers.py --peer pyroboplan --problem P4 \
-	  --out $(PEERS)/results_wall.json
+	@echo "==> running pyroboplan on P1–P4 (P4: a wall; $(PEERS)/run_peers.py --problem ...)"
+	$(PEERS)/.venv/bin/python $(PEERS)/run_peers.py --peer pyroboplan --problem P1 \
+	  --problem P2 --problem P3 --problem P4 --out $(PEERS)/results_rrt.json
 	@echo "==> RRT-Connect on P1–P4 beside pyroboplan's (benchmarks/arm_problems.py --rrt)"
-	$(BIN)/python benchmarks/arm_problems.py --rrt --peers $(PEERS)/results.json
+	$(BIN)/python benchmarks/arm_problems.py --rrt --peers $(PEERS)/results_rrt.json

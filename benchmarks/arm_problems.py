@@ -162,8 +162,8 @@ WALL_GOAL = (0.62, 0.0, 0.3)
 """Goal of P4, behind the wall [m]."""
 WALL_RADIUS = 0.05
 """Radius of each of P4's 16 spheres [m]."""
-PEERS_WALL_RESULTS = Path(__file__).resolve().parent / "peers" / "results_wall.json"
-"""Where ``run_peers.py --problem P4`` writes its results."""
+PEERS_RRT_RESULTS = Path(__file__).resolve().parent / "peers" / "results_rrt.json"
+"""Where ``make bench-peers`` writes pyroboplan's runs on P1–P4 for ``--rrt``."""
 
 
 @cache
@@ -499,7 +499,12 @@ def main(argv: Sequence[str] | None = None) -> None:
     """Run armplan on P1–P3 and print one table with the peers' results."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=5, help="runs per problem")
-    parser.add_argument("--peers", type=Path, default=PEERS_RESULTS, help="peers' results.json")
+    parser.add_argument(
+        "--peers",
+        type=Path,
+        default=None,
+        help="peers' results (default: peers/results.json, with --rrt peers/results_rrt.json)",
+    )
     parser.add_argument("--nb-steps", type=int, default=None, help="armplan's nb_steps")
     parser.add_argument("--out", type=Path, default=None, help="also write armplan's JSON here")
     parser.add_argument(
@@ -509,11 +514,13 @@ def main(argv: Sequence[str] | None = None) -> None:
         "--rrt", action="store_true", help="only RRT-Connect on P1–P4, beside pyroboplan's"
     )
     args = parser.parse_args(argv)
+    if args.peers is None:
+        args.peers = PEERS_RRT_RESULTS if args.rrt else PEERS_RESULTS
     if args.trajectories:
         print(trajectory_rows(args.runs))
         return
     if args.rrt:
-        print(rrt_rows(args.runs, (args.peers, PEERS_WALL_RESULTS)))
+        print(rrt_rows(args.runs, (args.peers,)))
         return
     options: dict[str, Any] = {} if args.nb_steps is None else {"nb_steps": args.nb_steps}
     outcomes = []

@@ -2,7 +2,8 @@
 
 Run in the peers' environment (``benchmarks/peers/setup_env.sh`` makes it):
 ``benchmarks/peers/.venv/bin/python benchmarks/peers/run_peers.py [--quick] [--out FILE]``
-(P1–P3; the wall, P4: ``--problem P4 --out benchmarks/peers/results_wall.json``).
+(P1–P3; ``--peer pyroboplan --problem P1 … --problem P4 --out
+benchmarks/peers/results_rrt.json`` for the RRT-Connect rows, P4 being the wall).
 Every path is judged by ``benchmarks/clearance.py``, not by the peer: within 1 cm of the goal,
 collision-free (every collision body against the spheres, the SRDF's enabled self pairs) and
 inside the joint limits is a success.
