@@ -12,6 +12,7 @@ from typing import Final
 
 import robots
 from cli.plan import add_client_arguments, add_plan_arguments, run_ik, run_plan, run_sweep
+from cli.selftest import add_selftest_arguments
 from cli.serve import add_serve_arguments, run_serve
 
 EXIT_BROKEN_PIPE: Final = 128 + signal.SIGPIPE
@@ -57,15 +58,18 @@ def build_parser() -> argparse.ArgumentParser:
         _subcommand(sub, "ik", "send an inverse-kinematics request to the service"),
         json_help="print the reply JSON instead of the summary",
     )
-    figures = _subcommand(sub, "figures", "regenerate the report's figures 1-18")
+    add_selftest_arguments(
+        _subcommand(sub, "selftest", "run the checks that prove the math, here or on every worker")
+    )
+    figures = _subcommand(sub, "figures", "regenerate the report's figures 1-19")
     figures.add_argument("--out", type=Path, default=Path("docs/figures"), help="output folder")
     figures.add_argument(
         "--only",
         type=int,
         nargs="+",
-        choices=range(1, 19),
+        choices=range(1, 20),
         metavar="N",
-        help="regenerate only these figures, numbered 1-18 (default: all 18)",
+        help="regenerate only these figures, numbered 1-19 (default: all 19)",
     )
     figures.add_argument("--grid", type=int, default=201, help="points per axis of the fields")
     figures.add_argument(
@@ -150,6 +154,10 @@ def _run(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> int:
         return run_sweep(args)
     if args.command == "ik":
         return run_ik(args)
+    if args.command == "selftest":
+        from cli.selftest import run_selftest_command
+
+        return run_selftest_command(args, sys.stdout, sys.stderr)
     if args.command == "figures":
         from figures.drawing import Resolution, write_figures
 

@@ -50,6 +50,7 @@ from service.protocol import (
     PlanRequest,
     PlanResponse,
     RobotsReply,
+    SelfTestReply,
     SweepRequest,
     SweepResponse,
 )
@@ -65,6 +66,9 @@ DISCOVERY_TIMEOUT_S: Final = 5.0
 """How long the first request waits for a worker's liveliness token [s]."""
 HEALTH_TIMEOUT_S: Final = 5.0
 """How long :meth:`PlanClient.health` waits for the workers' replies [s]."""
+SELFTEST_TIMEOUT_S: Final = 30.0
+"""How long :meth:`PlanClient.selftest` waits for the workers' replies [s] (a worker answers
+after the plan it is busy with)."""
 CANCEL_TIMEOUT_S: Final = 1.0
 """How long a cancel waits for the worker's answer [s] (it is answered at once)."""
 
@@ -339,6 +343,27 @@ class PlanClient:
                 except ValidationError:
                     LOG.warning("ignoring a health reply that does not follow protocol v1")
         return sorted(found, key=lambda h: h.worker)
+
+    def selftest(self, timeout: float = SELFTEST_TIMEOUT_S) -> list[SelfTestReply]:
+        """Every worker's self-test, of those that answer within ``timeout`` [s], by worker id.
+
+        Each worker runs the checks on its own installation (its own key, so that every
+        worker answers); a deployment may ask them before it routes traffic to them.
+        """
+        replies = self._require_session().get(
+            self.keys.worker("*", Endpoint.SELFTEST),
+            target=zenoh.QueryTarget.ALL,
+            consolidation=zenoh.ConsolidationMode.NONE,
+            timeout=timeout,
+        )
+        found = []
+        for reply in replies:
+            if reply.ok is not None:
+                try:
+                    found.append(SelfTestReply.model_validate_json(reply.ok.payload.to_bytes()))
+                except ValidationError:
+                    LOG.warning("ignoring a self-test reply that does not follow protocol v1")
+        return sorted(found, key=lambda r: r.worker)
 
     def _require_session(self) -> zenoh.Session:
         if self._session is None:

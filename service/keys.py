@@ -32,6 +32,8 @@ class Endpoint(StrEnum):
     """A diagnostic echo: the reply is the query's payload, unchanged (a transport baseline)."""
     CANCEL = "cancel"
     """Cancels a plan or sweep request a client gave up on (on a worker's own key only)."""
+    SELFTEST = "selftest"
+    """The checks that prove the worker's math, run on its own installation."""
 
     @property
     def shared_too(self) -> bool:

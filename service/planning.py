@@ -20,6 +20,7 @@ from ik import IkParams, IkResult, IkStatus, solve_ik
 from planners.sweep import sweep, sweep_pairs
 from rrt import RrtConnectPlanner, RrtParams
 from rrt.params import TIME_LIMIT as RRT_TIME_LIMIT
+from selftest import run_selftest
 from service.errors import (
     MalformedJsonError,
     NestingTooDeepError,
@@ -40,6 +41,7 @@ from service.protocol import (
     PlanResponse,
     RobotInfo,
     RobotsReply,
+    SelfTestReply,
     SweepRequest,
     SweepResponse,
     TrajectoryReply,
@@ -663,6 +665,18 @@ class PlanExecutor:
         if trajectory is None:
             return response
         return response.model_copy(update={"trajectory": trajectory})
+
+    def selftest(
+        self, payload: bytes = b"", cancel: planners.CancelFlag | None = None
+    ) -> SelfTestReply:
+        """Run the self-test on this installation (the query's payload is not read).
+
+        Args:
+            payload: Ignored: the self-test takes no parameters.
+            cancel: Ignored: the self-test takes well under a second.
+        """
+        del payload, cancel
+        return SelfTestReply.from_report(run_selftest(load=self.robot), self.worker_id)
 
     def ik(self, payload: bytes, cancel: planners.CancelFlag | None = None) -> IkResponse:
         """Validate and answer one inverse-kinematics request.

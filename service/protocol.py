@@ -48,9 +48,11 @@ import planners
 import robots
 from planners import PlanResult, Problem, Status
 from planners.sweep import SweepGrid, SweepResult
+from selftest.versions import installed_versions
 from service.cancel import CancelReply, CancelRequest
 
 if TYPE_CHECKING:  # a reply is built from one; importing it loads TOPP-RA and matplotlib
+    from selftest import SelfTestReport
     from trajectories import Trajectory
 
 PROTOCOL_VERSION: Final = 1
@@ -1464,6 +1466,55 @@ class HealthReply(BaseModel):
     rejected: int = Field(description="Plan requests answered with an error.")
 
 
+class SelfTestCheck(BaseModel):
+    """One check of the self-test."""
+
+    model_config = ConfigDict(frozen=True)
+
+    name: str = Field(description="The check.")
+    passed: bool = Field(description="Whether every number is within its tolerance.")
+    detail: str = Field(description="One sentence with the numbers behind the verdict.")
+    numbers: dict[str, float] = Field(description="Measured values and tolerances, by name.")
+    seconds: float = Field(description="Wall time of the check [s].")
+
+
+class SelfTestReply(BaseModel):
+    """The reply of the ``selftest`` key: the checks of one worker's own installation."""
+
+    model_config = ConfigDict(frozen=True)
+
+    version: Literal[1] = Field(default=PROTOCOL_VERSION, description="Protocol version.")
+    worker: str = Field(description="Worker id (its zenoh session id).")
+    passed: bool = Field(description="Whether every check passed.")
+    checks: list[SelfTestCheck] = Field(description="The checks, in order.")
+    seconds: float = Field(description="Wall time of the self-test [s].")
+    versions: dict[str, str] = Field(
+        description="Versions of armplan and of the libraries its answers depend on."
+    )
+
+    @property
+    def failed(self) -> list[str]:
+        """Names of the checks that failed."""
+        return [c.name for c in self.checks if not c.passed]
+
+    @classmethod
+    def from_report(cls, report: SelfTestReport, worker: str) -> SelfTestReply:
+        """The reply of ``report``, run by ``worker``, with this installation's versions."""
+        return cls(
+            worker=worker,
+            passed=report.passed,
+            checks=[
+                SelfTestCheck(
+                    name=c.name, passed=c.passed, detail=c.detail, numbers=c.numbers,
+                    seconds=c.seconds,
+                )
+                for c in report.checks
+            ],
+            seconds=report.seconds,
+            versions=installed_versions(),
+        )  # fmt: skip
+
+
 def caps() -> dict[str, float]:
     """The documented caps of a plan or sweep request (one robot per request, by its schema)."""
     return {
@@ -1492,6 +1543,7 @@ def schemas() -> dict[str, Any]:
         "error": ErrorReply.model_json_schema(),
         "robots": RobotsReply.model_json_schema(),
         "health": HealthReply.model_json_schema(),
+        "selftest": SelfTestReply.model_json_schema(),
         "cancel_request": CancelRequest.model_json_schema(),
         "cancel_reply": CancelReply.model_json_schema(),
         "worlds": planners.shipped_worlds(),

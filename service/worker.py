@@ -141,6 +141,7 @@ class Worker:
             Endpoint.PLAN: executor.plan,
             Endpoint.SWEEP: executor.sweep,
             Endpoint.IK: executor.ik,
+            Endpoint.SELFTEST: executor.selftest,
         }
         self._cancels = CancelFlags()
         self._static = {

@@ -26,8 +26,19 @@ ALLOWED: dict[str, frozenset[str]] = {
     ),
     "trajectories": frozenset({"robots", "goals", "planners", "trajectories"}),
     "rrt": frozenset({"robots", "goals", "planners", "ik", "trajectories", "rrt"}),
+    "selftest": frozenset({"robots", "goals", "planners", "selftest"}),
     "service": frozenset(
-        {"robots", "goals", "planners", "ik", "viewer", "trajectories", "rrt", "service"}
+        {
+            "robots",
+            "goals",
+            "planners",
+            "ik",
+            "viewer",
+            "trajectories",
+            "rrt",
+            "selftest",
+            "service",
+        }
     ),
     "clients": frozenset(
         {
@@ -38,6 +49,7 @@ ALLOWED: dict[str, frozenset[str]] = {
             "viewer",
             "trajectories",
             "rrt",
+            "selftest",
             "service",
             "clients",
         }
@@ -52,6 +64,7 @@ ALLOWED: dict[str, frozenset[str]] = {
             "figures",
             "trajectories",
             "rrt",
+            "selftest",
             "service",
             "clients",
             "cli",

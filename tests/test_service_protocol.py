@@ -366,6 +366,13 @@ def test_schemas_describe_the_messages() -> None:
     assert found["sweep_response"] == SweepResponse.model_json_schema()
     assert found["cancel_request"]["properties"]["request"]["pattern"] == "^[0-9a-f]{32}$"
     assert set(found["cancel_reply"]["required"]) == {"request", "cancelled", "worker"}
+    assert set(found["selftest"]["required"]) == {
+        "worker",
+        "passed",
+        "checks",
+        "seconds",
+        "versions",
+    }
     assert found["request"]["properties"]["nb_steps"]["maximum"] == MAX_NB_STEPS
     assert set(found["request"]["required"]) == {"robot", "planner", "start", "goal"}
     json.dumps(found, allow_nan=False)
