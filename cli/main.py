@@ -12,6 +12,7 @@ from typing import Final
 
 import robots
 from cli.plan import add_client_arguments, add_plan_arguments, run_ik, run_plan, run_sweep
+from cli.replay import add_replay_arguments
 from cli.selftest import add_selftest_arguments
 from cli.serve import add_serve_arguments, run_serve
 
@@ -60,6 +61,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     add_selftest_arguments(
         _subcommand(sub, "selftest", "run the checks that prove the math, here or on every worker")
+    )
+    add_replay_arguments(
+        _subcommand(sub, "replay", "plan a saved bundle (armplan plan --save) again and compare")
     )
     figures = _subcommand(sub, "figures", "regenerate the report's figures 1-19")
     figures.add_argument("--out", type=Path, default=Path("docs/figures"), help="output folder")
@@ -154,6 +158,10 @@ def _run(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> int:
         return run_sweep(args)
     if args.command == "ik":
         return run_ik(args)
+    if args.command == "replay":
+        from cli.replay import run_replay_command
+
+        return run_replay_command(args, sys.stdout, sys.stderr)
     if args.command == "selftest":
         from cli.selftest import run_selftest_command
 

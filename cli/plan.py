@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import io
+import json
 import sys
 from collections import Counter
 from collections.abc import Callable
@@ -101,6 +102,13 @@ def add_plan_arguments(parser: argparse.ArgumentParser) -> None:
         type=Path,
         metavar="FILE",
         help="write the plan as a standalone animated HTML page (plays from file://)",
+    )
+    parser.add_argument(
+        "--save",
+        type=Path,
+        metavar="FILE",
+        help="write a replay bundle: the request (asking for provenance), the reply, the "
+        "worker's versions and the hashes of every file the plan read (armplan replay FILE)",
     )
 
 
@@ -337,6 +345,27 @@ def run_sweep(
     return EXIT_OK
 
 
+def _asking_provenance(payload: bytes) -> dict[str, object]:
+    """The request of ``payload`` with ``"provenance": true``.
+
+    Raises:
+        ValueError: The payload is not a JSON object (the service would refuse it anyway).
+    """
+    request = json.loads(payload)
+    if not isinstance(request, dict):
+        raise ValueError("the request is not a JSON object")
+    return {**request, "provenance": True}
+
+
+def _plan_with_provenance(client: PlanClient, payload: bytes) -> PlanResponse:
+    """``client.plan`` of the request asking for its provenance (``--save``)."""
+    try:
+        asked: bytes = json.dumps(_asking_provenance(payload)).encode()
+    except ValueError:
+        asked = payload  # malformed: the service's error reply says why
+    return client.plan(asked)
+
+
 def run_plan(
     args: argparse.Namespace, stdin: TextIO = sys.stdin, stdout: TextIO = sys.stdout
 ) -> int:
@@ -350,14 +379,22 @@ def run_plan(
         :data:`EXIT_UNAVAILABLE` or :data:`EXIT_VIEW_FAILED`.
     """
     html: Path | None = args.html
-    if html is not None and not html.parent.is_dir():
-        print(f"armplan plan: --html {html}: no folder {html.parent}", file=sys.stderr)
-        return EXIT_USAGE
-    outcome = _request_reply(args, stdin, stdout, PlanClient.plan)
+    save: Path | None = getattr(args, "save", None)
+    for flag, path in (("--html", html), ("--save", save)):
+        if path is not None and not path.parent.is_dir():
+            print(f"armplan plan: {flag} {path}: no folder {path.parent}", file=sys.stderr)
+            return EXIT_USAGE
+    send = PlanClient.plan if save is None else _plan_with_provenance
+    outcome = _request_reply(args, stdin, stdout, send)
     if isinstance(outcome, int):
         return outcome
     payload, reply = outcome
     print(reply.model_dump_json() if args.json else format_summary(reply), file=stdout, flush=True)
+    if save is not None:
+        from replay import save_bundle
+
+        save_bundle(save, _asking_provenance(payload), reply)
+        print(f"  saved the replay bundle {save}", file=sys.stderr if args.json else stdout)
     if html is None and not args.view:
         return EXIT_OK
     return _show(payload, reply, args, sys.stderr if args.json else stdout)

@@ -48,6 +48,7 @@ from service.protocol import (
     UrdfRobotSpec,
     WorldSpec,
 )
+from service.provenance import provenance
 from service.urdf_robots import UrdfAccess, UrdfRobots
 from service.worker_view import WorkerView
 from trajectories import JointLimits, Trajectory, TrajectoryError, time_path
@@ -611,6 +612,9 @@ class PlanExecutor:
             update["trajectory_error"] = untimed
         if local is not None:
             update.update(planner_used=RrtConnectPlanner.name, local_attempt=local)
+        if request.provenance:
+            named = request.world if isinstance(request.world, str) else None
+            update["provenance"] = provenance(problem.robot, problem.world, named)
         if solved is not None:
             update.update(ik_configuration=solved.tolist(), tool_frame=asked.frame)
         return response.model_copy(update=update) if update else response

@@ -50,6 +50,7 @@ from planners import PlanResult, Problem, Status
 from planners.sweep import SweepGrid, SweepResult
 from selftest.versions import installed_versions
 from service.cancel import CancelReply, CancelRequest
+from service.provenance import Provenance
 
 if TYPE_CHECKING:  # a reply is built from one; importing it loads TOPP-RA and matplotlib
     from selftest import SelfTestReport
@@ -770,6 +771,13 @@ class PlanRequest(TargetFields):
             "the solve ran out of time), with the solve's reason."
         ),
     )
+    provenance: bool = Field(
+        default=False,
+        description=(
+            "Also answer what planned it: the worker's versions, a SHA-256 of every URDF, "
+            "mesh and world file read, and the world as planned (armplan plan --save)."
+        ),
+    )
     visualize: bool = Field(
         default=False,
         description=(
@@ -1133,6 +1141,10 @@ class PlanResponse(BaseModel):
     local_attempt: LocalAttempt | None = Field(
         default=None,
         description="When the fallback answered: the local plan that failed, as it ended.",
+    )
+    provenance: Provenance | None = Field(
+        default=None,
+        description="With provenance: versions, file hashes and the world as planned.",
     )
     ik_configuration: list[float] | None = Field(
         default=None,

@@ -27,6 +27,20 @@ ALLOWED: dict[str, frozenset[str]] = {
     "trajectories": frozenset({"robots", "goals", "planners", "trajectories"}),
     "rrt": frozenset({"robots", "goals", "planners", "ik", "trajectories", "rrt"}),
     "selftest": frozenset({"robots", "goals", "planners", "selftest"}),
+    "replay": frozenset(
+        {
+            "robots",
+            "goals",
+            "planners",
+            "ik",
+            "viewer",
+            "trajectories",
+            "rrt",
+            "selftest",
+            "service",
+            "replay",
+        }
+    ),
     "service": frozenset(
         {
             "robots",
@@ -66,6 +80,7 @@ ALLOWED: dict[str, frozenset[str]] = {
             "rrt",
             "selftest",
             "service",
+            "replay",
             "clients",
             "cli",
         }
