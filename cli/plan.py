@@ -13,6 +13,7 @@ from typing import Final, TextIO, TypeVar
 
 from rich import box
 from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
 from clients.errors import ClientError, ConfigFileError, PlanError, ServiceUnavailableError
@@ -23,7 +24,7 @@ from clients.plan_client import (
     PlanClient,
 )
 from service.keys import DEFAULT_PREFIX
-from service.protocol import ErrorReply, IkResponse, PlanResponse, SweepResponse
+from service.protocol import ErrorReply, IkResponse, PlanResponse, ProgressReply, SweepResponse
 from service.session import DEFAULT_ENDPOINT
 
 EXIT_OK: Final = 0
@@ -102,6 +103,12 @@ def add_plan_arguments(parser: argparse.ArgumentParser) -> None:
         type=Path,
         metavar="FILE",
         help="write the plan as a standalone animated HTML page (plays from file://)",
+    )
+    parser.add_argument(
+        "--progress",
+        action="store_true",
+        help="ask for progress replies and show a progress bar on standard error while the "
+        "plan runs (potential and clfcbf plans)",
     )
     parser.add_argument(
         "--save",
@@ -345,25 +352,45 @@ def run_sweep(
     return EXIT_OK
 
 
-def _asking_provenance(payload: bytes) -> dict[str, object]:
-    """The request of ``payload`` with ``"provenance": true``.
+def _asking(payload: bytes, asked: dict[str, bool]) -> bytes:
+    """The request of ``payload`` with the ``asked`` fields set.
 
-    Raises:
-        ValueError: The payload is not a JSON object (the service would refuse it anyway).
+    Unchanged if nothing is asked, or if the payload is not a JSON object (the service's error
+    reply then says why).
     """
-    request = json.loads(payload)
-    if not isinstance(request, dict):
-        raise ValueError("the request is not a JSON object")
-    return {**request, "provenance": True}
-
-
-def _plan_with_provenance(client: PlanClient, payload: bytes) -> PlanResponse:
-    """``client.plan`` of the request asking for its provenance (``--save``)."""
+    if not asked:
+        return payload
     try:
-        asked: bytes = json.dumps(_asking_provenance(payload)).encode()
+        request = json.loads(payload)
     except ValueError:
-        asked = payload  # malformed: the service's error reply says why
-    return client.plan(asked)
+        return payload
+    if not isinstance(request, dict):
+        return payload
+    return json.dumps({**request, **asked}).encode()
+
+
+def _plan_showing_progress(client: PlanClient, payload: bytes) -> PlanResponse:
+    """``client.plan``, with a progress bar on standard error fed by the progress replies."""
+    columns = (
+        TextColumn("planning"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("{task.fields[state]}"),
+        TimeElapsedColumn(),
+    )
+    with Progress(*columns, console=Console(stderr=True), transient=True) as bar:
+        task = bar.add_task("plan", total=None, state="")
+
+        def show(reply: ProgressReply) -> None:
+            clearance = "n/a" if reply.min_clearance is None else f"{reply.min_clearance:.3g} m"
+            bar.update(
+                task,
+                completed=reply.step + 1,
+                total=reply.nb_steps,
+                state=f"{reply.distance_to_goal:.3g} m to go, clearance {clearance}",
+            )
+
+        return client.plan(payload, on_progress=show)
 
 
 def run_plan(
@@ -384,7 +411,15 @@ def run_plan(
         if path is not None and not path.parent.is_dir():
             print(f"armplan plan: {flag} {path}: no folder {path.parent}", file=sys.stderr)
             return EXIT_USAGE
-    send = PlanClient.plan if save is None else _plan_with_provenance
+    asked = {"provenance": True} if save is not None else {}
+    if getattr(args, "progress", False):
+        asked["progress"] = True
+
+    def send(client: PlanClient, payload: bytes) -> PlanResponse:
+        if "progress" in asked:
+            return _plan_showing_progress(client, _asking(payload, asked))
+        return client.plan(_asking(payload, asked))
+
     outcome = _request_reply(args, stdin, stdout, send)
     if isinstance(outcome, int):
         return outcome
@@ -393,7 +428,7 @@ def run_plan(
     if save is not None:
         from replay import save_bundle
 
-        save_bundle(save, _asking_provenance(payload), reply)
+        save_bundle(save, json.loads(_asking(payload, asked)), reply)
         print(f"  saved the replay bundle {save}", file=sys.stderr if args.json else stdout)
     if html is None and not args.view:
         return EXIT_OK

@@ -15,7 +15,7 @@ from __future__ import annotations
 import json
 import logging
 import threading
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Final, TypeVar
@@ -42,6 +42,7 @@ from service.cancel import (
 from service.keys import DEFAULT_PREFIX, Endpoint, Keys
 from service.protocol import (
     JSON_ENCODING,
+    PROGRESS_ATTACHMENT,
     RETRYABLE_CODES,
     ErrorReply,
     HealthReply,
@@ -49,6 +50,7 @@ from service.protocol import (
     IkResponse,
     PlanRequest,
     PlanResponse,
+    ProgressReply,
     RobotsReply,
     SelfTestReply,
     SweepRequest,
@@ -239,12 +241,20 @@ class PlanClient:
         """The live workers, after waiting up to ``timeout`` [s] for ``count`` of them."""
         return self.registry.wait_for(count, timeout)
 
-    def plan(self, request: Request, *, timeout: float | None = None) -> PlanResponse:
+    def plan(
+        self,
+        request: Request,
+        *,
+        timeout: float | None = None,
+        on_progress: Callable[[ProgressReply], None] | None = None,
+    ) -> PlanResponse:
         """Plan ``request`` on one of the workers.
 
         Args:
             request: The request (see :class:`service.protocol.PlanRequest`).
             timeout: How long one attempt waits [s]; the client's ``timeout`` if omitted.
+            on_progress: Called with each intermediate reply of a request with
+                ``"progress": true`` (in the calling thread, before the plan is returned).
 
         Returns:
             The plan, whatever its status (``converged``, ``stalled``, ...).
@@ -256,7 +266,9 @@ class PlanClient:
             ReplyFormatError: The reply does not follow protocol v1.
             RequestFormatError: The request cannot be written as JSON.
         """
-        return self._reply(Endpoint.PLAN, PlanResponse, encode_request(request), timeout)
+        return self._reply(
+            Endpoint.PLAN, PlanResponse, encode_request(request), timeout, on_progress
+        )
 
     def sweep(self, request: Request, *, timeout: float | None = None) -> SweepResponse:
         """Plan every cell of a sweep on one of the workers.
@@ -301,14 +313,19 @@ class PlanClient:
         return self._reply(Endpoint.ROBOTS, RobotsReply, b"", None)
 
     def _reply(
-        self, endpoint: Endpoint, model: type[M], payload: bytes, timeout: float | None
+        self,
+        endpoint: Endpoint,
+        model: type[M],
+        payload: bytes,
+        timeout: float | None,
+        on_progress: Callable[[ProgressReply], None] | None = None,
     ) -> M:
         """Ask ``endpoint`` (with failover) and read its reply as ``model``.
 
         Raises:
             ReplyFormatError: The reply does not follow protocol v1.
         """
-        body, _ = self._call(endpoint, payload, timeout)
+        body, _ = self._call(endpoint, payload, timeout, on_progress)
         try:
             return model.model_validate_json(body)
         except ValidationError as exc:
@@ -371,7 +388,11 @@ class PlanClient:
         return self._session
 
     def _call(
-        self, endpoint: Endpoint, payload: bytes, timeout: float | None
+        self,
+        endpoint: Endpoint,
+        payload: bytes,
+        timeout: float | None,
+        on_progress: Callable[[ProgressReply], None] | None = None,
     ) -> tuple[bytes, str | None]:
         """Ask the workers in turn until one answers; the reply payload and who answered."""
         session = self._require_session()
@@ -395,7 +416,7 @@ class PlanClient:
                 if worker is not None
                 else self.keys.shared(endpoint)
             )
-            outcome = self._ask(session, key, flight, payload, timeout or self.timeout)
+            outcome = self._ask(session, key, flight, payload, timeout or self.timeout, on_progress)
             if isinstance(outcome, bytes):
                 return outcome, worker
             failures.append(f"{worker or key}: {outcome.reason}")
@@ -424,6 +445,7 @@ class PlanClient:
         flight: InFlight,
         payload: bytes,
         timeout: float,
+        on_progress: Callable[[ProgressReply], None] | None = None,
     ) -> bytes | _Retry:
         """One attempt on ``key``: the reply payload, or why another worker should be asked.
 
@@ -433,6 +455,8 @@ class PlanClient:
             flight: The request, counted in flight to its worker until it ends.
             payload: The request's JSON.
             timeout: How long to wait for the reply [s].
+            on_progress: Given each intermediate (progress) reply; the wait goes on for the
+                final one. Progress replies that do not follow protocol v1 are ignored.
 
         A request to a worker carries a request id and this client's id (the query's
         attachment, see :mod:`service.cancel`); if the attempt ends without the worker's
@@ -456,6 +480,8 @@ class PlanClient:
                         key,
                         payload=payload or None,
                         encoding=_JSON,
+                        # No consolidation: progress replies share the final reply's key.
+                        consolidation=zenoh.ConsolidationMode.NONE,
                         timeout=timeout,
                         cancellation_token=token,
                         attachment=request_attachment(request_id, self.client_id),
@@ -469,6 +495,10 @@ class PlanClient:
                 outcome: bytes | _Retry | None = None
                 try:
                     for reply in replies:
+                        if reply.ok is not None and _is_progress(reply.ok):
+                            if on_progress is not None:
+                                _report(on_progress, reply.ok.payload.to_bytes())
+                            continue
                         if reply.ok is not None:
                             outcome = reply.ok.payload.to_bytes()
                         elif reply.err is not None:
@@ -558,3 +588,19 @@ class PlanClient:
         if error.error.code in RETRYABLE_CODES:
             return _Retry(f"{error.error.code.value}: {error.error.message}", answered=True)
         raise PlanError(error.error, error.worker or worker)
+
+
+def _is_progress(sample: zenoh.Sample) -> bool:
+    """Whether a reply's sample is an intermediate (progress) reply."""
+    attachment = sample.attachment
+    return attachment is not None and attachment.to_bytes() == PROGRESS_ATTACHMENT
+
+
+def _report(on_progress: Callable[[ProgressReply], None], body: bytes) -> None:
+    """Give ``on_progress`` the progress reply ``body`` (ignored if it is not protocol v1)."""
+    try:
+        progress = ProgressReply.model_validate_json(body)
+    except ValidationError:
+        LOG.warning("ignoring a progress reply that does not follow protocol v1")
+        return
+    on_progress(progress)

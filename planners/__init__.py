@@ -48,6 +48,7 @@ from planners.potentials import (
     pull_back,
 )
 from planners.problem import Problem
+from planners.progress import ProgressProbe, ProgressSnapshot
 from planners.protection import SELF_INFLUENCE, Barrier, Protect
 from planners.qp import (
     BarrierRows,
@@ -97,6 +98,8 @@ __all__ = [
     "PotentialParams",
     "PotentialValue",
     "Problem",
+    "ProgressProbe",
+    "ProgressSnapshot",
     "Protect",
     "QpBlock",
     "QpBuilder",

@@ -25,6 +25,7 @@ from planners.params import (
     PotentialParams,
 )
 from planners.problem import Problem
+from planners.progress import ProgressProbe
 from planners.protection import barrier_buffer
 from planners.qp import QpBuilder, QpInputs, QpLayout, clfcbf_layout
 from planners.result import PlanResult
@@ -150,12 +151,18 @@ class ClfCbfPlanner:
         """
         return SPATIAL_CLFCBF_DEFAULTS if robot.spatial else CLFCBF_DEFAULTS
 
-    def plan(self, problem: Problem, cancel: CancelFlag | None = None) -> PlanResult:
+    def plan(
+        self,
+        problem: Problem,
+        cancel: CancelFlag | None = None,
+        probe: ProgressProbe | None = None,
+    ) -> PlanResult:
         """Plan from ``problem.start`` toward ``problem.goal``.
 
         Args:
             problem: What to plan.
             cancel: Ends the plan ``cancelled`` at the step it is read set; ``None`` for none.
+            probe: Shown the plan's buffer for snapshots from another thread; ``None`` for none.
         """
         robot = problem.robot
         params = self._given or self.default_descent(robot)
@@ -170,4 +177,4 @@ class ClfCbfPlanner:
             use_limits = robot.spatial
         limits = (robot.lower_limits, robot.upper_limits) if use_limits else None
         controller = ClfCbfController(self.clfcbf, m, limits, buffer=barrier_buffer(problem.margin))
-        return descend(problem, controller, params, cancel)
+        return descend(problem, controller, params, cancel, probe)

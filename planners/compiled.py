@@ -87,12 +87,12 @@ class PathBuffer:
 
     @classmethod
     def create(cls, nb_steps: int, nq: int, task_dim: int) -> PathBuffer:
-        """Arrays for ``nb_steps`` points."""
+        """Arrays for ``nb_steps`` points (clearance and slack NaN until written)."""
         return cls(
             np.empty((nb_steps, nq)),
             np.empty((nb_steps, task_dim)),
             np.empty(nb_steps),
-            np.empty(nb_steps),
+            np.full(nb_steps, np.nan),
             np.full(nb_steps, np.nan),
         )
 

@@ -16,6 +16,7 @@ from planners.compiled import CompiledLoop, PathBuffer, seconds_left
 from planners.params import DescentParams
 from planners.potentials import PotentialValue, Total, barrier_potential, pull_back
 from planners.problem import Problem
+from planners.progress import ProgressProbe
 from planners.protection import Barrier
 from planners.result import PlanResult, Status
 from robots import KinematicState
@@ -291,6 +292,7 @@ def descend(
     controller: Controller,
     params: DescentParams,
     cancel: CancelFlag | None = None,
+    probe: ProgressProbe | None = None,
 ) -> PlanResult:
     """Run the descent loop until the tolerance rule, a failure or ``nb_steps`` points.
 
@@ -300,6 +302,8 @@ def descend(
         params: Step size, step budget and tolerances.
         cancel: Read at every step, where the compute deadline is: once set, the plan ends
             ``cancelled`` at that step with its path so far. ``None`` for none.
+        probe: Shown the path buffer, for snapshots of the plan in progress from another
+            thread (read only). ``None`` for none.
 
     Returns:
         The path with its status and the reason for it.
@@ -307,6 +311,8 @@ def descend(
     potential = problem.total_potential()
     n, dim = params.nb_steps, problem.robot.task_dim
     buffer = PathBuffer.create(n, problem.robot.nq, dim)
+    if probe is not None:
+        probe.attach(buffer, problem.goal[:dim])
     path, tool_path, values, clearance, slack = (
         buffer.path,
         buffer.tool_path,

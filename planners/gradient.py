@@ -12,6 +12,7 @@ from planners.params import (
     DescentParams,
 )
 from planners.problem import Problem
+from planners.progress import ProgressProbe
 from planners.result import PlanResult
 from robots import Robot
 
@@ -78,15 +79,21 @@ class GradientPlanner:
         """
         return SPATIAL_GRADIENT_DEFAULTS if robot.spatial else GRADIENT_DEFAULTS
 
-    def plan(self, problem: Problem, cancel: CancelFlag | None = None) -> PlanResult:
+    def plan(
+        self,
+        problem: Problem,
+        cancel: CancelFlag | None = None,
+        probe: ProgressProbe | None = None,
+    ) -> PlanResult:
         """Plan from ``problem.start`` toward ``problem.goal``.
 
         Args:
             problem: What to plan.
             cancel: Ends the plan ``cancelled`` at the step it is read set; ``None`` for none.
+            probe: Shown the plan's buffer for snapshots from another thread; ``None`` for none.
         """
         clamp = self.joint_limits
         if clamp is None:
             clamp = problem.robot.spatial
         params = self._given or self.default_descent(problem.robot)
-        return descend(problem, GradientController(clamp), params, cancel)
+        return descend(problem, GradientController(clamp), params, cancel, probe)

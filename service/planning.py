@@ -28,6 +28,7 @@ from service.errors import (
     StartInCollisionError,
     SweepTooLargeError,
 )
+from service.progress import ProgressReporter, ProgressSink
 from service.protocol import (
     MAX_JSON_DEPTH,
     MAX_REQUEST_BYTES,
@@ -552,12 +553,19 @@ class PlanExecutor:
         )
         return problem
 
-    def plan(self, payload: bytes, cancel: planners.CancelFlag | None = None) -> PlanResponse:
+    def plan(
+        self,
+        payload: bytes,
+        cancel: planners.CancelFlag | None = None,
+        progress: ProgressSink | None = None,
+    ) -> PlanResponse:
         """Validate and plan one request.
 
         Args:
             payload: The request's JSON.
             cancel: Set (from another thread) to end the plan ``cancelled`` at its next step.
+            progress: Receives the intermediate replies of a request with ``progress`` (a
+                potential or clfcbf plan); they never change the plan.
 
         Returns:
             The plan, whatever its status, with :func:`goal_warnings` in its ``warnings``.
@@ -595,7 +603,12 @@ class PlanExecutor:
             kind = planners.PLANNERS[name]
             descent = request.descent_params(kind.default_descent(problem.robot))
             planner = kind.configured(descent, request.clfcbf_params())
-            result = planner.plan(problem, cancel)
+            if request.progress and progress is not None:
+                probe = planners.ProgressProbe()
+                with ProgressReporter(probe, progress, request.id):
+                    result = planner.plan(problem, cancel, probe)
+            else:
+                result = planner.plan(problem, cancel)
             if request.fallback_for(problem.robot) and _falls_back(result):
                 local = LocalAttempt.of(name, result, time.perf_counter() - began)
                 result = _plan_rrt(request, problem, cancel, began)

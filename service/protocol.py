@@ -120,6 +120,10 @@ FallbackName = Literal["rrtconnect", "none"]
 """What a local plan that fails falls back to."""
 MAX_SEED: Final = 2**31 - 2
 """Largest seed of a plan's sampling-based search."""
+PROGRESS_RATE_HZ: Final = 5.0
+"""Most intermediate replies a plan with ``progress`` sends per second."""
+PROGRESS_ATTACHMENT: Final = b"armplan-progress/1"
+"""The attachment that marks an intermediate (progress) reply."""
 ShapeName = Literal["conic", "quadratic"]
 """Shape of the attractive potential in a request."""
 ProtectName = Literal["tool", "body"]
@@ -769,6 +773,15 @@ class PlanRequest(TargetFields):
             "first seed, within min(time_limit, 1 s)) and plan in joint space to that "
             "configuration; a goal no seed reaches ends the plan unreachable (timed_out when "
             "the solve ran out of time), with the solve's reason."
+        ),
+    )
+    progress: bool = Field(
+        default=False,
+        description=(
+            f"Send intermediate replies while planning (step, distance to the goal, smallest "
+            f"clearance so far; at most {PROGRESS_RATE_HZ:g} a second, marked by the "
+            f"attachment {PROGRESS_ATTACHMENT.decode()!r}) before the final one, which is the "
+            "same as without progress; potential and clfcbf plans only."
         ),
     )
     provenance: bool = Field(
@@ -1478,6 +1491,20 @@ class HealthReply(BaseModel):
     rejected: int = Field(description="Plan requests answered with an error.")
 
 
+class ProgressReply(BaseModel):
+    """An intermediate reply of a plan with ``progress``: where the plan is."""
+
+    model_config = ConfigDict(frozen=True)
+
+    version: Literal[1] = Field(default=PROTOCOL_VERSION, description="Protocol version.")
+    id: str | None = Field(default=None, description="The request's id, if it had one.")
+    step: int = Field(description="Index of the last point planned.")
+    nb_steps: int = Field(description="The plan's point budget.")
+    distance_to_goal: float = Field(description="Tool position to the goal position [m].")
+    min_clearance: float | None = Field(description="Smallest protected distance so far [m].")
+    elapsed_s: float = Field(description="Time since the plan started [s].")
+
+
 class SelfTestCheck(BaseModel):
     """One check of the self-test."""
 
@@ -1556,6 +1583,7 @@ def schemas() -> dict[str, Any]:
         "robots": RobotsReply.model_json_schema(),
         "health": HealthReply.model_json_schema(),
         "selftest": SelfTestReply.model_json_schema(),
+        "progress": ProgressReply.model_json_schema(),
         "cancel_request": CancelRequest.model_json_schema(),
         "cancel_reply": CancelReply.model_json_schema(),
         "worlds": planners.shipped_worlds(),

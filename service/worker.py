@@ -53,7 +53,9 @@ from service.protocol import (
     JSON_ENCODING,
     MAX_PENDING_PLANS,
     MAX_REQUEST_BYTES,
+    PROGRESS_ATTACHMENT,
     HealthReply,
+    ProgressReply,
     schemas,
 )
 from service.session import SessionOpenError, SessionSettings, open_session
@@ -354,13 +356,31 @@ class Worker:
             if self._stopping:
                 raise WorkerStoppingError()
             payload = item.query.payload
-            answer = self._planned[item.endpoint]
-            response = answer(payload.to_bytes() if payload is not None else b"", item.cancel)
-            body = response.model_dump_json().encode()
+            body = payload.to_bytes() if payload is not None else b""
+            if item.endpoint is Endpoint.PLAN:
+                response: BaseModel = self.executor.plan(
+                    body, item.cancel, partial(self._progress, item)
+                )
+            else:
+                response = self._planned[item.endpoint](body, item.cancel)
+            answer = response.model_dump_json().encode()
         except Exception as exc:  # every failure becomes an error reply
             self._finish(item, None, exc)
         else:
-            self._finish(item, body, None)
+            self._finish(item, answer, None)
+
+    def _progress(self, item: _Pending, reply: ProgressReply) -> None:
+        """An intermediate reply to ``item``'s query (the query stays open for the final one).
+
+        Raises:
+            Exception: The reply could not be sent (the reporting then ends).
+        """
+        item.query.reply(
+            item.key,
+            reply.model_dump_json().encode(),
+            encoding=_JSON,
+            attachment=PROGRESS_ATTACHMENT,
+        )
 
     def _finish(self, item: _Pending, body: bytes | None, exc: BaseException | None) -> None:
         self._cancels.withdraw(item.request_id)

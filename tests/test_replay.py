@@ -28,8 +28,10 @@ def run(*args: str, stdin: str | None = None) -> subprocess.CompletedProcess[str
 
 
 @pytest.fixture(scope="module")
-def saved(router: RunningProcess, service: RunningProcess, tmp_path_factory: Any) -> Path:
-    path = tmp_path_factory.mktemp("bundles") / "plan.json"
+def saved(
+    router: RunningProcess, service: RunningProcess, tmp_path_factory: pytest.TempPathFactory
+) -> Path:
+    path: Path = tmp_path_factory.mktemp("bundles") / "plan.json"
     done = run(
         "plan", "--connect", router.listening, "--request", "-", "--save", str(path),
         stdin=json.dumps(REQUEST),
@@ -90,7 +92,7 @@ def test_a_changed_sphere_changes_the_world_hash_and_the_path(saved: Path, tmp_p
     assert first == min(len(before), len(now)) or before[first] != now[first]
 
 
-def report_path(bundle: Path) -> list[list[float]]:
+def report_path(bundle: Path) -> list[list[float | None]]:
     return [list(p) for p in replay(load_bundle(bundle)).reply.path]
 
 

@@ -21,6 +21,7 @@ from typing import Final
 from planners import CancelFlag
 from service.planning import PlanExecutor
 from service.ports import port_is_free, tcp_endpoint
+from service.progress import ProgressSink
 from service.protocol import PlanResponse
 
 STOP_TIMEOUT_S: Final = 20.0
@@ -179,7 +180,12 @@ class BlockingExecutor(PlanExecutor):
         super().__init__(worker_id)
         self.release = release
 
-    def plan(self, payload: bytes, cancel: CancelFlag | None = None) -> PlanResponse:
+    def plan(
+        self,
+        payload: bytes,
+        cancel: CancelFlag | None = None,
+        progress: ProgressSink | None = None,
+    ) -> PlanResponse:
         """Wait for ``release`` (at most 120 s), then plan."""
         self.release.wait(120.0)
-        return super().plan(payload, cancel)
+        return super().plan(payload, cancel, progress)
