@@ -64,6 +64,7 @@ from planners.qp import (
 )
 from planners.registry import PLANNER_NAMES, PLANNERS
 from planners.result import PlanResult, Status
+from planners.trace import SafetyTrace
 from planners.world import Clearance, Solid, Sphere, World, load_world, shipped_worlds
 
 __all__ = [
@@ -110,6 +111,7 @@ __all__ = [
     "QpSolution",
     "QpSolver",
     "Repulsive",
+    "SafetyTrace",
     "Shape",
     "Solid",
     "SolveScheme",

@@ -29,6 +29,7 @@ from planners.progress import ProgressProbe
 from planners.protection import barrier_buffer
 from planners.qp import QpBuilder, QpInputs, QpLayout, clfcbf_layout
 from planners.result import PlanResult
+from planners.trace import SafetyTrace, trace_clfcbf
 from robots import Robot
 
 FloatArray = NDArray[np.float64]
@@ -164,6 +165,15 @@ class ClfCbfPlanner:
             cancel: Ends the plan ``cancelled`` at the step it is read set; ``None`` for none.
             probe: Shown the plan's buffer for snapshots from another thread; ``None`` for none.
         """
+        prepared, params, controller = self.prepared(problem)
+        return descend(prepared, controller, params, cancel, probe)
+
+    def prepared(self, problem: Problem) -> tuple[Problem, DescentParams, ClfCbfController]:
+        """What :meth:`plan` runs: the problem, the loop parameters and the controller.
+
+        The problem carries the CLF's shape; the controller its slack weight, joint limit rows
+        and barrier buffer.
+        """
         robot = problem.robot
         params = self._given or self.default_descent(robot)
         shape = self.clfcbf.clf_shape_for(problem.potential.shape, robot.spatial)
@@ -177,4 +187,9 @@ class ClfCbfPlanner:
             use_limits = robot.spatial
         limits = (robot.lower_limits, robot.upper_limits) if use_limits else None
         controller = ClfCbfController(self.clfcbf, m, limits, buffer=barrier_buffer(problem.margin))
-        return descend(problem, controller, params, cancel, probe)
+        return problem, params, controller
+
+    def trace(self, problem: Problem, result: PlanResult) -> SafetyTrace:
+        """The safety trace of ``result``, a plan of ``problem`` by this planner."""
+        prepared, params, controller = self.prepared(problem)
+        return trace_clfcbf(prepared, controller, result, params.epsilon)

@@ -14,6 +14,7 @@ from planners.params import (
 from planners.problem import Problem
 from planners.progress import ProgressProbe
 from planners.result import PlanResult
+from planners.trace import SafetyTrace, trace_gradient
 from robots import Robot
 
 
@@ -97,3 +98,7 @@ class GradientPlanner:
             clamp = problem.robot.spatial
         params = self._given or self.default_descent(problem.robot)
         return descend(problem, GradientController(clamp), params, cancel, probe)
+
+    def trace(self, problem: Problem, result: PlanResult) -> SafetyTrace:
+        """The safety trace of ``result``, a plan of ``problem`` by this planner."""
+        return trace_gradient(problem, result)

@@ -45,6 +45,7 @@ from service.protocol import (
     SelfTestReply,
     SweepRequest,
     SweepResponse,
+    TraceReply,
     TrajectoryReply,
     UrdfRobotSpec,
     WorldSpec,
@@ -596,6 +597,7 @@ class PlanExecutor:
             problem = self.problem(request, target)
         warnings = goal_warnings(problem)
         local: LocalAttempt | None = None
+        traced: TraceReply | None = None
         name = request.planner
         if name == "rrtconnect":
             result = _plan_rrt(request, problem, cancel, began)
@@ -609,9 +611,12 @@ class PlanExecutor:
                     result = planner.plan(problem, cancel, probe)
             else:
                 result = planner.plan(problem, cancel)
+            if request.trace:
+                traced = TraceReply.from_trace(planner.trace(problem, result))
             if request.fallback_for(problem.robot) and _falls_back(result):
                 local = LocalAttempt.of(name, result, time.perf_counter() - began)
                 result = _plan_rrt(request, problem, cancel, began)
+                traced = None  # the trace is of the local plan, not of the one answered
         elapsed = time.perf_counter() - began
         timed, untimed = None, None
         if limits is not None:
@@ -625,6 +630,8 @@ class PlanExecutor:
             update["trajectory_error"] = untimed
         if local is not None:
             update.update(planner_used=RrtConnectPlanner.name, local_attempt=local)
+        if traced is not None:
+            update["trace"] = traced
         if request.provenance:
             named = request.world if isinstance(request.world, str) else None
             update["provenance"] = provenance(problem.robot, problem.world, named)

@@ -53,6 +53,7 @@ from service.cancel import CancelReply, CancelRequest
 from service.provenance import Provenance
 
 if TYPE_CHECKING:  # a reply is built from one; importing it loads TOPP-RA and matplotlib
+    from planners import SafetyTrace
     from selftest import SelfTestReport
     from trajectories import Trajectory
 
@@ -775,6 +776,15 @@ class PlanRequest(TargetFields):
             "the solve ran out of time), with the solve's reason."
         ),
     )
+    trace: bool = Field(
+        default=False,
+        description=(
+            "Also answer the plan's safety trace: per point V, δ, the smallest barrier value "
+            "and the rows that held (enforced, and tight in the step taken), joint limit and "
+            "velocity rows; the gradient planner's attractive and repulsive gradients. "
+            "potential and clfcbf plans only (null for a plan of rrtconnect)."
+        ),
+    )
     progress: bool = Field(
         default=False,
         description=(
@@ -981,6 +991,63 @@ def _finite_or_none(value: float) -> float | None:
     return value if math.isfinite(value) else None
 
 
+class TraceReply(BaseModel):
+    """A plan's safety trace (``"trace": true``): arrays with one row per path point."""
+
+    model_config = ConfigDict(frozen=True)
+
+    clf_value: list[float | None] = Field(description="V: the attractive potential per point.")
+    slack: list[float | None] = Field(description="The CLF slack δ per point (null without).")
+    min_barrier: list[float | None] = Field(
+        description="Smallest barrier value h = d − margin per point [m]."
+    )
+    rows: list[list[int]] = Field(
+        description="Per point, the barrier rows the QP enforced (the gradient planner: the "
+        "rows inside their influence), as indices into row_labels, −1 padded."
+    )
+    rows_h: list[list[float | None]] = Field(description="Their h [m], null padded.")
+    rows_tight: list[list[bool]] = Field(
+        description="Whether each was at its bound in the step taken from the point."
+    )
+    row_labels: list[str] = Field(
+        description="Every barrier row: body / obstacle, body / body (self) or body / enclosure."
+    )
+    joint_limits: list[list[int]] = Field(
+        description="Per point and joint: −1 / +1 when its lower / upper limit row was tight."
+    )
+    velocity_limits: list[list[int]] = Field(
+        description="Per point and joint: −1 / +1 when its velocity bound was tight."
+    )
+    attractive_gradient: list[list[float | None]] | None = Field(
+        default=None, description="Gradient planner: the joint-space gradient of U_attr."
+    )
+    repulsive_gradient: list[list[float | None]] | None = Field(
+        default=None, description="Gradient planner: its repulsive part α ∇U_rep."
+    )
+
+    @classmethod
+    def from_trace(cls, trace: SafetyTrace) -> TraceReply:
+        """The reply of a computed trace."""
+        t = trace
+        return cls.model_construct(
+            clf_value=_nullable(t.clf_value),
+            slack=_nullable(t.slack),
+            min_barrier=_nullable(t.min_barrier),
+            rows=t.rows.tolist(),
+            rows_h=_nullable(t.rows_h),
+            rows_tight=t.rows_tight.tolist(),
+            row_labels=list(t.row_labels),
+            joint_limits=t.joint_limits.astype(int).tolist(),
+            velocity_limits=t.velocity_limits.astype(int).tolist(),
+            attractive_gradient=(
+                None if t.attractive_gradient is None else _nullable(t.attractive_gradient)
+            ),
+            repulsive_gradient=(
+                None if t.repulsive_gradient is None else _nullable(t.repulsive_gradient)
+            ),
+        )
+
+
 class TrajectoryPoint(BaseModel):
     """One point of a trajectory, as ROS's ``trajectory_msgs/JointTrajectoryPoint``."""
 
@@ -1158,6 +1225,9 @@ class PlanResponse(BaseModel):
     provenance: Provenance | None = Field(
         default=None,
         description="With provenance: versions, file hashes and the world as planned.",
+    )
+    trace: TraceReply | None = Field(
+        default=None, description="With trace: the plan's safety trace (potential, clfcbf)."
     )
     ik_configuration: list[float] | None = Field(
         default=None,
