@@ -115,7 +115,8 @@ def add_plan_arguments(parser: argparse.ArgumentParser) -> None:
         type=Path,
         metavar="FILE",
         help="write a replay bundle: the request (asking for provenance), the reply, the "
-        "worker's versions and the hashes of every file the plan read (armplan replay FILE)",
+        "worker's versions and the hashes of every file the plan read (armplan replay FILE; "
+        "default: none)",
     )
 
 

@@ -30,7 +30,9 @@ def add_selftest_arguments(parser: argparse.ArgumentParser) -> None:
         help="ask every worker of the service at this router or service endpoint, repeatable "
         "(default: run the checks here, in this process)",
     )
-    parser.add_argument("--config", metavar="FILE.json5", help="zenoh config file of the client")
+    parser.add_argument(
+        "--config", metavar="FILE.json5", help="zenoh config file of the client (default: none)"
+    )
     parser.add_argument("--prefix", default=DEFAULT_PREFIX, help="key prefix of the service")
     parser.add_argument(
         "--timeout", type=float, default=SELFTEST_TIMEOUT_S, help="wait for the workers [s]"

@@ -350,7 +350,7 @@ def test_the_help_texts_say_what_each_command_has() -> None:
     sweep = " ".join(run(cli_command("sweep", "--help"), timeout=30).stdout.split())
     assert "--view" not in sweep and "--html" not in sweep
     figures = " ".join(run(cli_command("figures", "--help"), timeout=30).stdout.split())
-    assert "--only N [N ...] regenerate only these figures, numbered 1-18 (default: all 18)" in (
+    assert "--only N [N ...] regenerate only these figures, numbered 1-19 (default: all 19)" in (
         figures
     )
     assert "--out OUT output folder (default: docs/figures)" in figures

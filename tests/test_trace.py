@@ -63,16 +63,19 @@ def test_the_panda_trace_names_the_pair_at_the_smallest_clearance() -> None:
     label = trace.row_labels[rows[j]]
     body, obstacle = label.split(" / ")
     assert obstacle == "sphere 0"
-    assert hs[j] == trace.min_barrier[k]
-    assert hs[j] + reply.margin == clearance[k]
+    h = hs[j]
+    assert h is not None and h == trace.min_barrier[k]
+    assert h + reply.margin == clearance[k]
     q = np.array(reply.path[k], dtype=float)
     truth = independent_distance(body, problem.spheres[0], q)
-    assert abs(truth - reply.margin - hs[j]) < 1e-6, (truth, hs[j])
+    assert abs(truth - reply.margin - h) < 1e-6, (truth, h)
     # The step into the smallest clearance was held by that row: tight on the way in.
     tight = [trace.row_labels[r] for r, t in zip(trace.rows[k - 1], trace.rows_tight[k - 1],
                                                 strict=True) if t]  # fmt: skip
     assert label in tight
-    assert trace.slack[0] is not None and trace.clf_value[-1] < trace.clf_value[0]
+    first, last = trace.clf_value[0], trace.clf_value[-1]
+    assert trace.slack[0] is not None and first is not None and last is not None
+    assert last < first
 
 
 def test_a_plan_with_its_trace_is_the_same_plan() -> None:
@@ -105,7 +108,7 @@ def test_the_gradient_trace_parts_add_up_to_the_steps_taken() -> None:
     repelled = [k for k, rows in enumerate(trace.rows) if any(r >= 0 for r in rows)]
     assert repelled  # the path passes inside some sphere's influence
     k = repelled[0]
-    assert np.abs(trace.repulsive_gradient[k]).max() > 0.0
+    assert np.abs(np.array(trace.repulsive_gradient[k], dtype=float)).max() > 0.0
     assert all(h is not None and h > 0.0 for h in trace.rows_h[k] if h is not None)
 
 
