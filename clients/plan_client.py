@@ -78,6 +78,8 @@ Request = PlanRequest | SweepRequest | IkRequest | Mapping[str, Any] | str | byt
 """A plan, sweep or IK request: a model, a JSON-like mapping, or JSON text sent as it is."""
 
 M = TypeVar("M", bound=BaseModel)
+W = TypeVar("W", HealthReply, SelfTestReply)
+"""A reply every worker gives about itself (it names the worker)."""
 """A reply model."""
 
 
@@ -346,20 +348,7 @@ class PlanClient:
 
     def health(self, timeout: float = HEALTH_TIMEOUT_S) -> list[HealthReply]:
         """The state of every worker that answers within ``timeout`` [s], by worker id."""
-        replies = self._require_session().get(
-            self.keys.worker("*", Endpoint.HEALTH),
-            target=zenoh.QueryTarget.ALL,
-            consolidation=zenoh.ConsolidationMode.NONE,
-            timeout=timeout,
-        )
-        found = []
-        for reply in replies:
-            if reply.ok is not None:
-                try:
-                    found.append(HealthReply.model_validate_json(reply.ok.payload.to_bytes()))
-                except ValidationError:
-                    LOG.warning("ignoring a health reply that does not follow protocol v1")
-        return sorted(found, key=lambda h: h.worker)
+        return self._every_worker(Endpoint.HEALTH, HealthReply, timeout)
 
     def selftest(self, timeout: float = SELFTEST_TIMEOUT_S) -> list[SelfTestReply]:
         """Every worker's self-test, of those that answer within ``timeout`` [s], by worker id.
@@ -367,8 +356,15 @@ class PlanClient:
         Each worker runs the checks on its own installation (its own key, so that every
         worker answers); a deployment may ask them before it routes traffic to them.
         """
+        return self._every_worker(Endpoint.SELFTEST, SelfTestReply, timeout)
+
+    def _every_worker(self, endpoint: Endpoint, model: type[W], timeout: float) -> list[W]:
+        """The ``endpoint`` reply of every worker (its own key) within ``timeout`` [s], by id.
+
+        Replies that do not follow protocol v1 are left out, with a warning.
+        """
         replies = self._require_session().get(
-            self.keys.worker("*", Endpoint.SELFTEST),
+            self.keys.worker("*", endpoint),
             target=zenoh.QueryTarget.ALL,
             consolidation=zenoh.ConsolidationMode.NONE,
             timeout=timeout,
@@ -377,9 +373,9 @@ class PlanClient:
         for reply in replies:
             if reply.ok is not None:
                 try:
-                    found.append(SelfTestReply.model_validate_json(reply.ok.payload.to_bytes()))
+                    found.append(model.model_validate_json(reply.ok.payload.to_bytes()))
                 except ValidationError:
-                    LOG.warning("ignoring a self-test reply that does not follow protocol v1")
+                    LOG.warning("ignoring a %s reply that does not follow protocol v1", endpoint)
         return sorted(found, key=lambda r: r.worker)
 
     def _require_session(self) -> zenoh.Session:

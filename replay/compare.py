@@ -72,16 +72,24 @@ def _path(reply: PlanResponse) -> NDArray[np.float64]:
     return np.array([[math.nan if v is None else v for v in p] for p in reply.path], dtype=float)
 
 
-def _first_beyond(a: NDArray[np.float64], b: NDArray[np.float64], limit: float) -> int | None:
-    """The first index of the common points whose largest difference is above ``limit``."""
+def _point_differences(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Largest joint difference of each common point of two paths (``inf`` where not finite)."""
     n = min(len(a), len(b))
-    if n == 0:
-        return None
-    diff = np.nan_to_num(np.abs(a[:n] - b[:n]), nan=math.inf).max(axis=1)
+    out: NDArray[np.float64] = np.nan_to_num(np.abs(a[:n] - b[:n]), nan=math.inf).max(
+        axis=1, initial=0.0
+    )
+    return out
+
+
+def _first_beyond(diff: NDArray[np.float64], lengths_differ: bool, limit: float) -> int | None:
+    """The first point whose difference is above ``limit``.
+
+    Past the common points if none is but the lengths differ; ``None`` if neither.
+    """
     beyond = np.flatnonzero(diff > limit)
     if beyond.size:
         return int(beyond[0])
-    return n if len(a) != len(b) else None
+    return diff.size if lengths_differ else None
 
 
 def replay(
@@ -128,19 +136,19 @@ def replay(
             f"the bundle's world: {saved.world_sha256[:12]} → {canonical_sha256(saved.world)[:12]}"
         )
     a, b = _path(old), _path(new)
-    n = min(len(a), len(b))
-    largest = float(np.nan_to_num(np.abs(a[:n] - b[:n]), nan=math.inf).max()) if n else 0.0
+    diff, lengths_differ = _point_differences(a, b), len(a) != len(b)
+    largest = float(diff.max(initial=0.0))
     if old.model_dump(exclude=VOLATILE) == new.model_dump(exclude=VOLATILE):
         verdict, first = Verdict.IDENTICAL, None
         reason = f"identical: {new.status} in {new.steps} steps"
     elif old.status == new.status and old.steps == new.steps and largest <= tolerance:
-        verdict, first = Verdict.WITHIN_TOLERANCE, _first_beyond(a, b, 0.0)
+        verdict, first = Verdict.WITHIN_TOLERANCE, _first_beyond(diff, lengths_differ, 0.0)
         reason = (
             f"equal within {tolerance:g}: {new.status} in {new.steps} steps, the paths first "
             f"differ at point {first} (largest difference {largest:.3g})"
         )
     else:
-        verdict, first = Verdict.DIFFERENT, _first_beyond(a, b, tolerance)
+        verdict, first = Verdict.DIFFERENT, _first_beyond(diff, lengths_differ, tolerance)
         where = "" if first is None else f", the paths first differ at point {first}"
         reason = (
             f"different: {old.status} in {old.steps} steps before, {new.status} in "

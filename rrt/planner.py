@@ -17,11 +17,12 @@ from __future__ import annotations
 import itertools
 import math
 import time
+from dataclasses import replace
 
 import numpy as np
 from numpy.typing import NDArray
 
-from goals import GoalTolerance, residual
+from goals import GoalTolerance, Residual, residual
 from planners import CancelFlag, PlanResult, Problem, Status
 from planners.descent import evaluate
 from rrt.params import IK_SHARE, RrtParams
@@ -159,21 +160,7 @@ class RrtConnectPlanner:
         """A plan that stays at the start, with why."""
         result = self._result(problem, np.array([problem.start], dtype=float), 1, None, 1, "")
         failed = 0 if status in (Status.COLLISION, Status.TIMED_OUT, Status.CANCELLED) else None
-        return PlanResult(
-            status=status,
-            reason=reason,
-            path=result.path,
-            tool_path=result.tool_path,
-            potential=result.potential,
-            clearance=result.clearance,
-            steps=0,
-            min_clearance=result.min_clearance,
-            final_distance=result.final_distance,
-            goal_reached=False,
-            failed_step=failed,
-            final_orientation_error=result.final_orientation_error,
-            final_joint_error=result.final_joint_error,
-        )
+        return replace(result, status=status, reason=reason, goal_reached=False, failed_step=failed)
 
 
 def _sampled(points: FloatArray, step: float) -> FloatArray:
@@ -188,11 +175,14 @@ def _sampled(points: FloatArray, step: float) -> FloatArray:
     return out
 
 
-def _goal_text(res: object) -> str:
+def _goal_text(res: Residual) -> str:
     """How far the goal is: position, orientation and joint errors that apply."""
     parts = []
-    for name, unit in (("position_error", "m"), ("orientation_error", "rad"), ("joint_error", "")):
-        value = float(getattr(res, name))
+    for value, unit in (
+        (res.position_error, "m"),
+        (res.orientation_error, "rad"),
+        (res.joint_error, ""),
+    ):
         if not math.isnan(value):
             parts.append(f"{value:.3g}{' ' + unit if unit else ''}")
     return " and ".join(parts) + " from the goal" if parts else "at the goal"

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from long_plans import long_plan
 from zenoh_fixtures import RunningProcess, plan_command, running, serve_command
 
 import planners
@@ -39,24 +40,7 @@ from service.cancel import (
 from service.planning import PlanExecutor, parse_request
 from service.ports import free_port, tcp_endpoint
 
-BOXES = [
-    {
-        "type": "box",
-        "size": [0.04, 0.04, 0.04],
-        "position": [0.2 + 0.6 * (i % 8) / 7.0, -0.3 + 0.6 * (i // 8) / 7.0, 1.2],
-        "influence": 0.5,
-    }
-    for i in range(64)
-]
-LONG: dict[str, Any] = {
-    "robot": "panda",
-    "planner": "clfcbf",
-    "start": [0.0, 0.0, 0.0, -1.5, 0.0, 1.5, 0.8],
-    "goal": [1.5, 0.0, 0.5],
-    "world": {"spheres": [], "obstacles": BOXES},
-    "nb_steps": 20000,
-    "tolerance": 0.0,
-}
+LONG: dict[str, Any] = long_plan(20000)
 """A Panda whole-body CLF-CBF plan among 64 boxes toward a goal beyond its reach, which never
 meets its tolerance: about 1.3 ms a step on the test machine, so 20,000 steps take ~26 s (the
 30 s deadline bounds it)."""

@@ -8,6 +8,7 @@ import subprocess
 import time
 from typing import Any
 
+from long_plans import long_plan
 from reliability_support import comparable
 from zenoh_fixtures import RunningProcess, cli_command
 
@@ -15,26 +16,7 @@ from clients import PlanClient
 from service.planning import PlanExecutor
 from service.protocol import PROGRESS_RATE_HZ, ProgressReply
 
-BOXES = [
-    {
-        "type": "box",
-        "size": [0.04, 0.04, 0.04],
-        "position": [0.2 + 0.6 * (i % 8) / 7.0, -0.3 + 0.6 * (i // 8) / 7.0, 1.2],
-        "influence": 0.5,
-    }
-    for i in range(64)
-]
-LONG: dict[str, Any] = {
-    "robot": "panda",
-    "planner": "clfcbf",
-    "start": [0.0, 0.0, 0.0, -1.5, 0.0, 1.5, 0.8],
-    "goal": [1.5, 0.0, 0.5],
-    "world": {"spheres": [], "obstacles": BOXES},
-    "nb_steps": 1500,
-    "tolerance": 0.0,
-    "fallback": "none",
-    "trajectory": False,
-}
+LONG: dict[str, Any] = long_plan(1500, fallback="none", trajectory=False)
 """A Panda whole-body CLF-CBF plan among 64 boxes toward a goal beyond its reach: ~1 ms a step,
 all 1,500 steps (about 1.5–2 s), ending max_steps."""
 
