@@ -441,12 +441,18 @@ class RrtRow:
     ratio: float
 
 
+RRT_TIME_LIMIT = 10.0
+"""The ``time_limit`` of armplan's sampling-based requests here: pyroboplan's cap in
+``peers/run_peers.py`` [s]."""
+
+
 def rrt_summaries(runs: int, peers: Sequence[Path]) -> list[RrtRow]:
     """RRT-Connect on P1–P4: armplan's ``rrtconnect`` beside pyroboplan's RRT-Connect.
 
     armplan: ``runs`` warm requests per problem (seeds 0 … runs − 1), the wall time of the
     executor's plan call (IK of the goal included, the trajectory left out), judged by
-    :mod:`clearance`; on P4 also CLF-CBF alone and CLF-CBF with its fallback. pyroboplan: its
+    :mod:`clearance`; on P4 also CLF-CBF alone and CLF-CBF with its fallback; every request
+    with pyroboplan's time cap (:data:`RRT_TIME_LIMIT`) as its ``time_limit``. pyroboplan: its
     runs in ``peers`` (``run_peers.py``), its IK included.
     """
     found: dict[tuple[str, str], Summary] = {}
@@ -456,13 +462,14 @@ def rrt_summaries(runs: int, peers: Sequence[Path]) -> list[RrtRow]:
                 found[(summary.problem, summary.planner)] = summary
     rows = []
     for problem in (*problems(), wall_problem()):
+        capped = {"time_limit": RRT_TIME_LIMIT}
         kinds: list[tuple[str, dict[str, Any]]] = [
-            ("armplan rrtconnect", {"planner": "rrtconnect"})
+            ("armplan rrtconnect", {"planner": "rrtconnect", **capped})
         ]
         if problem.name == "P4":
             kinds += [
-                ("armplan clfcbf", {"fallback": "none"}),
-                ("armplan clfcbf + fallback", {"fallback": "rrtconnect"}),
+                ("armplan clfcbf", {"fallback": "none", **capped}),
+                ("armplan clfcbf + fallback", {"fallback": "rrtconnect", **capped}),
             ]
         reference = math.nan
         for label, options in kinds:

@@ -18,8 +18,8 @@ FloatArray = NDArray[np.float64]
 
 DISTINCT = 1e-2
 """Largest joint difference below which two IK solutions count as one [rad]."""
-EXTRA_SHARE = 2.0
-"""The further solutions may take this many times the first one's time, together [-]."""
+EXTRA_SHARE = 2
+"""The further solutions may take this many times the first one's IK attempts, together [-]."""
 
 
 class TargetStatus(StrEnum):
@@ -67,8 +67,9 @@ def find_targets(
     The IK (:func:`ik.solve_ik`, the problem's margin, protection and self pairs) runs from
     ``seed``, ``seed + 1``, …, the start the first solve's first seed, until ``count`` distinct
     solutions, ``2 count`` solves or ``time_limit`` [s]; once the first solution is found, the
-    others get :data:`EXTRA_SHARE` times its time together. Each solution is checked clear by
-    ``checker``.
+    others get :data:`EXTRA_SHARE` times its IK attempts (seeds tried) together, so that the
+    solutions depend on ``seed`` alone, not on the machine's speed, unless ``time_limit``
+    passes first. Each solution is checked clear by ``checker``.
     """
     began = time.perf_counter()
     goal = problem.goal_spec
@@ -88,14 +89,16 @@ def find_targets(
     found: list[FloatArray] = []
     last: IkResult | None = None
     attempt = 0
-    budget = time_limit
-    while len(found) < count:
-        left = budget - (time.perf_counter() - began)
+    tried = 0  # IK attempts (seeds) so far
+    extra: int | None = None  # IK attempts left to the further solutions, once one is found
+    while len(found) < count and (extra is None or extra > 0):
+        left = time_limit - (time.perf_counter() - began)
         if cancel is not None and cancel.is_set:
             return Targets(TargetStatus.CANCELLED, tuple(found), "cancelled", _since(began))
         if left <= 0.0:
             break
         params = IkParams(
+            attempts=IkParams.attempts if extra is None else min(IkParams.attempts, extra),
             seed=seed + attempt,
             time_limit=left,
             position=tolerance.position,
@@ -108,14 +111,17 @@ def find_targets(
             self_collision=problem.self_collision, protect=problem.protect, cancel=cancel,
         )  # fmt: skip
         attempt += 1
+        tried += len(last.attempts)
+        if extra is not None:
+            extra -= len(last.attempts)
         if last.status is IkStatus.NOT_REACHED and not last.attempts:
             break  # out of reach: no seed can do better
         if last.found and last.configuration is not None:
             q = np.array(last.configuration, dtype=float)
             if checker.clear_at(q) and all(np.abs(q - f).max() > DISTINCT for f in found):
                 found.append(q)
-                if len(found) == 1:  # the others may take EXTRA_SHARE times as long, no more
-                    budget = min(time_limit, (1.0 + EXTRA_SHARE) * (time.perf_counter() - began))
+                if len(found) == 1:  # the others may take EXTRA_SHARE times as many seeds
+                    extra = EXTRA_SHARE * tried
         elif last.status in (IkStatus.TIMED_OUT, IkStatus.CANCELLED):
             break
         if attempt >= 2 * count:  # e.g. a goal with fewer solutions than asked for

@@ -36,7 +36,9 @@ CHROMIUM_FLAGS = (
     "--window-size=800,600",
 )
 CHROMIUM_TIMEOUT = 60.0
-"""Bound on one screenshot [s]."""
+"""Bound on one Chromium run [s]."""
+CHROMIUM_ATTEMPTS = 3
+"""Chromium runs per screenshot at most: the first, and two more after a hang."""
 ROBOT_PIXELS_MIN = 400
 """A screenshot with at least this many link-colored pixels shows the robot."""
 EMPTY_PIXELS_MAX = 20
@@ -69,8 +71,22 @@ def screenshot(url: str, out: Path, budget_ms: int = 5000) -> NDArray[np.uint8]:
     """Load ``url`` in a fresh headless Chromium and return its 800×600 screenshot (RGB).
 
     Chromium runs in its own process group with a fresh profile; it is waited for with a
-    timeout, then it and any process left in its group are killed by their PIDs.
+    timeout, then it and any process left in its group are killed by their PIDs. A Chromium
+    that hangs (its virtual-time budget sometimes never ends on a loaded machine) is killed and
+    started again, up to :data:`CHROMIUM_ATTEMPTS` times in all.
     """
+    returncode: int | None = None
+    for _ in range(CHROMIUM_ATTEMPTS):
+        returncode = _shoot(url, out, budget_ms)
+        if returncode is not None:
+            break
+    if returncode != 0 or not out.exists():
+        pytest.fail(f"chromium exited with {returncode} and no screenshot of {url}")
+    return np.asarray(Image.open(out).convert("RGB"), dtype=np.uint8)
+
+
+def _shoot(url: str, out: Path, budget_ms: int) -> int | None:
+    """One Chromium run writing ``out``: its exit code, or None if it hung and was killed."""
     profile = Path(tempfile.mkdtemp(prefix="armplan-chromium-"))
     proc = subprocess.Popen(
         [
@@ -86,7 +102,9 @@ def screenshot(url: str, out: Path, budget_ms: int = 5000) -> NDArray[np.uint8]:
         start_new_session=True,
     )
     try:
-        proc.wait(CHROMIUM_TIMEOUT)
+        return proc.wait(CHROMIUM_TIMEOUT)
+    except subprocess.TimeoutExpired:
+        return None
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -95,9 +113,6 @@ def screenshot(url: str, out: Path, budget_ms: int = 5000) -> NDArray[np.uint8]:
             with contextlib.suppress(ProcessLookupError):
                 os.kill(pid, signal.SIGKILL)
         shutil.rmtree(profile, ignore_errors=True)
-    if proc.returncode != 0 or not out.exists():
-        pytest.fail(f"chromium exited with {proc.returncode} and no screenshot of {url}")
-    return np.asarray(Image.open(out).convert("RGB"), dtype=np.uint8)
 
 
 @dataclass(frozen=True)

@@ -32,7 +32,7 @@ def test_the_wall_stalls_clfcbf_and_its_fallback_goes_around() -> None:
     problem = AP.wall_problem()
     alone = AP.run_armplan(problem, 0, fallback="none")
     assert not alone.success and alone.note == "stalled"
-    helped = AP.run_armplan(problem, 0, fallback="rrtconnect")
+    helped = AP.run_armplan(problem, 0, fallback="rrtconnect", time_limit=AP.RRT_TIME_LIMIT)
     assert helped.success, helped
     assert helped.obstacle_clearance >= 0.01 - 1e-6 and helped.self_clearance >= 0.01 - 1e-6
 

@@ -44,6 +44,9 @@ WALL = {
 """A wall between the Panda's tool and its goal behind it."""
 WALL_GOAL = [0.62, 0.0, 0.35]
 """The goal behind the wall [m]."""
+SLACK_TIME_LIMIT = 30.0
+"""Compute deadline of the plans that must succeed [s]: far above their time on an idle machine
+(about 1 s), so that a loaded one gives the same answer."""
 
 
 @cache
@@ -132,6 +135,7 @@ def arm_request(name: str, **options: Any) -> dict[str, Any]:
         "planner": "rrtconnect",
         "start": start,
         "goal": goal,
+        "time_limit": SLACK_TIME_LIMIT,
         "world": {
             "spheres": [],
             "obstacles": [
@@ -201,7 +205,13 @@ def test_the_fallback_takes_the_five_stalled_classic_plans_to_g1(start: int) -> 
 
 
 def test_a_clfcbf_plan_blocked_by_a_wall_is_solved_by_the_fallback() -> None:
-    base = {"robot": "panda", "planner": "clfcbf", "start": START, "goal": WALL_GOAL}
+    base = {
+        "robot": "panda",
+        "planner": "clfcbf",
+        "start": START,
+        "goal": WALL_GOAL,
+        "time_limit": SLACK_TIME_LIMIT,
+    }
     alone = plan({**base, "world": WALL, "fallback": "none", "trajectory": False})
     assert alone.status in ("stalled", "max_steps") and not alone.goal_reached
     assert alone.final_distance is not None and alone.final_distance > 0.1
