@@ -48,6 +48,7 @@ from planners.classic import ARM_GRADIENT, POINT_CLFCBF, POINT_GRADIENT
 from planners.clfcbf import ClfCbfController
 from planners.descent import descend
 from planners.sweep import SweepGrid, plan_cell, sweep
+from service.filter_protocol import StreamCommand
 from service.keys import Endpoint
 from service.planning import PlanExecutor, parse_request
 from service.ports import free_port, tcp_endpoint
@@ -504,6 +505,139 @@ def _throughput(client: PlanClient, clients: int, per_client: int) -> float:
     return clients * per_client / (time.perf_counter() - t)
 
 
+FILTER_CELL = {
+    "spheres": [],
+    "obstacles": [
+        {"type": "sphere", "radius": 0.08, "position": [0.5, 0.03, 0.47], "influence": 0.1}
+    ],
+}
+"""A ball just ahead of the Panda's tool at ``FILTER_START``."""
+FILTER_START = [0.0, -0.6, 0.0, -2.2, 0.0, 1.6, 0.8]
+FILTERS = {
+    "two_link": {"robot": "two_link", "q": [0.3, 0.5], "qdot_ref": [1.0, 1.0]},
+    "panda": {
+        "robot": "panda", "world": FILTER_CELL, "q": FILTER_START,
+        "tool_velocity": [0.3, 0.0, 0.0],
+    },
+}  # fmt: skip
+"""Filter queries: the two-link arm's tool in the classic world (the reference kept), and the
+Panda's whole body with its self pairs against the ball (the reference modified)."""
+STREAM_RATES = {"two_link": 1000.0, "panda": 500.0}
+"""The rate each robot's stream is driven at [Hz]."""
+STREAM_WATCHDOG_PERIODS = 5
+"""A benchmark stream's watchdog, in periods of its rate: a command is valid that long."""
+
+
+def filter_part(n: int, stream_s: float) -> list[str]:
+    """Filter queries against raw echoes of the same payload, and streams at their rates.
+
+    Args:
+        n: ``10 n`` alternating filter queries and echoes per robot.
+        stream_s: How long each stream is driven [s].
+    """
+    service = Service(1)
+    try:
+        with PlanClient(service.endpoint, timeout=30.0) as client:
+            client.workers(1, timeout=60.0)
+            _warm_link(client)
+            raw = raw_session(service.endpoint)
+            try:
+                lines = [_filter_round_trips(client, raw, name, 10 * n) for name in FILTERS]
+            finally:
+                raw.close()  # type: ignore[no-untyped-call]
+            lines += [_stream_rate(client, name, stream_s) for name in STREAM_RATES]
+            client.put_world("bench", FILTER_CELL)
+            lines.append(_world_update(client, max(n // 2, 5)))
+    finally:
+        service.stop()
+    return lines
+
+
+def _filter_round_trips(client: PlanClient, raw: zenoh.Session, name: str, rounds: int) -> str:
+    """Filter queries of ``FILTERS[name]`` against raw gets of the worker's echo key."""
+    payload = json.dumps(FILTERS[name]).encode()
+    key = client.keys.worker(client.workers()[0], Endpoint.ECHO)
+    answer = client.filter(payload)
+    filters, gets, inside = [], [], []
+    for _ in range(rounds):
+        t = time.perf_counter()
+        inside.append(client.filter(payload).filter_time_s)
+        filters.append(time.perf_counter() - t)
+        t = time.perf_counter()
+        raw.get(key, payload=payload, timeout=10.0).recv()
+        gets.append(time.perf_counter() - t)
+    median = statistics.median(filters) / statistics.median(gets)
+    p99 = float(np.percentile(filters, 99)) * 1e3
+    return (
+        f"filter   {name:8} query ({len(payload)} B, {answer.status}, median "
+        f"{statistics.median(inside) * 1e6:.0f} µs in the worker) {quantiles(filters)}; raw "
+        f"echo {quantiles(gets)}; ratio median {median:.2f}× (target ≤ 1.3), p99 {p99:.2f} ms "
+        "(target ≤ 2)"
+    )
+
+
+def _stream_rate(client: PlanClient, name: str, seconds: float) -> str:
+    """Drive a stream of ``name`` at its rate, open loop, and count the late commands.
+
+    States go out on a fixed clock, whatever the commands do; the stream's watchdog is
+    :data:`STREAM_WATCHDOG_PERIODS` periods, so a command is late when it arrives after its
+    ``valid_until`` (the client's watchdog would have given zero velocity instead). The row
+    also gives the share of commands not back within one period.
+    """
+    rate = STREAM_RATES[name]
+    period = 1.0 / rate
+    query = {k: v for k, v in FILTERS[name].items() if k not in ("q", "qdot_ref", "tool_velocity")}
+    reference = {k: v for k, v in FILTERS[name].items() if k in ("qdot_ref", "tool_velocity")}
+    count = int(seconds * rate)
+    arrivals: dict[int, tuple[float, float | None]] = {}
+
+    def arrived(command: StreamCommand, at: float) -> None:
+        if command.seq is not None and command.status in ("ok", "modified"):
+            arrivals[command.seq] = (at, command.valid_until)
+
+    watchdog = STREAM_WATCHDOG_PERIODS * period
+    opening = {**query, "watchdog_s": max(watchdog, 0.005)}
+    sent: dict[int, float] = {}
+    with client.open_stream(opening, on_command=arrived) as stream:
+        q = FILTERS[name]["q"]
+        for _ in range(50):  # warm
+            stream.step(q, **reference, timeout=1.0)
+        arrivals.clear()
+        tick = time.monotonic()
+        for _ in range(count):
+            tick += period
+            time.sleep(max(tick - time.monotonic(), 0.0))
+            at = time.monotonic()
+            sent[stream.send(q, **reference)] = at
+        time.sleep(0.1)
+    late = sum(
+        1 for seq in sent if seq not in arrivals or arrivals[seq][0] > (arrivals[seq][1] or 0.0)
+    )
+    latencies = [arrivals[seq][0] - at for seq, at in sent.items() if seq in arrivals]
+    slow = sum(1 for d in latencies if d > period) + count - len(latencies)
+    span = max(sent.values()) - min(sent.values())
+    return (
+        f"stream   {name:8} {rate:.0f} Hz for {seconds:g} s ({count} states sent in "
+        f"{span:.2f} s, watchdog {watchdog * 1e3:.0f} ms): {late} late ({late / count * 100:.2f} "
+        f"%, target < 1 %), {slow} not back within one period ({slow / count * 100:.1f} %); "
+        f"state to command {quantiles(latencies)}"
+    )
+
+
+def _world_update(client: PlanClient, rounds: int) -> str:
+    """Time a shared world's update until every worker holds it."""
+    times = []
+    for k in range(rounds):
+        world = json.loads(json.dumps(FILTER_CELL))
+        world["obstacles"][0]["position"][1] = 0.03 + 0.001 * k
+        t = time.perf_counter()
+        client.put_world("bench", world)
+        times.append(time.perf_counter() - t)
+    return (
+        f"worlds   shared world update until every worker holds it ({rounds}): {quantiles(times)}"
+    )
+
+
 def main() -> int:
     """Print the table."""
     parser = argparse.ArgumentParser(description=__doc__)
@@ -515,6 +649,7 @@ def main() -> int:
     lines += body_part(repeats)
     if not args.skip_service:
         lines += service_part(20 if args.quick else 100)
+        lines += filter_part(20 if args.quick else 100, 2.0 if args.quick else 10.0)
     print("\n".join(lines))
     return 0
 

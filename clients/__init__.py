@@ -1,4 +1,4 @@
-"""Clients of the armplan service: :class:`PlanClient`, worker discovery and client errors."""
+"""Clients of the armplan service: plans, filters and filter streams, discovery, errors."""
 
 from clients.errors import (
     ClientError,
@@ -9,17 +9,20 @@ from clients.errors import (
     RequestFormatError,
     ServiceUnavailableError,
 )
+from clients.filter_stream import FilterStream, SafeCommand
 from clients.plan_client import PlanClient, Request, encode_request
 
 __all__ = [
     "ClientError",
     "ConfigFileError",
+    "FilterStream",
     "NoWorkerError",
     "PlanClient",
     "PlanError",
     "ReplyFormatError",
     "Request",
     "RequestFormatError",
+    "SafeCommand",
     "ServiceUnavailableError",
     "encode_request",
 ]

@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import logging
 import threading
+import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,12 +33,22 @@ from clients.errors import (
     RequestFormatError,
     ServiceUnavailableError,
 )
+from clients.filter_stream import FilterStream
+from planners import shipped_worlds
 from service.cancel import (
     CancelReply,
     CancelRequest,
     new_client_id,
     new_request_id,
     request_attachment,
+)
+from service.errors import RequestError
+from service.filter_protocol import (
+    FilterReply,
+    SharedWorldDocument,
+    SharedWorldReply,
+    StreamCommand,
+    StreamOpened,
 )
 from service.keys import DEFAULT_PREFIX, Endpoint, Keys
 from service.protocol import (
@@ -55,8 +66,11 @@ from service.protocol import (
     SelfTestReply,
     SweepRequest,
     SweepResponse,
+    WorldSpec,
+    WorldVersion,
 )
 from service.session import SessionOpenError, SessionSettings, open_session
+from service.worlds import check_name, world_hash
 
 LOG = logging.getLogger(__name__)
 
@@ -309,6 +323,130 @@ class PlanClient:
             RequestFormatError: The request cannot be written as JSON.
         """
         return self._reply(Endpoint.IK, IkResponse, encode_request(request), timeout)
+
+    def filter(self, request: Request, *, timeout: float | None = None) -> FilterReply:
+        """The safe joint velocity closest to a wanted one, at one configuration.
+
+        Args:
+            request: The query (see :class:`service.filter_protocol.FilterRequest`).
+            timeout: How long one attempt waits [s]; the client's ``timeout`` if omitted.
+
+        Raises:
+            PlanError: The service rejected the query (``.code``, ``.field``).
+            ServiceUnavailableError: No worker answered.
+            ReplyFormatError: The reply does not follow protocol v1.
+            RequestFormatError: The query cannot be written as JSON.
+        """
+        return self._reply(Endpoint.FILTER, FilterReply, encode_request(request), timeout)
+
+    def open_stream(
+        self,
+        request: Request,
+        *,
+        timeout: float | None = None,
+        clock: Callable[[], float] = time.monotonic,
+        on_lost: Callable[[], None] | None = None,
+        on_command: Callable[[StreamCommand, float], None] | None = None,
+    ) -> FilterStream:
+        """Open a filter stream on one of the workers (see :mod:`clients.filter_stream`).
+
+        Args:
+            request: The opening (see :class:`service.filter_protocol.StreamOpenRequest`).
+            timeout: How long one attempt waits [s]; the client's ``timeout`` if omitted.
+            clock: The clock that stamps the states [s].
+            on_lost: Called once when the stream's worker disappears.
+            on_command: Called with every command and its arrival time on ``clock``.
+
+        Raises:
+            PlanError: The service refused the stream (e.g. ``unknown_robot``).
+            ServiceUnavailableError: No worker answered.
+            ReplyFormatError: The reply does not follow protocol v1.
+        """
+        opened = self._reply(Endpoint.STREAM, StreamOpened, encode_request(request), timeout)
+        return FilterStream(
+            self._require_session(), self.keys, opened, clock=clock, on_lost=on_lost,
+            on_command=on_command,
+        )  # fmt: skip
+
+    def world_copies(
+        self, name: str = "*", timeout: float = HEALTH_TIMEOUT_S
+    ) -> list[SharedWorldReply]:
+        """Every worker's copy of shared world ``name`` (``*``: of every shared world)."""
+        replies = self._require_session().get(
+            self.keys.world(name),
+            target=zenoh.QueryTarget.ALL,
+            consolidation=zenoh.ConsolidationMode.NONE,
+            timeout=timeout,
+        )
+        found = []
+        for reply in replies:
+            if reply.ok is not None:
+                try:
+                    found.append(SharedWorldReply.model_validate_json(reply.ok.payload.to_bytes()))
+                except ValidationError:
+                    LOG.warning("ignoring a shared world reply that does not follow protocol v1")
+        return sorted(found, key=lambda r: (r.world_version.name, r.worker))
+
+    def put_world(
+        self, name: str, world: WorldSpec | Mapping[str, Any], *, timeout: float = HEALTH_TIMEOUT_S
+    ) -> WorldVersion:
+        """Put (or update) shared world ``name``; plans, IK and filters may then name it.
+
+        The version is one more than the highest any worker holds. Waits up to ``timeout``
+        [s] until every live worker holds it.
+
+        Raises:
+            RequestFormatError: Not a world, or a name that is not allowed.
+            ServiceUnavailableError: Not every worker took it within ``timeout``.
+        """
+        try:
+            check_name(name, shipped_worlds())
+            spec = world if isinstance(world, WorldSpec) else WorldSpec.model_validate(world)
+        except (ValidationError, RequestError) as exc:
+            raise RequestFormatError(f"shared world {name!r}: {exc}") from exc
+        held = [c.world_version.version for c in self.world_copies(name)]
+        document = SharedWorldDocument(version=max(held, default=0) + 1, world=spec)
+        stamp = WorldVersion(name=name, version=document.version, sha256=world_hash(spec))
+        self._require_session().put(
+            self.keys.world(name), document.model_dump_json().encode(), encoding=_JSON
+        )
+
+        def everywhere(copies: list[SharedWorldReply], live: set[str]) -> bool:
+            return {c.worker for c in copies if c.world_version == stamp} >= live
+
+        self._await_worlds(name, everywhere, timeout)
+        return stamp
+
+    def delete_world(self, name: str, *, timeout: float = HEALTH_TIMEOUT_S) -> None:
+        """Delete shared world ``name`` everywhere (its streams end with ``world_deleted``).
+
+        Raises:
+            ServiceUnavailableError: A worker still holds it after ``timeout`` [s].
+        """
+        self._require_session().delete(self.keys.world(name))
+        self._await_worlds(name, lambda copies, live: not copies, timeout)
+
+    def _await_worlds(
+        self,
+        name: str,
+        done: Callable[[list[SharedWorldReply], set[str]], bool],
+        timeout: float,
+    ) -> None:
+        """Wait until the live workers' copies of ``name`` satisfy ``done(copies, live)``."""
+        deadline = time.monotonic() + timeout
+        while True:
+            live = set(self.workers())
+            copies = [c for c in self.world_copies(name, timeout=1.0) if c.worker in live]
+            if done(copies, live):
+                return
+            if time.monotonic() > deadline:
+                raise ServiceUnavailableError(
+                    f"shared world {name!r}: the workers did not all take the change within "
+                    f"{timeout:g} s (copies: "
+                    + ", ".join(f"{c.worker} v{c.world_version.version}" for c in copies)
+                    + ")"
+                )
+            time.sleep(0.01)
 
     def robots(self) -> RobotsReply:
         """The robots the service can load, with their joints, limits and tool frames."""

@@ -1,7 +1,8 @@
 """Planners: worlds, potentials, the gradient and CLF-CBF planners, sweeps.
 
 The descent loop has two controllers: the gradient of the potential, and the CLF-CBF QP (a
-stack of row blocks solved by OSQP); their steps run in compiled code. Imports only
+stack of row blocks solved by OSQP); their steps run in compiled code. The safety filter
+solves the same rows, without the CLF, for a wanted velocity. Imports only
 :mod:`robots` among the project's packages.
 """
 
@@ -64,11 +65,21 @@ from planners.qp import (
 )
 from planners.registry import PLANNER_NAMES, PLANNERS
 from planners.result import PlanResult, Status
+from planners.safety_filter import (
+    DEFAULT_CBF_RATE,
+    FilterQp,
+    FilterResult,
+    FilterRow,
+    FilterStatus,
+    RowKind,
+    SafetyFilter,
+)
 from planners.trace import SafetyTrace
 from planners.world import Clearance, Solid, Sphere, World, load_world, shipped_worlds
 
 __all__ = [
     "CLFCBF_DEFAULTS",
+    "DEFAULT_CBF_RATE",
     "DEFAULT_SCHEME",
     "GRADIENT_DEFAULTS",
     "PLANNERS",
@@ -88,6 +99,10 @@ __all__ = [
     "ClfCbfPlanner",
     "ClfRow",
     "DescentParams",
+    "FilterQp",
+    "FilterResult",
+    "FilterRow",
+    "FilterStatus",
     "GradientPlanner",
     "InvalidParameterError",
     "JointLimitRows",
@@ -111,6 +126,8 @@ __all__ = [
     "QpSolution",
     "QpSolver",
     "Repulsive",
+    "RowKind",
+    "SafetyFilter",
     "SafetyTrace",
     "Shape",
     "Solid",

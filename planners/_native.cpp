@@ -217,6 +217,10 @@ class Field {
   int task_dim() const { return kinematics_.task_dim(); }
   const Model& model() const { return kinematics_.model(); }
 
+  // Strict (the loops): a protected distance that is not > 0 stops the evaluation. Not strict
+  // (the safety filter): any finite distance is a row, even inside the margin.
+  void set_strict(bool strict) { strict_ = strict; }
+
   Point point() const {
     Point pt;
     pt.jacobian.resize(3, nv());
@@ -229,9 +233,13 @@ class Field {
   }
 
  protected:
+  // Whether a barrier value h is a row to keep: finite, and > 0 when strict.
+  bool usable(double h) const { return std::isfinite(h) && (!strict_ || h > 0.0); }
+
   Kinematics kinematics_;
   double weight_;
   double margin_;  // [m]: the barrier values are d - margin
+  bool strict_ = true;
 };
 
 // The tool point among the obstacles of a planners.world.DistanceField (planners.world
@@ -282,7 +290,7 @@ class ToolField : public Field {
       d *= sign_[i];
       grad *= -sign_[i];
       const double h = d - margin_;
-      if (!(std::isfinite(h) && h > 0.0)) return false;
+      if (!usable(h)) return false;
       pt.distance[static_cast<Py_ssize_t>(i)] = h;
       gradient_[i] = grad;
       pt.minimum = std::min(pt.minimum, d);
@@ -350,7 +358,7 @@ class BodyField : public Field {
     for (std::size_t i = 0; i < n; ++i) {
       const double d = pt.distance[static_cast<Py_ssize_t>(i)];
       const double h = d - margin_;
-      if (!(std::isfinite(h) && h > 0.0)) return false;
+      if (!usable(h)) return false;
       pt.minimum = std::min(pt.minimum, d);
       pt.distance[static_cast<Py_ssize_t>(i)] = h;
     }
@@ -615,7 +623,79 @@ class ClfCbfLoop {
     return descend(*field_, pt_, control, rule_, k, nb_steps, seconds, cancel, out);
   }
 
+  // The safety filter at q (planners/safety_filter.py): this loop's rows, from a layout
+  // without the CLF block, for the reference ref. Solved in the shifted variable w = u - ref
+  // (bounds moved by A ref); ref itself is the answer when it keeps every row. out: arrays
+  // qdot (nv), h (the field's rows: d - margin), held (the barrier block's rows: the
+  // protected row each holds, -1 for none), values (A qdot), lower and upper (the rows'
+  // bounds), a_data (A's stored entries). Returns (code, iterations, status): code 0 the reference kept, 1 modified,
+  // 2 no QP solution (qdot = 0), 3 not evaluated (a non-finite configuration or distance).
+  bp::tuple filter(const bp::object& q_obj, const bp::object& ref_obj, const bp::object& out) {
+    const Py_ssize_t nv = field_->nv();
+    const auto n = static_cast<Py_ssize_t>(field_->n_rows());
+    const auto rows = static_cast<Py_ssize_t>(rows_);
+    Array q(q_obj, "q", 'd', nv, false), ref(ref_obj, "ref", 'd', nv, false);
+    Array qdot(out.attr("qdot"), "qdot", 'd', nv, true), h(out.attr("h"), "h", 'd', n, true);
+    Array held(out.attr("held"), "held", 'i', -1, true);
+    Array values(out.attr("values"), "values", 'd', rows, true);
+    Array lower(out.attr("lower"), "lower", 'd', rows, true);
+    Array upper(out.attr("upper"), "upper", 'd', rows, true);
+    Array a_data(out.attr("a_data"), "a_data", 'd', static_cast<Py_ssize_t>(a_.size()), true);
+    const Eigen::Map<const Eigen::VectorXd> qv(q.f(), nv), rv(ref.f(), nv);
+    field_->set_strict(false);
+    const bool evaluated = field_->evaluate(qv, pt_);
+    field_->set_strict(true);
+    if (!evaluated) return bp::make_tuple(3, 0, std::string("non-finite configuration or rows"));
+    fill(pt_, qv);
+    std::copy(pt_.distance.data(), pt_.distance.data() + n, h.f());
+    std::copy(lower_.begin(), lower_.end(), lower.f());
+    std::copy(upper_.begin(), upper_.end(), upper.f());
+    std::copy(a_.begin(), a_.end(), a_data.f());
+    for (const Block& block : blocks_) {
+      if (block.kind != Block::kBarrier) continue;
+      if (held.size() != static_cast<Py_ssize_t>(block.count))
+        raise(PyExc_ValueError, "held must have one value per barrier row of the QP");
+      for (std::size_t i = 0; i < block.count; ++i) {
+        const bool used = !block.selects || i < picked_.size();
+        held.i()[i] = used ? static_cast<long long>(block.selects ? picked_[i] : i) : -1;
+      }
+    }
+    times(rv.data(), values.f());
+    bool keeps = true;
+    for (Py_ssize_t r = 0; r < rows && keeps; ++r)
+      keeps = lower_[r] <= values.f()[r] && values.f()[r] <= upper_[r];
+    if (keeps) {
+      std::copy(rv.data(), rv.data() + nv, qdot.f());
+      return bp::make_tuple(0, 0, std::string("kept"));
+    }
+    shifted_lower_.resize(rows_);
+    shifted_upper_.resize(rows_);
+    for (std::size_t r = 0; r < rows_; ++r) {
+      shifted_lower_[r] = lower_[r] - values.f()[r];
+      shifted_upper_[r] = upper_[r] - values.f()[r];
+    }
+    const QpOutcome outcome = qp_.solve(a_.data(), shifted_lower_.data(), shifted_upper_.data());
+    if (!outcome.found) {
+      std::fill(qdot.f(), qdot.f() + nv, 0.0);
+      return bp::make_tuple(2, outcome.iterations, outcome.status);
+    }
+    for (Py_ssize_t j = 0; j < nv; ++j) qdot.f()[j] = rv[j] + qp_.x()[j];
+    times(qdot.f(), values.f());
+    return bp::make_tuple(1, outcome.iterations, outcome.status);
+  }
+
  private:
+  // out = A u over the velocities (the slack column left out), (rows,).
+  void times(const double* u, double* out) const {
+    const Py_ssize_t nv = field_->nv();
+    std::fill(out, out + rows_, 0.0);
+    for (Py_ssize_t c = 0; c < nv; ++c)
+      for (std::size_t r = 0; r < rows_; ++r) {
+        const std::ptrdiff_t k = position_[static_cast<std::size_t>(c) * rows_ + r];
+        if (k >= 0) out[r] += a_[static_cast<std::size_t>(k)] * u[c];
+      }
+  }
+
   // Entry (row, col) of A among the pattern's stored entries (planners.qp: each block's
   // structure); refused when the pattern lacks it.
   double& entry(std::size_t row, Py_ssize_t col) {
@@ -726,6 +806,7 @@ class ClfCbfLoop {
   std::vector<double> a_, lower_, upper_;
   std::vector<std::ptrdiff_t> position_;  // (row, col) -> stored entry, column-major
   std::vector<std::size_t> picked_;       // the protected rows a selecting barrier block holds
+  std::vector<double> shifted_lower_, shifted_upper_;  // the filter's bounds on w = u - ref
   double buffer_ = 0.0;                   // [m]: the barrier rows aim this far beyond the margin
 };
 
@@ -876,7 +957,9 @@ BOOST_PYTHON_MODULE(_native) {
           bp::args("self", "field", "rule", "layout", "pattern", "scheme")))
       .def("advance", &ClfCbfLoop::advance,
            bp::args("self", "q", "k", "nb_steps", "seconds", "buffer", "cancel"),
-           "Step while no stopping rule can apply; returns where it stopped.");
+           "Step while no stopping rule can apply; returns where it stopped.")
+      .def("filter", &ClfCbfLoop::filter, bp::args("self", "q", "ref", "out"),
+           "The safety filter at q for the reference ref; returns (code, iterations, status).");
   bp::class_<QpOutcome>("QpOutcome", "How one QP solve ended.", bp::no_init)
       .def_readonly("found", &QpOutcome::found)
       .def_readonly("exact", &QpOutcome::exact)

@@ -34,11 +34,11 @@ from planners.cancel import CancelFlag
 from planners.osqp_backend import DEFAULT_SCHEME, SolveScheme
 from planners.params import DescentParams
 from planners.problem import Problem
-from planners.protection import BodyProtection
+from planners.protection import BodyProtection, Protection
 from planners.qp import QpLayout
 from planners.result import Status
-from planners.world import CoalQuery
-from robots import BodyScene
+from planners.world import CoalQuery, World
+from robots import BodyScene, Robot
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -189,6 +189,35 @@ class FieldSpec:
             query=problem.world.distance_field.query,
             **common,
         )
+
+    @classmethod
+    def of_rows(
+        cls, robot: Robot, world: World, protection: Protection, margin: float, buffer: float
+    ) -> FieldSpec:
+        """A field of barrier rows alone (the safety filter's): no goal, no repulsion.
+
+        Args:
+            robot: The robot.
+            world: The obstacles.
+            protection: Its rows in ``world``.
+            margin: Clearance margin [m].
+            buffer: How far beyond the margin the rows aim [m].
+        """
+        common: dict[str, Any] = {
+            "model": robot.model,
+            "data": robot.data,
+            "frame_id": int(robot.tool_frame_id),
+            "task_dim": robot.task_dim,
+            "goal": np.zeros(3),
+            "power": 2,
+            "weight": 0.0,
+            "margin": float(margin),
+            "barrier_buffer": float(buffer),
+            "influence": np.ascontiguousarray(protection.influence, dtype=np.float64),
+        }
+        if isinstance(protection, BodyProtection):
+            return cls("body", scene=protection.scene, **common)
+        return cls("tool", query=world.distance_field.query, **common)
 
 
 @dataclass(frozen=True)

@@ -9,16 +9,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from goals import Goal, GoalKind
-from planners.exceptions import NoCollisionBodiesError
 from planners.params import PotentialParams
 from planners.potentials import Attractive, Repulsive, Total
-from planners.protection import (
-    BodyProtection,
-    Protect,
-    Protection,
-    ToolProtection,
-    check_margin,
-)
+from planners.protection import Protect, Protection, check_margin, protection_for
 from planners.world import World
 from robots import Robot
 
@@ -63,8 +56,6 @@ class Problem:
     def __post_init__(self) -> None:
         object.__setattr__(self, "protect", Protect.parse(self.protect))
         object.__setattr__(self, "margin", check_margin(self.margin))
-        if self.protect is Protect.BODY and self.robot.collision_model.ngeoms == 0:
-            raise NoCollisionBodiesError(self.robot.name, [Protect.TOOL.value])
         if self.target is None:
             object.__setattr__(
                 self,
@@ -72,10 +63,8 @@ class Problem:
                 Goal(GoalKind.POSITION, self.robot.tool_frame, self.robot.tool_frame_id, self.goal),
             )
         body = self.protect is Protect.BODY
-        protection: Protection = (
-            BodyProtection(self.robot, self.world, self.margin, self.self_collision and body)
-            if body
-            else ToolProtection(self.world, self.margin)
+        protection = protection_for(
+            self.robot, self.world, self.protect, self.margin, self.self_collision and body
         )
         object.__setattr__(self, "_protection", protection)
 

@@ -21,7 +21,7 @@ from enum import StrEnum
 import numpy as np
 from numpy.typing import NDArray
 
-from planners.exceptions import InvalidParameterError, UnknownChoiceError
+from planners.exceptions import InvalidParameterError, NoCollisionBodiesError, UnknownChoiceError
 from planners.world import Clearance, World
 from robots import BodyScene, Enclosure, KinematicState, ObstacleGeometry, Robot
 
@@ -289,3 +289,18 @@ class BodyProtection(Protection):
     def is_self(self, row: int) -> bool:
         """Whether a row is a self-collision pair."""
         return bool(self.scene.is_self(row))
+
+
+def protection_for(
+    robot: Robot, world: World, protect: Protect, margin: float, self_collision: bool
+) -> Protection:
+    """The barrier rows that keep ``protect`` of ``robot`` clear in ``world``.
+
+    Raises:
+        NoCollisionBodiesError: Whole-body protection of a robot without collision geometry.
+    """
+    if protect is Protect.BODY:
+        if robot.collision_model.ngeoms == 0:
+            raise NoCollisionBodiesError(robot.name, [Protect.TOOL.value])
+        return BodyProtection(robot, world, margin, self_collision)
+    return ToolProtection(world, margin)

@@ -328,6 +328,22 @@ class Robot:
             jacs[j] = pin.getJointJacobian(model, data, j, pin.LOCAL_WORLD_ALIGNED)
         return origins, jacs
 
+    def tool_twist_jacobian(self, state: KinematicState) -> FloatArray:
+        """The tool frame's Jacobian at ``state``, ``LOCAL_WORLD_ALIGNED``, linear rows first.
+
+        Returns:
+            d (v, ω) / d q̇, (6, nv): the tool's linear velocity [m/s] and angular velocity
+            [rad/s], both in world axes, per joint velocity.
+
+        Raises:
+            StaleStateError: The data was updated after ``state`` was computed.
+        """
+        self.require_current(state)
+        jac: FloatArray = pin.getFrameJacobian(
+            self.model, self.data, self.tool_frame_id, pin.LOCAL_WORLD_ALIGNED
+        )
+        return jac
+
     def clamp(self, q: FloatArray) -> FloatArray:
         """``q`` clipped to the joint position limits."""
         return np.clip(q, self.lower_limits, self.upper_limits)

@@ -34,11 +34,15 @@ class Endpoint(StrEnum):
     """Cancels a plan or sweep request a client gave up on (on a worker's own key only)."""
     SELFTEST = "selftest"
     """The checks that prove the worker's math, run on its own installation."""
+    FILTER = "filter"
+    """A filter query: the safe joint velocity closest to a wanted one, at one configuration."""
+    STREAM = "stream"
+    """Opens a filter stream on one worker (on a worker's own key only)."""
 
     @property
     def shared_too(self) -> bool:
         """Whether every worker answers this endpoint on the shared key as well as its own."""
-        return self is not Endpoint.CANCEL
+        return self not in (Endpoint.CANCEL, Endpoint.STREAM)
 
 
 class InvalidPrefixError(ValueError):
@@ -99,6 +103,29 @@ class Keys:
     def client_tokens(self) -> str:
         """Key expression matching every client's liveliness token."""
         return f"{self.prefix}/client/*"
+
+    def world(self, name: str) -> str:
+        """The key of shared world ``name``."""
+        return f"{self.prefix}/worlds/{name}"
+
+    @property
+    def worlds(self) -> str:
+        """Key expression matching every shared world's key."""
+        return f"{self.prefix}/worlds/*"
+
+    def world_of_key(self, key: str) -> str | None:
+        """The name of a shared world's key, or ``None`` if it is not one."""
+        head = f"{self.prefix}/worlds/"
+        rest = key[len(head) :] if key.startswith(head) else ""
+        return rest if rest and "/" not in rest else None
+
+    def stream_state(self, worker_id: str, stream: str) -> str:
+        """Where a filter stream's client puts its states."""
+        return f"{self.prefix}/worker/{worker_id}/stream/{stream}/state"
+
+    def stream_command(self, worker_id: str, stream: str) -> str:
+        """Where a filter stream's worker puts its commands."""
+        return f"{self.prefix}/worker/{worker_id}/stream/{stream}/command"
 
     def client_of_token(self, key: str) -> str | None:
         """The client id of a client's liveliness token key, or ``None`` if it is not one."""

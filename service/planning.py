@@ -12,6 +12,7 @@ from typing import Final, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
+from pydantic import BaseModel
 
 import goals
 import planners
@@ -49,17 +50,19 @@ from service.protocol import (
     TrajectoryReply,
     UrdfRobotSpec,
     WorldSpec,
+    WorldVersion,
 )
 from service.provenance import provenance
 from service.urdf_robots import UrdfAccess, UrdfRobots
 from service.worker_view import WorkerView
+from service.worlds import SharedWorld, WorldStore
 from trajectories import JointLimits, Trajectory, TrajectoryError, time_path
 from viewer.motion import TimedMotion
 
 LOG = logging.getLogger(__name__)
 
 
-M = TypeVar("M", PlanRequest, SweepRequest, IkRequest)
+M = TypeVar("M", bound=BaseModel)
 """A request model."""
 
 _STRUCTURE = re.compile(rb'[\[\]{}"\\]')
@@ -415,6 +418,34 @@ def _unreachable(problem: planners.Problem, answer: IkResult) -> planners.PlanRe
     )
 
 
+PREPARED_CACHE_SIZE: Final = 32
+"""How many plan payloads a worker keeps prepared (the validated request, its problem and the
+checks of its start and goal), last used first."""
+
+
+class _Prepared:
+    """A plan request validated once, with its problem and what was found about it.
+
+    The problem's distances are functions of its configuration alone (no solver state is
+    carried from one query to the next), so the start check and the goal's warnings found
+    once hold for every plan of the same problem.
+
+    Attributes:
+        request: The validated request.
+        problem: Its problem, on the robot and world the request named when it was built.
+        start_clear: Whether :func:`check_start` found the start clear.
+        warnings: :func:`goal_warnings` of ``problem``, once computed.
+    """
+
+    __slots__ = ("problem", "request", "start_clear", "warnings")
+
+    def __init__(self, request: PlanRequest, problem: planners.Problem) -> None:
+        self.request = request
+        self.problem = problem
+        self.start_clear = False
+        self.warnings: tuple[str, ...] | None = None
+
+
 class PlanExecutor:
     """Plans requests for one worker; owns the worker's robots and shipped worlds.
 
@@ -424,7 +455,8 @@ class PlanExecutor:
     its meshcat server. URDF robots of requests are loaded from the folders of ``urdf`` only,
     and the last :data:`service.urdf_robots.URDF_CACHE_SIZE` of them are kept loaded; the
     last :data:`WORLD_CACHE_SIZE` inline worlds are kept built, by content, so that a world
-    sent again reuses its coal objects.
+    sent again reuses its coal objects; the last :data:`PREPARED_CACHE_SIZE` plan payloads are
+    kept validated with their problems, so that a payload sent again is planned at once.
 
     Args:
         worker_id: Id written in every reply.
@@ -433,7 +465,11 @@ class PlanExecutor:
     """
 
     def __init__(
-        self, worker_id: str, view: WorkerView | None = None, urdf: UrdfAccess | None = None
+        self,
+        worker_id: str,
+        view: WorkerView | None = None,
+        urdf: UrdfAccess | None = None,
+        worlds: WorldStore | None = None,
     ) -> None:
         self.worker_id = worker_id
         self.view = view if view is not None else WorkerView()
@@ -446,6 +482,8 @@ class PlanExecutor:
                 LOG.warning("robot %s is not available on this worker: %s", name, exc)
         self._worlds = {name: planners.load_world(name) for name in planners.shipped_worlds()}
         self._inline_worlds: OrderedDict[str, planners.World] = OrderedDict()
+        self._prepared: OrderedDict[bytes, _Prepared] = OrderedDict()
+        self.shared_worlds = worlds if worlds is not None else WorldStore.create()
         self.robots_reply = RobotsReply(
             robots=[self._robot_info(r) for r in self._robots.values()],
             worlds=sorted(self._worlds),
@@ -492,17 +530,38 @@ class PlanExecutor:
         return robot
 
     def world(self, spec: str | WorldSpec) -> planners.World:
-        """The world of a request: a shipped one by name, or an inline one.
+        """The world of a request: a shipped or shared one by name, or an inline one.
 
-        An inline world is built once per content (its JSON) and kept among the last
+        Raises:
+            planners.UnknownWorldError: No shipped or shared world has that name.
+            planners.WorldFormatError: An inline sphere the core rejects (e.g. radius 0).
+        """
+        return self.world_entry(spec)[0]
+
+    def world_entry(self, spec: str | WorldSpec) -> tuple[planners.World, SharedWorld | None]:
+        """The world of a request, and the shared world's version it is (``None`` if not one).
+
+        A name is a shipped world's, else a shared world's (its current version). An inline
+        world is built once per content (its JSON) and kept among the last
         :data:`WORLD_CACHE_SIZE` used; one the core rejects is not kept.
 
         Raises:
-            planners.UnknownWorldError: No shipped world has that name.
+            planners.UnknownWorldError: No shipped or shared world has that name.
             planners.WorldFormatError: An inline sphere the core rejects (e.g. radius 0).
         """
         if isinstance(spec, str):
-            return build_world(spec, self._worlds)
+            if spec in self._worlds:
+                return self._worlds[spec], None
+            shared = self.shared_worlds.lookup(spec)
+            return shared.world, shared
+        return self.build_world(spec), None
+
+    def build_world(self, spec: WorldSpec) -> planners.World:
+        """An inline world, built once per content and kept among the last few.
+
+        Raises:
+            planners.WorldFormatError: A sphere the core rejects (e.g. radius 0).
+        """
         key = spec.model_dump_json(exclude_none=True)
         world = self._inline_worlds.get(key)
         if world is None:
@@ -554,6 +613,34 @@ class PlanExecutor:
         )
         return problem
 
+    def _prepare(self, payload: bytes) -> _Prepared:
+        """The validated request of ``payload`` and its problem, built once per payload.
+
+        The last :data:`PREPARED_CACHE_SIZE` payloads that gave a problem are kept; one sent
+        again reuses its request and problem while the robot and world it names resolve to
+        the same objects as then (an inline world rebuilt, a shared world replaced or a URDF
+        robot loaded again give a new problem). A payload that fails is not kept, so it fails
+        the same way every time.
+
+        Raises:
+            Exception: What :func:`parse_request` and :meth:`problem` raise.
+        """
+        kept = self._prepared.get(payload)
+        if kept is not None:
+            request, problem = kept.request, kept.problem
+            if (
+                self.robot(request.robot) is problem.robot
+                and self.world(request.world) is problem.world
+            ):
+                self._prepared.move_to_end(payload)
+                return kept
+        request = parse_request(payload)
+        prepared = _Prepared(request, self.problem(request))
+        self._prepared[payload] = prepared
+        if len(self._prepared) > PREPARED_CACHE_SIZE:
+            self._prepared.popitem(last=False)
+        return prepared
+
     def plan(
         self,
         payload: bytes,
@@ -576,12 +663,14 @@ class PlanExecutor:
                 protected signed distance is <= 0); nothing is planned.
             Exception: Any failure; :func:`service.errors.error_detail` gives its code.
         """
-        request = parse_request(payload)
-        problem = self.problem(request)
+        prepared = self._prepare(payload)
+        request, problem = prepared.request, prepared.problem
         limits = (
             self.limits(request, problem.robot) if request.trajectory_for(problem.robot) else None
         )
-        check_start(problem)
+        if not prepared.start_clear:
+            check_start(problem)
+            prepared.start_clear = True
         began = time.perf_counter()
         solved: NDArray[np.float64] | None = None
         if request.ik and problem.goal_spec.configuration is None:
@@ -589,13 +678,19 @@ class PlanExecutor:
             if not answer.found or answer.configuration is None:
                 result = _unreachable(problem, answer)
                 elapsed = time.perf_counter() - began
-                return PlanResponse.from_result(
+                unreached = PlanResponse.from_result(
                     result, request, self.worker_id, elapsed, problem=problem
                 )
+                stamp = self.world_stamp(problem.world)
+                return unreached.model_copy(update={"world_version": stamp}) if stamp else unreached
             solved, asked = answer.configuration, problem.goal_spec
             target = goals.Goal.configuration_goal(problem.robot, solved)
             problem = self.problem(request, target)
-        warnings = goal_warnings(problem)
+            warnings = goal_warnings(problem)
+        else:
+            if prepared.warnings is None:
+                prepared.warnings = tuple(goal_warnings(problem))
+            warnings = list(prepared.warnings)
         local: LocalAttempt | None = None
         traced: TraceReply | None = None
         name = request.planner
@@ -637,6 +732,9 @@ class PlanExecutor:
             update["provenance"] = provenance(problem.robot, problem.world, named)
         if solved is not None:
             update.update(ik_configuration=solved.tolist(), tool_frame=asked.frame)
+        stamp = self.world_stamp(problem.world)
+        if stamp is not None:
+            update["world_version"] = stamp
         return response.model_copy(update=update) if update else response
 
     @staticmethod
@@ -781,7 +879,13 @@ class PlanExecutor:
             ],
             planning_time_s=float(elapsed),
             worker=self.worker_id,
+            world_version=self.world_stamp(world),
         )
+
+    def world_stamp(self, world: planners.World) -> WorldVersion | None:
+        """Which shared world version ``world`` is, for a reply (``None``: not a shared one)."""
+        entry = self.shared_worlds.version_of(world)
+        return None if entry is None else entry.stamp
 
     def sweep(self, payload: bytes, cancel: planners.CancelFlag | None = None) -> SweepResponse:
         """Validate and plan one sweep request, every cell of its grid.

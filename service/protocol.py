@@ -162,6 +162,10 @@ class ErrorCode(StrEnum):
     retry this on their own)."""
     INTERNAL = "internal"
     """An unexpected failure of the service; the request may be sent again."""
+    WORLD_DELETED = "world_deleted"
+    """The shared world a filter stream uses was deleted: the stream is closed."""
+    STREAM_CLOSED = "stream_closed"
+    """A filter stream was closed: by its client, its worker stopping, or a lost client."""
 
 
 RETRYABLE_CODES: Final = frozenset({ErrorCode.UNAVAILABLE})
@@ -334,6 +338,16 @@ ObstacleField = Annotated[
     ),
 ]
 """A box, capsule, cylinder or sphere obstacle, by its ``type``."""
+
+
+class WorldVersion(BaseModel):
+    """Which version of a shared world an answer used."""
+
+    model_config = ConfigDict(frozen=True)
+
+    name: str = Field(description="The shared world's name.")
+    version: int = Field(description="Its version: each update is one more.")
+    sha256: str = Field(description="SHA-256 of the world's canonical JSON.")
 
 
 class WorldSpec(Message):
@@ -1226,6 +1240,10 @@ class PlanResponse(BaseModel):
         default=None,
         description="With provenance: versions, file hashes and the world as planned.",
     )
+    world_version: WorldVersion | None = Field(
+        default=None,
+        description="The shared world's version planned in (null for shipped and inline worlds).",
+    )
     trace: TraceReply | None = Field(
         default=None, description="With trace: the plan's safety trace (potential, clfcbf)."
     )
@@ -1483,6 +1501,10 @@ class IkResponse(BaseModel):
     attempts: list[IkAttemptReply] = Field(description="Every attempt, in order.")
     planning_time_s: float = Field(description="Time spent solving [s].")
     worker: str = Field(description="Id of the worker that solved.")
+    world_version: WorldVersion | None = Field(
+        default=None,
+        description="The shared world's version solved in (null for shipped and inline worlds).",
+    )
 
 
 class ErrorDetail(BaseModel):

@@ -47,6 +47,8 @@ from service.errors import (
     WorkerStoppingError,
     error_reply,
 )
+from service.filter_protocol import SharedWorldDocument, SharedWorldReply, filter_schemas
+from service.filtering import FilterEngine
 from service.keys import Endpoint, Keys
 from service.planning import PlanExecutor
 from service.protocol import (
@@ -60,6 +62,7 @@ from service.protocol import (
 )
 from service.session import SessionOpenError, SessionSettings, open_session
 from service.signals import StopRequest
+from service.streams import StreamHub
 from service.urdf_robots import ALLOW_OPTION, UrdfAccess
 
 LOG = logging.getLogger(__name__)
@@ -74,6 +77,8 @@ WARM_ECHOES: Final = 3
 """Largest echoes a starting worker sends itself through its zenoh link (see
 :meth:`Worker.warm_transport`)."""
 WARM_ECHO_TIMEOUT_S: Final = 1.0
+WORLD_SYNC_TIMEOUT_S: Final = 1.0
+"""How long a starting worker waits for the other workers' shared worlds [s]."""
 """What a worker process writes on its standard output once it answers queries."""
 _JSON: Final = zenoh.Encoding(JSON_ENCODING)
 """The encoding of every reply but the echo's, built once."""
@@ -148,8 +153,13 @@ class Worker:
         self._cancels = CancelFlags()
         self._static = {
             Endpoint.ROBOTS: executor.robots_reply.model_dump_json().encode(),
-            Endpoint.SCHEMA: json.dumps(schemas()).encode(),
+            Endpoint.SCHEMA: json.dumps({**schemas(), **filter_schemas()}).encode(),
         }
+        self.worlds = executor.shared_worlds
+        self.filters = FilterEngine(self.worker_id, self.worlds, executor.urdf_robots.access)
+        self.streams = StreamHub(keys, self.worker_id, self.filters, self._reply)
+        self.worlds.listen(self.streams.world_changed)
+        self._world_entities: list[zenoh.Subscriber[None] | zenoh.Queryable[None]] = []
         self._session: zenoh.Session | None = None
         self._queryables: list[zenoh.Queryable[None]] = []
         self._token: zenoh.LivelinessToken | None = None
@@ -177,6 +187,8 @@ class Worker:
         self._clients = session.liveliness().declare_subscriber(
             self.keys.client_tokens, self._on_client_token
         )
+        self._follow_worlds(session)
+        self.streams.start(session)
         for endpoint in Endpoint:
             own = self.keys.worker(self.worker_id, endpoint)
             for key in (self.keys.shared(endpoint), own) if endpoint.shared_too else (own,):
@@ -239,6 +251,10 @@ class Worker:
         if self._clients is not None:
             self._clients.undeclare()  # type: ignore[no-untyped-call]
             self._clients = None
+        self.streams.stop()
+        for entity in self._world_entities:
+            entity.undeclare()  # type: ignore[no-untyped-call]
+        self._world_entities.clear()
         self._queue.put(None)
         if self._thread.is_alive():
             self._thread.join(STOP_GRACE_S)
@@ -268,6 +284,12 @@ class Worker:
             return
         if endpoint is Endpoint.CANCEL:
             self._cancel(query, key)
+            return
+        if endpoint is Endpoint.FILTER:
+            self._filter(query, key)
+            return
+        if endpoint is Endpoint.STREAM:
+            self._open_stream(query, key)
             return
         if endpoint in self._planned:
             attachment = query.attachment
@@ -321,6 +343,7 @@ class Worker:
             if sample.kind == zenoh.SampleKind.PUT:
                 self._cancels.client_back(client_id)
                 return
+            self.streams.client_gone(client_id)
             cancelled = self._cancels.client_gone(client_id, f"the client {client_id} went away")
             if cancelled:
                 LOG.info(
@@ -330,6 +353,90 @@ class Worker:
                 )
         except Exception:  # a callback that raises would only log inside zenoh
             LOG.warning("could not follow a client's token", exc_info=True)
+
+    def _filter(self, query: zenoh.Query, key: str) -> None:
+        """Answer a filter query at once, in zenoh's callback (a filter takes well under 1 ms)."""
+        try:
+            body = _capped_payload(query, "filter")
+            answer = self.filters.answer(body).model_dump_json().encode()
+        except Exception as exc:  # every failure becomes an error reply
+            self._reply(query, key, None, exc)
+        else:
+            self._reply(query, key, answer, None)
+
+    def _open_stream(self, query: zenoh.Query, key: str) -> None:
+        """Hand a stream's opening to the stream hub, which answers the query."""
+        try:
+            body = _capped_payload(query, "stream")
+            attachment = query.attachment
+            tag = parse_attachment(attachment.to_bytes() if attachment else None)
+            if self._stopping:
+                raise WorkerStoppingError()
+        except Exception as exc:  # every failure becomes an error reply
+            self._reply(query, key, None, exc)
+        else:
+            self.streams.request_open(query, key, body, tag[1] if tag is not None else None)
+
+    def _follow_worlds(self, session: zenoh.Session) -> None:
+        """Follow the shared worlds' puts and deletes, learn the ones held, answer gets.
+
+        The subscriber comes first, then a get of the other workers' copies (so that no put
+        is missed in between), then this worker's own queryable.
+        """
+        self._world_entities.append(session.declare_subscriber(self.keys.worlds, self._on_world))
+        replies = session.get(
+            self.keys.worlds,
+            target=zenoh.QueryTarget.ALL,
+            consolidation=zenoh.ConsolidationMode.NONE,
+            timeout=WORLD_SYNC_TIMEOUT_S,
+        )
+        for reply in replies:
+            if reply.ok is not None:
+                self._take_world_copy(reply.ok.payload.to_bytes())
+        self._world_entities.append(
+            session.declare_queryable(self.keys.worlds, self._on_world_query, complete=False)
+        )
+
+    def _take_world_copy(self, body: bytes) -> None:
+        """Take another worker's copy of a shared world, if newer; never raises."""
+        try:
+            copy = SharedWorldReply.model_validate_json(body)
+            document = SharedWorldDocument(version=copy.world_version.version, world=copy.world)
+            self.worlds.offer(copy.world_version.name, document.model_dump_json().encode())
+        except Exception:  # a copy that cannot be read is left out
+            LOG.warning("ignoring a shared world copy that cannot be read", exc_info=True)
+
+    def _on_world(self, sample: zenoh.Sample) -> None:
+        """A shared world was put or deleted; never raises."""
+        name = self.keys.world_of_key(str(sample.key_expr))
+        try:
+            if name is None:
+                return
+            if sample.kind == zenoh.SampleKind.DELETE:
+                if self.worlds.remove(name) is not None:
+                    LOG.info("shared world %s deleted", name)
+                return
+            entry = self.worlds.offer(name, sample.payload.to_bytes())
+            if entry is not None:
+                LOG.info("shared world %s is now version %d", name, entry.version)
+        except Exception as exc:  # a put that cannot be used is left out
+            LOG.warning("shared world %s not taken: %s", name, exc)
+
+    def _on_world_query(self, query: zenoh.Query) -> None:
+        """Answer this worker's copy of every shared world the query's key matches."""
+        try:
+            asked = zenoh.KeyExpr(str(query.key_expr))
+            for entry in self.worlds.entries():
+                key = self.keys.world(entry.name)
+                if asked.intersects(zenoh.KeyExpr(key)):
+                    copy = SharedWorldReply(
+                        world_version=entry.stamp, world=entry.spec, worker=self.worker_id
+                    )
+                    query.reply(key, copy.model_dump_json().encode(), encoding=_JSON)
+        except Exception:  # the querier may be gone, or the session closed
+            LOG.warning("could not answer a shared world query", exc_info=True)
+        finally:
+            query.drop()  # type: ignore[no-untyped-call]
 
     def _echo(self, query: zenoh.Query, key: str) -> None:
         """Reply with the query's payload and encoding, unchanged; ``too_large`` above the cap."""

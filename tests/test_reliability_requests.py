@@ -82,8 +82,14 @@ LONG: dict[str, Any] = {
 PLAN_KEY = Keys().shared(Endpoint.PLAN)
 DOCUMENTED = frozenset(ErrorCode) - {ErrorCode.INTERNAL}
 """Error codes that a request may get; ``internal`` would be a defect of the service."""
-TARGETED = frozenset(ErrorCode) - {ErrorCode.INTERNAL, ErrorCode.UNAVAILABLE}
-"""Error codes the fuzzed requests must reach (a full worker is tested on its own)."""
+TARGETED = frozenset(ErrorCode) - {
+    ErrorCode.INTERNAL,
+    ErrorCode.UNAVAILABLE,
+    ErrorCode.WORLD_DELETED,
+    ErrorCode.STREAM_CLOSED,
+}
+"""Error codes the fuzzed requests must reach (a full worker and the codes that end filter
+streams are tested on their own)."""
 
 
 @pytest.fixture(scope="module")

@@ -255,3 +255,19 @@ def test_a_killed_client_s_plan_is_cancelled_through_the_router(
     assert took < KILLED_BOUND_S
     log = secured.worker.log_text()
     assert f"the client {client_id} went away: cancelled request(s)" in log
+
+
+def test_shared_worlds_and_filter_streams_pass_the_access_control(secured: Secured) -> None:
+    world = {"spheres": [], "obstacles": [
+        {"type": "sphere", "position": [0.5, 0.03, 0.47], "radius": 0.08, "influence": 0.1}
+    ]}  # fmt: skip
+    start = [0.0, -0.6, 0.0, -2.2, 0.0, 1.6, 0.8]
+    with PlanClient(config_file=secured.deployment.node_config(CLIENT_USER)) as client:
+        client.workers(1, timeout=WAIT_S)
+        stamp = client.put_world("secured-cell", world)
+        with client.open_stream({"robot": "panda", "world": "secured-cell"}) as stream:
+            command = stream.step(start, tool_velocity=[0.3, 0.0, 0.0], timeout=5.0)
+            assert command.status == "modified", command
+            assert command.command is not None and command.command.world_version == stamp
+        client.delete_world("secured-cell")
+        assert client.world_copies("secured-cell") == []

@@ -223,6 +223,42 @@ def test_a_plan_in_a_kept_world_equals_one_in_a_new_world() -> None:
     assert replies[1].model_dump(exclude=volatile) == fresh.model_dump(exclude=volatile)
 
 
+def test_a_payload_sent_again_is_answered_as_the_first_time() -> None:
+    world = {"spheres": [SPHERE]}
+    payloads = [
+        raw(nb_steps=50),
+        raw(world=world, nb_steps=20),
+        raw(world=world, goal=[0.0, 9.0], nb_steps=3),  # a goal inside the sphere: a warning
+    ]
+    kept, fresh = PlanExecutor("kept"), PlanExecutor("fresh")
+    volatile = {"worker", "planning_time_s"}
+    for payload in payloads:
+        first = fresh.plan(payload).model_dump(exclude=volatile)
+        for _ in range(3):
+            assert kept.plan(payload).model_dump(exclude=volatile) == first
+    assert fresh.plan(payloads[2]).warnings and kept.plan(payloads[2]).warnings
+    inside = raw(world=world, start=[0.0, 9.0])
+    for _ in range(2):
+        with pytest.raises(Exception) as caught:
+            kept.plan(inside)
+        assert error_detail(caught.value).code is ErrorCode.START_IN_COLLISION
+
+
+def test_a_kept_payload_follows_its_world_when_the_world_is_built_again() -> None:
+    payload = raw(world={"spheres": [SPHERE]}, nb_steps=20)
+    executor = PlanExecutor("kept")
+    before = executor.plan(payload)
+    world = executor.world(parse_request(payload).world)
+    for k in range(WORLD_CACHE_SIZE):
+        executor.world(WorldSpec.model_validate({"spheres": [{**SPHERE, "center": [0.0, k]}]}))
+    rebuilt = executor.world(parse_request(payload).world)
+    assert rebuilt is not world
+    after = executor.plan(payload)
+    assert executor._prepare(payload).problem.world is rebuilt
+    volatile = {"worker", "planning_time_s"}
+    assert after.model_dump(exclude=volatile) == before.model_dump(exclude=volatile)
+
+
 def validated(reply: PlanResponse) -> PlanResponse:
     return PlanResponse.model_validate(reply.model_dump())
 
