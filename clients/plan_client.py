@@ -372,19 +372,7 @@ class PlanClient:
         self, name: str = "*", timeout: float = HEALTH_TIMEOUT_S
     ) -> list[SharedWorldReply]:
         """Every worker's copy of shared world ``name`` (``*``: of every shared world)."""
-        replies = self._require_session().get(
-            self.keys.world(name),
-            target=zenoh.QueryTarget.ALL,
-            consolidation=zenoh.ConsolidationMode.NONE,
-            timeout=timeout,
-        )
-        found = []
-        for reply in replies:
-            if reply.ok is not None:
-                try:
-                    found.append(SharedWorldReply.model_validate_json(reply.ok.payload.to_bytes()))
-                except ValidationError:
-                    LOG.warning("ignoring a shared world reply that does not follow protocol v1")
+        found = self._gather(self.keys.world(name), SharedWorldReply, timeout, "shared world")
         return sorted(found, key=lambda r: (r.world_version.name, r.worker))
 
     def put_world(
@@ -501,8 +489,16 @@ class PlanClient:
 
         Replies that do not follow protocol v1 are left out, with a warning.
         """
+        found = self._gather(self.keys.worker("*", endpoint), model, timeout, endpoint)
+        return sorted(found, key=lambda r: r.worker)
+
+    def _gather(self, key: str, model: type[M], timeout: float, what: str) -> list[M]:
+        """Every reply to a get of ``key`` within ``timeout`` [s], read as ``model``.
+
+        Replies that do not follow protocol v1 are left out, with a warning naming ``what``.
+        """
         replies = self._require_session().get(
-            self.keys.worker("*", endpoint),
+            key,
             target=zenoh.QueryTarget.ALL,
             consolidation=zenoh.ConsolidationMode.NONE,
             timeout=timeout,
@@ -513,8 +509,8 @@ class PlanClient:
                 try:
                     found.append(model.model_validate_json(reply.ok.payload.to_bytes()))
                 except ValidationError:
-                    LOG.warning("ignoring a %s reply that does not follow protocol v1", endpoint)
-        return sorted(found, key=lambda r: r.worker)
+                    LOG.warning("ignoring a %s reply that does not follow protocol v1", what)
+        return found
 
     def _require_session(self) -> zenoh.Session:
         if self._session is None:

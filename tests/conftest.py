@@ -1,7 +1,8 @@
-"""Fixtures shared by the service test modules: a router and one worker per module.
+"""Fixtures shared by the service test modules: a router and its workers per module.
 
 Every process listens on a port chosen free at run time, with multicast scouting off, and is
-stopped by its PID when its module ends. A module may define its own fixtures of these names.
+stopped by its PID when its module ends. A module may set ``SERVICE_WORKERS`` (default 1), or
+define its own fixtures of these names.
 """
 
 from __future__ import annotations
@@ -28,17 +29,29 @@ def router(logs: Path) -> Iterator[RunningProcess]:
         yield proc
 
 
+def workers_of(request: pytest.FixtureRequest) -> int:
+    """How many workers a module's service runs: its ``SERVICE_WORKERS``, else 1."""
+    return int(getattr(request.module, "SERVICE_WORKERS", 1))
+
+
 @pytest.fixture(scope="module")
-def service(router: RunningProcess, logs: Path) -> Iterator[RunningProcess]:
-    """One worker connected to the router as a zenoh client."""
-    args = ("--mode", "client", "--connect", router.listening, "--workers", "1")
+def service(
+    router: RunningProcess, logs: Path, request: pytest.FixtureRequest
+) -> Iterator[RunningProcess]:
+    """The module's workers (one unless it says), connected to the router as zenoh clients."""
+    count = str(workers_of(request))
+    args = ("--mode", "client", "--connect", router.listening, "--workers", count)
     with running(serve_command(*args), logs / "service.log") as proc:
         yield proc
 
 
 @pytest.fixture(scope="module")
-def client(router: RunningProcess, service: RunningProcess) -> Iterator[PlanClient]:
+def client(
+    router: RunningProcess, service: RunningProcess, request: pytest.FixtureRequest
+) -> Iterator[PlanClient]:
+    """A client of the module's service, once every one of its workers appeared."""
+    count = workers_of(request)
     with PlanClient(router.listening, timeout=60.0) as plan_client:
-        if not plan_client.workers(1, timeout=60.0):
-            raise RuntimeError(f"no worker appeared:\n{service.log_text()}")
+        if len(plan_client.workers(count, timeout=90.0)) < count:
+            raise RuntimeError(f"{count} worker(s) did not appear:\n{service.log_text()}")
         yield plan_client

@@ -1,8 +1,8 @@
 """The safety filter over zenoh: filter queries, shared worlds and filter streams.
 
-A router and a two-worker service on free loopback ports (multicast scouting off), stopped
-by their PIDs. The Panda's clearance along a stream is checked by an independent coal query
-(:mod:`clearance`, example-robot-data's model).
+A router and a two-worker service (``conftest``) on free loopback ports (multicast scouting
+off), stopped by their PIDs. The Panda's clearance along a stream is checked by an independent
+coal query (:mod:`clearance`, example-robot-data's model).
 """
 
 from __future__ import annotations
@@ -11,23 +11,21 @@ import json
 import os
 import signal
 import time
-from collections.abc import Iterator
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 from benchmark_modules import load
-from zenoh_fixtures import RunningProcess, router_command, running, serve_command
 
 import robots
 from clients import PlanClient, PlanError
 from service.filtering import FilterEngine
-from service.ports import free_port
 from service.protocol import ErrorCode
 from service.worlds import WorldStore
 
 CL = load("clearance")
+SERVICE_WORKERS = 2
+"""The service of this module: a router and two workers (every worker takes a shared world)."""
 START = [0.0, -0.6, 0.0, -2.2, 0.0, 1.6, 0.8]
 """A Panda configuration whose tool is at (0.36, 0, 0.50) [m]."""
 CENTER, RADIUS = (0.5, 0.03, 0.47), 0.08
@@ -40,29 +38,6 @@ FAR_CELL = {
     "spheres": [],
     "obstacles": [{"type": "sphere", "position": [2.0, 2.0, 2.0], "radius": 0.1, "influence": 0.1}],
 }
-
-
-@pytest.fixture(scope="module")
-def router(logs: Path) -> Iterator[RunningProcess]:
-    port = free_port()
-    with running(router_command(port), logs / "router.log", port) as proc:
-        yield proc
-
-
-@pytest.fixture(scope="module")
-def service(router: RunningProcess, logs: Path) -> Iterator[RunningProcess]:
-    """Two workers, zenoh clients of the router."""
-    args = ("--mode", "client", "--connect", router.listening, "--workers", "2")
-    with running(serve_command(*args), logs / "service.log") as proc:
-        yield proc
-
-
-@pytest.fixture(scope="module")
-def client(router: RunningProcess, service: RunningProcess) -> Iterator[PlanClient]:
-    with PlanClient(router.listening, timeout=60.0) as plan_client:
-        if len(plan_client.workers(2, timeout=90.0)) < 2:
-            raise RuntimeError(f"two workers did not appear:\n{service.log_text()}")
-        yield plan_client
 
 
 def filter_query(**fields: Any) -> dict[str, Any]:
@@ -134,7 +109,7 @@ def test_every_worker_takes_a_shared_world_and_its_updates(client: PlanClient) -
          "goal": [0.45, 0.3, 0.5], "trajectory": False}
     )  # fmt: skip
     assert inline.world_version is None
-    np.testing.assert_allclose(inline.path, plan.path, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(inline.array("path"), plan.array("path"), rtol=0, atol=1e-9)
     ik = client.ik({"robot": "panda", "world": "bench", "goal": [0.45, 0.3, 0.5]})
     assert ik.world_version == second
     answer = client.filter({"robot": "panda", "world": "bench", "q": START, "qdot_ref": [0] * 7})
