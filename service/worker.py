@@ -583,6 +583,10 @@ def run_worker(
         stop.wait()
     finally:
         worker.stop()
+        # Frozen objects are never collected, not even at exit: give them back, so that the
+        # interpreter's shutdown frees the extension modules' objects (nanobind reports the
+        # ones that outlive it).
+        gc.unfreeze()
     return 0
 
 

@@ -13,11 +13,13 @@ import subprocess
 import sys
 import time
 from functools import cache
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 from benchmark_modules import load
+from zenoh_fixtures import running, serve_command
 
 import robots
 from clients import PlanClient
@@ -26,6 +28,7 @@ from planners.classic import Scenario
 from planners.world import World, load_world
 from rrt import RrtConnectPlanner, RrtParams
 from service.planning import PlanExecutor
+from service.ports import free_port, tcp_endpoint
 from service.protocol import PlanResponse
 
 CL = load("clearance")
@@ -319,3 +322,19 @@ def test_ompl_prints_nothing_while_planning_or_at_exit() -> None:
     assert done.returncode == 0, done.stderr
     assert done.stdout == "converged\n"
     assert done.stderr == ""
+
+
+def test_a_stopped_service_prints_no_exit_time_warnings(tmp_path: Path) -> None:
+    port = free_port()
+    command = serve_command("--listen", tcp_endpoint(port), "--workers", "1")
+    with (
+        running(command, tmp_path / "serve.log", port) as proc,
+        PlanClient(tcp_endpoint(port)) as client,
+    ):
+        assert client.workers(1, timeout=60.0)
+        reply = client.plan(arm_request("panda", seed=1, trajectory=False))
+        assert reply.planner_used == "rrtconnect" and reply.status == "converged"
+    assert proc.process.returncode == 0, proc.log_text()
+    text = proc.log_text()
+    assert "armplan service stopped" in text
+    assert "nanobind" not in text and "leaked" not in text, text[-2000:]
