@@ -205,7 +205,8 @@ def sweep_part(repeats: int) -> list[str]:
 
 
 REQUEST = {"robot": "point", "planner": "potential", "start": [-7.5, 1.5], "goal": [8.25, 0.0]}
-SMALL = {**REQUEST, "nb_steps": 5}
+SMALL = {**REQUEST, "nb_steps": 2}
+"""The small plan of the round trips: two points, the start and one step."""
 PANDA = robots.load("panda")
 HEAVY = {
     "robot": "panda",
@@ -519,9 +520,13 @@ FILTERS = {
         "robot": "panda", "world": FILTER_CELL, "q": FILTER_START,
         "tool_velocity": [0.3, 0.0, 0.0],
     },
+    "panda_shared": {
+        "robot": "panda", "world": "bench", "q": FILTER_START, "tool_velocity": [0.3, 0.0, 0.0],
+    },
 }  # fmt: skip
 """Filter queries: the two-link arm's tool in the classic world (the reference kept), and the
-Panda's whole body with its self pairs against the ball (the reference modified)."""
+Panda's whole body with its self pairs against the ball (the reference modified), the ball
+inline or in the shared world ``bench``."""
 STREAM_RATES = {"two_link": 1000.0, "panda": 500.0}
 """The rate each robot's stream is driven at [Hz]."""
 STREAM_WATCHDOG_PERIODS = 5
@@ -540,13 +545,13 @@ def filter_part(n: int, stream_s: float) -> list[str]:
         with PlanClient(service.endpoint, timeout=30.0) as client:
             client.workers(1, timeout=60.0)
             _warm_link(client)
+            client.put_world("bench", FILTER_CELL)
             raw = raw_session(service.endpoint)
             try:
                 lines = [_filter_round_trips(client, raw, name, 10 * n) for name in FILTERS]
             finally:
                 raw.close()  # type: ignore[no-untyped-call]
             lines += [_stream_rate(client, name, stream_s) for name in STREAM_RATES]
-            client.put_world("bench", FILTER_CELL)
             lines.append(_world_update(client, max(n // 2, 5)))
     finally:
         service.stop()
@@ -569,7 +574,7 @@ def _filter_round_trips(client: PlanClient, raw: zenoh.Session, name: str, round
     median = statistics.median(filters) / statistics.median(gets)
     p99 = float(np.percentile(filters, 99)) * 1e3
     return (
-        f"filter   {name:8} query ({len(payload)} B, {answer.status}, median "
+        f"filter   {name:12} query ({len(payload)} B, {answer.status}, median "
         f"{statistics.median(inside) * 1e6:.0f} µs in the worker) {quantiles(filters)}; raw "
         f"echo {quantiles(gets)}; ratio median {median:.2f}× (target ≤ 1.3), p99 {p99:.2f} ms "
         "(target ≤ 2)"
