@@ -10,15 +10,20 @@ from __future__ import annotations
 import json
 import os
 import signal
+import subprocess
+import sys
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 from benchmark_modules import load
+from zenoh_fixtures import RunningProcess
 
 import robots
 from clients import PlanClient, PlanError
+from service.filter_protocol import StreamCommand
 from service.filtering import FilterEngine
 from service.protocol import ErrorCode
 from service.worlds import WorldStore
@@ -265,3 +270,44 @@ def test_a_killed_worker_is_reported_lost_within_100_ms(client: PlanClient) -> N
         assert command.status == "lost" and not command.qdot.any()
     finally:
         stream.close()
+
+
+STREAMING_CLIENT = """
+import sys, time
+from clients import PlanClient
+client = PlanClient(sys.argv[1])
+client.open()
+stream = client.open_stream({"robot": "panda", "world": "sphereworld", "watchdog_s": 10.0})
+print(stream.opened.command_key, flush=True)
+time.sleep(60)
+"""
+"""A client that opens a stream (watchdog 10 s) and waits; the test kills it."""
+
+
+def test_the_stream_of_a_killed_client_is_closed(
+    client: PlanClient, router: RunningProcess, tmp_path: Path
+) -> None:
+    command = [sys.executable, "-c", STREAMING_CLIENT, router.listening]
+    with (tmp_path / "client.log").open("wb") as err:
+        process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=err)
+    ended: list[StreamCommand] = []
+    try:
+        assert process.stdout is not None
+        key = process.stdout.readline().decode().strip()
+        assert key.endswith("/command"), (tmp_path / "client.log").read_text()
+        subscriber = client.session.declare_subscriber(
+            key, lambda s: ended.append(StreamCommand.model_validate_json(s.payload.to_bytes()))
+        )
+        killed = time.monotonic()
+        os.kill(process.pid, signal.SIGKILL)
+        process.wait(10.0)
+        while not ended and time.monotonic() < killed + 5.0:
+            time.sleep(0.005)
+        subscriber.undeclare()  # type: ignore[no-untyped-call]
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait(10.0)
+    assert ended and ended[0].status == "closed", ended
+    assert ended[0].error is not None and ended[0].error.code is ErrorCode.STREAM_CLOSED
+    assert "went away" in ended[0].reason
