@@ -88,6 +88,10 @@ after the plan it is busy with)."""
 CANCEL_TIMEOUT_S: Final = 1.0
 """How long a cancel waits for the worker's answer [s] (it is answered at once)."""
 
+ANSWERED_AT_ONCE: Final = frozenset({Endpoint.FILTER})
+"""Endpoints a worker answers in its zenoh callback, at once: their queries carry no request
+id (there is nothing to cancel)."""
+
 Request = PlanRequest | SweepRequest | IkRequest | Mapping[str, Any] | str | bytes
 """A plan, sweep or IK request: a model, a JSON-like mapping, or JSON text sent as it is."""
 
@@ -546,7 +550,12 @@ class PlanClient:
                 if worker is not None
                 else self.keys.shared(endpoint)
             )
-            outcome = self._ask(session, key, flight, payload, timeout or self.timeout, on_progress)
+            wait = timeout or self.timeout
+            outcome = (
+                self._ask_at_once(session, key, flight, payload, wait)
+                if endpoint in ANSWERED_AT_ONCE
+                else self._ask(session, key, flight, payload, wait, on_progress)
+            )
             if isinstance(outcome, bytes):
                 return outcome, worker
             failures.append(f"{worker or key}: {outcome.reason}")
@@ -650,6 +659,46 @@ class PlanClient:
         finally:
             with self._lock:
                 self._open.pop(request_id, None)
+
+    def _ask_at_once(
+        self,
+        session: zenoh.Session,
+        key: str,
+        flight: InFlight,
+        payload: bytes,
+        timeout: float,
+    ) -> bytes | _Retry:
+        """One attempt on a key the worker answers at once (see :data:`ANSWERED_AT_ONCE`).
+
+        Such a query has nothing to cancel: it carries no request id, and an attempt that ends
+        without an answer sends no cancel message. Otherwise as :meth:`_ask`.
+
+        Raises:
+            PlanError: The worker answered with a non-retryable error reply.
+        """
+        with flight as token:
+            try:
+                replies = session.get(
+                    key,
+                    payload=payload or None,
+                    encoding=_JSON,
+                    consolidation=zenoh.ConsolidationMode.NONE,
+                    timeout=timeout,
+                    cancellation_token=token,
+                )
+            except zenoh.ZError:
+                if token.is_cancelled:
+                    return _Retry("the worker disappeared", answered=True)
+                raise
+            for reply in replies:
+                ok = reply.ok
+                if ok is not None:
+                    return ok.payload.to_bytes()
+                err = reply.err
+                if err is not None:
+                    return self._error(err.payload.to_bytes(), flight.worker)
+            gone = token.is_cancelled
+            return _Retry("the worker disappeared" if gone else "no reply", gone)
 
     def _cancel_open(self, request_id: str, reason: str) -> None:
         """Tell the worker of an open request to cancel it (best effort, never raises)."""

@@ -14,10 +14,11 @@ import threading
 import time
 from collections import OrderedDict
 from dataclasses import dataclass
-from typing import Final, TypedDict
+from typing import Final, Literal, TypedDict
 
 import numpy as np
 from numpy.typing import NDArray
+from pydantic_core import to_json
 
 import planners
 import robots
@@ -137,22 +138,39 @@ class FilterEngine:
         Raises:
             Exception: Any failure; :func:`service.errors.error_detail` gives its code.
         """
+        return FilterReply.model_construct(**self.reply_fields(payload))
+
+    def answer_json(self, payload: bytes) -> bytes:
+        """The JSON of :meth:`answer`, byte for byte its ``model_dump_json()``.
+
+        Raises:
+            Exception: Any failure; :func:`service.errors.error_detail` gives its code.
+        """
+        return to_json(self.reply_fields(payload), inf_nan_mode="null")
+
+    def reply_fields(self, payload: bytes) -> ReplyFields:
+        """Validate and answer one filter query: the fields of its reply, in the reply's order.
+
+        Raises:
+            Exception: Any failure; :func:`service.errors.error_detail` gives its code.
+        """
         began = time.perf_counter()
         request = parse_message(payload, FilterRequest)
         with self.lock:
             built = self.filter_for(request)
             result = self.compute(built, request)
-        return FilterReply.model_construct(
+        fields: ReplyFields = {
             **answer_fields(result, built),
-            version=1,
-            id=request.id,
-            robot=built.robot,
-            qdot_ref=result.qdot_ref.tolist(),
-            margin=built.filter.margin,
-            iterations=result.iterations,
-            filter_time_s=time.perf_counter() - began,
-            worker=self.worker_id,
-        )
+            "version": 1,
+            "id": request.id,
+            "robot": built.robot,
+            "qdot_ref": result.qdot_ref.tolist(),
+            "margin": built.filter.margin,
+            "iterations": result.iterations,
+            "filter_time_s": time.perf_counter() - began,
+            "worker": self.worker_id,
+        }
+        return fields
 
 
 class AnswerFields(TypedDict):
@@ -165,6 +183,19 @@ class AnswerFields(TypedDict):
     closest: str
     reason: str
     world_version: WorldVersion | None
+
+
+class ReplyFields(AnswerFields):
+    """The fields of a :class:`service.filter_protocol.FilterReply`, in its order."""
+
+    version: Literal[1]
+    id: str | None
+    robot: str
+    qdot_ref: list[float]
+    margin: float
+    iterations: int
+    filter_time_s: float
+    worker: str
 
 
 def answer_fields(result: planners.FilterResult, built: BuiltFilter) -> AnswerFields:

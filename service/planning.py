@@ -69,6 +69,9 @@ _STRUCTURE = re.compile(rb'[\[\]{}"\\]')
 """The bytes of JSON text that open or close arrays, objects and strings, and escapes."""
 _UNICODE_ESCAPE: Final = b"\\u"
 """The start of a ``\\uXXXX`` escape: the only way UTF-8 JSON text can hold a surrogate."""
+_NAN: Final = b"NaN"
+_INFINITY: Final = b"Infinity"
+"""The non-standard number tokens :func:`json.loads` reads (``-Infinity`` included)."""
 WORLD_CACHE_SIZE: Final = 8
 
 WARM_UP_REQUESTS: Final = (
@@ -142,6 +145,20 @@ def _has_lone_surrogate(data: object) -> bool:
     return False
 
 
+def _plain_json(payload: bytes) -> bool:
+    r"""Whether pydantic's JSON reader reads ``payload`` as :func:`json.loads` does.
+
+    ASCII text without ``\u`` escapes (no lone surrogate, no invalid UTF-8) and without the
+    ``NaN`` and ``Infinity`` tokens, which only :func:`json.loads` accepts.
+    """
+    return (
+        payload.isascii()
+        and _UNICODE_ESCAPE not in payload
+        and _NAN not in payload
+        and _INFINITY not in payload
+    )
+
+
 def parse_request(payload: bytes) -> PlanRequest:
     """A validated plan request from its JSON payload (see :func:`parse_message`)."""
     return parse_message(payload, PlanRequest)
@@ -173,6 +190,11 @@ def parse_message(payload: bytes, model: type[M]) -> M:
         raise MalformedJsonError("the request is empty; send a JSON object")
     if _nests_deeper_than(payload, MAX_JSON_DEPTH):
         raise NestingTooDeepError()
+    if _plain_json(payload):
+        try:
+            return model.model_validate_json(payload)
+        except Exception:  # the reading below gives the error
+            pass
     try:
         data = json.loads(payload.decode("utf-8"))
     except UnicodeDecodeError as exc:

@@ -236,7 +236,7 @@ class Message(BaseModel):
     @model_validator(mode="before")
     @classmethod
     def _known_fields(cls, data: Any) -> Any:
-        if isinstance(data, dict):
+        if isinstance(data, dict) and not data.keys() <= cls.__pydantic_fields__.keys():
             unknown = sorted(str(k) for k in data if k not in cls.model_fields)
             if unknown:
                 allowed = ", ".join(cls.model_fields)

@@ -358,7 +358,7 @@ class Worker:
         """Answer a filter query at once, in zenoh's callback (a filter takes well under 1 ms)."""
         try:
             body = _capped_payload(query, "filter")
-            answer = self.filters.answer(body).model_dump_json().encode()
+            answer = self.filters.answer_json(body)
         except Exception as exc:  # every failure becomes an error reply
             self._reply(query, key, None, exc)
         else:
@@ -494,12 +494,16 @@ class Worker:
         if item.cancel.is_set:
             # Nobody waits for this reply any more; it is sent all the same (zenoh drops it).
             LOG.info("%s: answered cancelled request %s", item.key, item.request_id)
-        ok = self._reply(item.query, item.key, body, exc)
+        # Counted before the reply leaves, so that a client's next health query sees it.
         with self._lock:
             self._pending -= 1
-            if ok and body is not None:
+            if body is not None:
                 self._answered += 1
             else:
+                self._rejected += 1
+        if not self._reply(item.query, item.key, body, exc) and body is not None:
+            with self._lock:
+                self._answered -= 1
                 self._rejected += 1
 
     def _reply(
