@@ -529,8 +529,10 @@ Panda's whole body with its self pairs against the ball (the reference modified)
 inline or in the shared world ``bench``."""
 STREAM_RATES = {"two_link": 1000.0, "panda": 500.0}
 """The rate each robot's stream is driven at [Hz]."""
-STREAM_WATCHDOG_PERIODS = 5
-"""A benchmark stream's watchdog, in periods of its rate: a command is valid that long."""
+STREAM_VALIDITY_PERIODS = 5
+"""How long a benchmark stream's commands are valid, in periods of its rate."""
+STREAM_WATCHDOG_S = 0.1
+"""A benchmark stream's watchdog [s]: the client's own pauses stay far below it."""
 
 
 def filter_part(n: int, stream_s: float) -> list[str]:
@@ -584,10 +586,10 @@ def _filter_round_trips(client: PlanClient, raw: zenoh.Session, name: str, round
 def _stream_rate(client: PlanClient, name: str, seconds: float) -> str:
     """Drive a stream of ``name`` at its rate, open loop, and count the late commands.
 
-    States go out on a fixed clock, whatever the commands do; the stream's watchdog is
-    :data:`STREAM_WATCHDOG_PERIODS` periods, so a command is late when it arrives after its
-    ``valid_until`` (the client's watchdog would have given zero velocity instead). The row
-    also gives the share of commands not back within one period.
+    States go out on a fixed clock, whatever the commands do; the stream's commands are valid
+    :data:`STREAM_VALIDITY_PERIODS` periods after their state, so a command is late when it
+    arrives after its ``valid_until`` (the client's watchdog would have given zero velocity
+    instead). The row also gives the share of commands not back within one period.
     """
     rate = STREAM_RATES[name]
     period = 1.0 / rate
@@ -600,8 +602,8 @@ def _stream_rate(client: PlanClient, name: str, seconds: float) -> str:
         if command.seq is not None and command.status in ("ok", "modified"):
             arrivals[command.seq] = (at, command.valid_until)
 
-    watchdog = STREAM_WATCHDOG_PERIODS * period
-    opening = {**query, "watchdog_s": max(watchdog, 0.005)}
+    validity = STREAM_VALIDITY_PERIODS * period
+    opening = {**query, "watchdog_s": STREAM_WATCHDOG_S, "validity_s": validity}
     sent: dict[int, float] = {}
     with client.open_stream(opening, on_command=arrived) as stream:
         q = FILTERS[name]["q"]
@@ -623,8 +625,9 @@ def _stream_rate(client: PlanClient, name: str, seconds: float) -> str:
     span = max(sent.values()) - min(sent.values())
     return (
         f"stream   {name:8} {rate:.0f} Hz for {seconds:g} s ({count} states sent in "
-        f"{span:.2f} s, watchdog {watchdog * 1e3:.0f} ms): {late} late ({late / count * 100:.2f} "
-        f"%, target < 1 %), {slow} not back within one period ({slow / count * 100:.1f} %); "
+        f"{span:.2f} s, commands valid {validity * 1e3:.0f} ms): {late} late "
+        f"({late / count * 100:.2f} %, target < 1 %), {slow} not back within one period "
+        f"({slow / count * 100:.1f} %); "
         f"state to command {quantiles(latencies)}"
     )
 

@@ -48,6 +48,10 @@ CbfRate = Annotated[Positive, Field(le=MAX_CBF_RATE)]
 """A CBF rate [1/s], in (0, :data:`MAX_CBF_RATE`]."""
 Watchdog = Annotated[Positive, Field(ge=MIN_WATCHDOG_S, le=MAX_WATCHDOG_S)]
 """A watchdog [s], in [:data:`MIN_WATCHDOG_S`, :data:`MAX_WATCHDOG_S`]."""
+MIN_VALIDITY_S: Final = 0.001
+"""Shortest validity of a stream's commands [s]."""
+Validity = Annotated[Positive, Field(ge=MIN_VALIDITY_S, le=MAX_WATCHDOG_S)]
+"""How long a command is valid [s], in [:data:`MIN_VALIDITY_S`, :data:`MAX_WATCHDOG_S`]."""
 FilterStatusName = Literal["ok", "modified", "infeasible"]
 """What the filter did to the reference."""
 CommandStatusName = Literal["ok", "modified", "infeasible", "stopped", "closed", "error"]
@@ -200,9 +204,21 @@ class StreamOpenRequest(FilterFields):
         default=DEFAULT_WATCHDOG_S,
         description=(
             "Longest wait for the next state [s]: past it the worker publishes a stop (zero "
-            "velocity) and closes the stream; each command is valid that long after its state."
+            "velocity) and closes the stream."
         ),
     )
+    validity_s: Validity | None = Field(
+        default=None,
+        description=(
+            "How long after its state's time a command may be used [s] (its valid_until); "
+            "the watchdog if omitted."
+        ),
+    )
+
+    @property
+    def command_validity(self) -> float:
+        """How long a command is valid after its state's time [s]."""
+        return self.validity_s if self.validity_s is not None else self.watchdog_s
 
 
 class StreamOpened(BaseModel):
@@ -216,6 +232,7 @@ class StreamOpened(BaseModel):
     state_key: str = Field(description="Where the client puts its states (a delete closes).")
     command_key: str = Field(description="Where the worker puts the commands.")
     watchdog_s: float
+    validity_s: float = Field(description="How long after its state a command is valid [s].")
     robot: str
     joint_names: list[str]
     margin: float
@@ -265,6 +282,7 @@ def filter_schemas() -> dict[str, object]:
                 "max": MAX_WATCHDOG_S,
                 "default": DEFAULT_WATCHDOG_S,
             },
+            "validity_s": {"min": MIN_VALIDITY_S, "max": MAX_WATCHDOG_S, "default": "watchdog_s"},
             "cbf_rate": {"max": MAX_CBF_RATE, "default": DEFAULT_CBF_RATE},
         },
         "filter_request": FilterRequest.model_json_schema(),

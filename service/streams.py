@@ -5,8 +5,8 @@ A client opens a stream with a query on ``<prefix>/worker/<id>/stream`` (a
 then puts :class:`~service.filter_protocol.StreamState` messages on ``…/stream/<sid>/state``
 and the worker puts one :class:`~service.filter_protocol.StreamCommand` per state on
 ``…/stream/<sid>/command``, stamped with the state's ``seq`` and ``valid_until`` (the state's
-``time`` plus the watchdog). A state that cannot be used gets an ``error`` command (zero
-velocity, coded error) and the stream goes on.
+``time`` plus the stream's ``validity_s``, its watchdog unless told). A state that cannot be
+used gets an ``error`` command (zero velocity, coded error) and the stream goes on.
 
 The stream ends with a last command: ``stopped`` when no state came for longer than its
 watchdog; ``closed`` (code ``stream_closed``) when the client deletes the state key, its
@@ -267,6 +267,7 @@ class StreamHub:
             state_key=state_key,
             command_key=command_key,
             watchdog_s=request.watchdog_s,
+            validity_s=request.command_validity,
             robot=built.robot,
             joint_names=robot.joint_names,
             margin=built.filter.margin,
@@ -355,7 +356,7 @@ class StreamHub:
                     **answer_fields(result, built),
                     stream=stream.id,
                     seq=seq,
-                    valid_until=clock + stream.request.watchdog_s,
+                    valid_until=clock + stream.request.command_validity,
                     filter_time_s=time.perf_counter() - began,
                     worker=self.worker_id,
                 )

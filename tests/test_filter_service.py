@@ -244,11 +244,15 @@ def test_the_worker_stops_a_quiet_stream_within_its_watchdog(client: PlanClient)
 
 
 def test_the_client_side_watchdog_gives_zero_for_an_old_command(client: PlanClient) -> None:
-    with client.open_stream({"robot": "panda", "world": CELL, "watchdog_s": 0.05}) as stream:
+    opening = {"robot": "panda", "world": CELL, "watchdog_s": 1.0, "validity_s": 0.02}
+    with client.open_stream(opening) as stream:
+        assert stream.opened.validity_s == 0.02
+        before = time.monotonic()
         command = stream.step(START, tool_velocity=[0.3, 0.0, 0.0])
         assert command.moving and command.command is not None
         valid_until = command.command.valid_until
         assert valid_until is not None
+        assert before + 0.02 <= valid_until <= time.monotonic() + 0.02
         assert stream.command(now=valid_until - 1e-3).moving
         late = stream.command(now=valid_until + 1e-3)
         assert late.status == "late" and not late.qdot.any()
