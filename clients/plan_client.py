@@ -614,23 +614,10 @@ class PlanClient:
                 self._open[request_id] = worker
         try:
             with flight as token:
-                try:
-                    replies = session.get(
-                        key,
-                        payload=payload or None,
-                        encoding=_JSON,
-                        # No consolidation: progress replies share the final reply's key.
-                        consolidation=zenoh.ConsolidationMode.NONE,
-                        timeout=timeout,
-                        cancellation_token=token,
-                        attachment=request_attachment(request_id, self.client_id),
-                    )
-                except zenoh.ZError:
-                    # The worker vanished between its reservation and the query: zenoh
-                    # refuses to start a query whose token is already cancelled.
-                    if token.is_cancelled:
-                        return _Retry("the worker disappeared", answered=True)
-                    raise
+                attachment = request_attachment(request_id, self.client_id)
+                replies = _start_get(session, key, payload, timeout, token, attachment)
+                if isinstance(replies, _Retry):
+                    return replies
                 outcome: bytes | _Retry | None = None
                 try:
                     for reply in replies:
@@ -677,19 +664,9 @@ class PlanClient:
             PlanError: The worker answered with a non-retryable error reply.
         """
         with flight as token:
-            try:
-                replies = session.get(
-                    key,
-                    payload=payload or None,
-                    encoding=_JSON,
-                    consolidation=zenoh.ConsolidationMode.NONE,
-                    timeout=timeout,
-                    cancellation_token=token,
-                )
-            except zenoh.ZError:
-                if token.is_cancelled:
-                    return _Retry("the worker disappeared", answered=True)
-                raise
+            replies = _start_get(session, key, payload, timeout, token)
+            if isinstance(replies, _Retry):
+                return replies
             for reply in replies:
                 ok = reply.ok
                 if ok is not None:
@@ -767,6 +744,34 @@ class PlanClient:
         if error.error.code in RETRYABLE_CODES:
             return _Retry(f"{error.error.code.value}: {error.error.message}", answered=True)
         raise PlanError(error.error, error.worker or worker)
+
+
+def _start_get(
+    session: zenoh.Session,
+    key: str,
+    payload: bytes,
+    timeout: float,
+    token: zenoh.CancellationToken,
+    attachment: bytes | None = None,
+) -> zenoh.Handler[zenoh.Reply] | _Retry:
+    """Start one attempt's query: its replies, or why another worker should be asked."""
+    try:
+        return session.get(
+            key,
+            payload=payload or None,
+            encoding=_JSON,
+            # No consolidation: progress replies share the final reply's key.
+            consolidation=zenoh.ConsolidationMode.NONE,
+            timeout=timeout,
+            cancellation_token=token,
+            attachment=attachment,
+        )
+    except zenoh.ZError:
+        # The worker vanished between its reservation and the query: zenoh refuses to start a
+        # query whose token is already cancelled.
+        if token.is_cancelled:
+            return _Retry("the worker disappeared", answered=True)
+        raise
 
 
 def _is_progress(sample: zenoh.Sample) -> bool:
