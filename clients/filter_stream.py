@@ -42,6 +42,9 @@ FloatArray = NDArray[np.float64]
 _JSON: Final = zenoh.Encoding(JSON_ENCODING)
 ENDED: Final = frozenset({"stopped", "closed"})
 """Command statuses after which the worker sends no more commands."""
+KEPT_COMMANDS: Final = 256
+"""Most commands kept for :meth:`FilterStream.wait` (the oldest go first): a loop that only
+sends and reads :meth:`FilterStream.command` does not pile them up."""
 
 
 @dataclass(frozen=True)
@@ -247,6 +250,8 @@ class FilterStream:
             else:
                 if command.seq is not None:
                     self._answered[command.seq] = command
+                    while len(self._answered) > KEPT_COMMANDS:
+                        del self._answered[next(iter(self._answered))]
                 newer = (
                     latest is None
                     or latest.seq is None

@@ -312,7 +312,7 @@ class SafetyFilter:
         ref = qp.qdot_ref
         data = qp.data
         shift = qp.values(ref)
-        h_min, closest = self._closest(qp)
+        h_min, closest = self._closest(qp.h)
         with np.errstate(invalid="ignore"):
             keeps = bool(np.all((shift >= data.lower) & (shift <= data.upper)))
         if keeps:
@@ -334,7 +334,7 @@ class SafetyFilter:
 
         ``values`` are the rows' values at ``qdot`` if known (computed from ``qp`` if not).
         """
-        h_min, closest = self._closest(qp)
+        h_min, closest = self._closest(qp.h)
         active = self._binding(qp, qdot, qp.values(qdot) if values is None else values)
         names = ", ".join(row.label for row in active[:3]) + (" …" if len(active) > 3 else "")
         why = f"{len(active)} row{'s' if len(active) != 1 else ''} bind: {names}"
@@ -361,14 +361,14 @@ class SafetyFilter:
             code, iterations, status = self._native.filter(q, ref, out)
         finally:
             self.robot.data_changed()
-        held = out.held[out.held >= 0] if self._barriers.selects else self._all_rows
-        qp = FilterQp(
-            q, ref, QpData(self.layout.pattern, out.a_data.copy(), out.lower.copy(),
-            out.upper.copy()), held.copy(), out.h.copy(), self._columns,
-        )  # fmt: skip
         if code == 1:
+            held = out.held[out.held >= 0] if self._barriers.selects else self._all_rows
+            qp = FilterQp(
+                q, ref, QpData(self.layout.pattern, out.a_data.copy(), out.lower.copy(),
+                out.upper.copy()), held.copy(), out.h.copy(), self._columns,
+            )  # fmt: skip
             return self._modified(qp, out.qdot.copy(), iterations, out.values)
-        h_min, closest = self._closest(qp)
+        h_min, closest = self._closest(out.h)
         if code == 0:
             why = "the reference keeps every row"
             return FilterResult(FilterStatus.OK, ref.copy(), ref, (), h_min, closest, why)
@@ -376,12 +376,12 @@ class SafetyFilter:
         zero = np.zeros(ref.size)
         return FilterResult(FilterStatus.INFEASIBLE, zero, ref, (), h_min, closest, why, iterations)
 
-    def _closest(self, qp: FilterQp) -> tuple[float, str]:
-        """The smallest barrier value and its row's label."""
-        if not qp.h.size:
+    def _closest(self, h: FloatArray) -> tuple[float, str]:
+        """The smallest of the barrier values ``h`` and its row's label."""
+        if not h.size:
             return float("inf"), ""
-        row = int(np.argmin(qp.h))
-        return float(qp.h[row]), self.protection.label(row)
+        row = int(np.argmin(h))
+        return float(h[row]), self.protection.label(row)
 
     def _binding(self, qp: FilterQp, qdot: FloatArray, values: FloatArray) -> tuple[FilterRow, ...]:
         """The rows at a finite bound at ``qdot``, where the rows' values are ``values``."""

@@ -85,19 +85,14 @@ class FilterEngine:
             planners.SPATIAL_MARGIN if robot.spatial else 0.0
         )  # fmt: skip
         self_collision = robot.spatial if fields.self_collision is None else fields.self_collision
-        world_key: object = (
-            (shared.name, shared.version, shared.sha256)
-            if shared is not None
-            else fields.world
-            if isinstance(fields.world, str)
-            else fields.world.model_dump_json(exclude_none=True)
-        )
+        # By identity: a world is built once per content (shipped, inline) or version (shared),
+        # and a kept filter holds its robot and world, so their ids are not reused meanwhile.
         key = (
-            id(robot), world_key, protect, margin, self_collision, fields.cbf_rate,
+            id(robot), id(world), protect, margin, self_collision, fields.cbf_rate,
             fields.velocity_scale,
         )  # fmt: skip
         built = self._filters.get(key)
-        if built is not None and built.filter.robot is robot:
+        if built is not None and built.filter.robot is robot and built.filter.world is world:
             self._filters.move_to_end(key)
             return built
         made = planners.SafetyFilter(

@@ -23,6 +23,7 @@ from secure_deployment import CLIENT_USER, Deployment
 from zenoh_fixtures import (
     RunningProcess,
     cli_command,
+    configured_router_command,
     plan_command,
     router_command,
     running,
@@ -150,15 +151,7 @@ def test_an_invalid_config_file_is_named_without_zenoh_source_paths(tmp_path: Pa
 def test_a_wrong_password_says_the_login_was_refused(tmp_path: Path) -> None:
     port = free_port()
     deployment = Deployment.create(tmp_path, tcp_endpoint(port), [CLIENT_USER])
-    router = [
-        sys.executable,
-        "-m",
-        "service.router",
-        "--config",
-        str(deployment.router_config),
-        "--listen",
-        deployment.endpoint,
-    ]
+    router = configured_router_command(deployment.router_config, deployment.endpoint)
     wrong = deployment.node_config(CLIENT_USER, password="not-" + deployment.passwords[CLIENT_USER])
     with running(router, tmp_path / "router.log", port):
         done = run(plan_command("--config", str(wrong), "--request", "-"), PLAN)

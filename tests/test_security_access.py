@@ -9,8 +9,6 @@ names: they log in, and the default deny stops their traffic.
 
 from __future__ import annotations
 
-import subprocess
-import sys
 import threading
 import time
 from collections.abc import Iterator
@@ -22,7 +20,13 @@ import zenoh
 from reliability_support import ask, comparable, encode
 from secure_deployment import CLIENT_USER, WORKER_USER, Deployment
 from test_cancel import KILLED_BOUND_S, killed_client
-from zenoh_fixtures import RunningProcess, plan_command, running, serve_command
+from zenoh_fixtures import (
+    RunningProcess,
+    configured_router_command,
+    plan_with_config,
+    running,
+    serve_command,
+)
 
 import planners
 from clients import PlanClient, ServiceUnavailableError
@@ -66,15 +70,7 @@ def secured(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Secured]:
     deployment = Deployment.create(
         directory, tcp_endpoint(port), [WORKER_USER, CLIENT_USER, VISITOR, ROGUE]
     )
-    router_command = [
-        sys.executable,
-        "-m",
-        "service.router",
-        "--config",
-        str(deployment.router_config),
-        "--listen",
-        deployment.endpoint,
-    ]
+    router_command = configured_router_command(deployment.router_config, deployment.endpoint)
     worker_config = deployment.node_config(WORKER_USER, "worker")
     serve = serve_command("--mode", "client", "--config", str(worker_config), "--workers", "1")
     with (
@@ -108,14 +104,7 @@ def test_the_allowed_client_gets_its_plan_from_the_allowed_worker(secured: Secur
 
 def test_the_plan_command_works_with_the_client_config(secured: Secured) -> None:
     config = secured.deployment.node_config(CLIENT_USER)
-    done = subprocess.run(
-        plan_command("--config", str(config), "--request", "-", "--json"),
-        input=encode(REQUEST).decode(),
-        capture_output=True,
-        text=True,
-        timeout=120,
-        check=False,
-    )
+    done = plan_with_config(config, encode(REQUEST).decode())
     assert done.returncode == 0, done.stderr
     assert PlanResponse.model_validate_json(done.stdout).worker == secured.worker_id
 

@@ -15,7 +15,6 @@ import json
 import os
 import stat
 import subprocess
-import sys
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,7 +24,13 @@ import pytest
 import zenoh
 from reliability_support import comparable, encode
 from secure_deployment import DEPLOY_DIR, render
-from zenoh_fixtures import RunningProcess, plan_command, running, serve_command
+from zenoh_fixtures import (
+    RunningProcess,
+    configured_router_command,
+    plan_with_config,
+    running,
+    serve_command,
+)
 
 import planners
 from clients import PlanClient, ServiceUnavailableError
@@ -177,15 +182,7 @@ def deployment(tmp_path_factory: pytest.TempPathFactory) -> TlsDeployment:
 @pytest.fixture(scope="module")
 def tls(deployment: TlsDeployment) -> Iterator[Running]:
     directory = deployment.directory
-    router_command = [
-        sys.executable,
-        "-m",
-        "service.router",
-        "--config",
-        str(deployment.router_config),
-        "--listen",
-        deployment.endpoint,
-    ]
+    router_command = configured_router_command(deployment.router_config, deployment.endpoint)
     worker_config = deployment.node_config("worker")
     serve = serve_command("--mode", "client", "--config", str(worker_config), "--workers", "1")
     with (
@@ -274,14 +271,7 @@ def test_the_client_with_the_ca_s_certificate_gets_its_plan(tls: Running) -> Non
 
 
 def test_the_plan_command_works_with_the_tls_client_config(tls: Running) -> None:
-    done = subprocess.run(
-        plan_command("--config", str(tls.deployment.node_config()), "--request", "-", "--json"),
-        input=encode(REQUEST).decode(),
-        capture_output=True,
-        text=True,
-        timeout=120,
-        check=False,
-    )
+    done = plan_with_config(tls.deployment.node_config(), encode(REQUEST).decode())
     assert done.returncode == 0, done.stderr
     assert PlanResponse.model_validate_json(done.stdout).worker == tls.worker_id
 

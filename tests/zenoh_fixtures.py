@@ -158,6 +158,23 @@ def router_command(port: int) -> list[str]:
     return [sys.executable, "-m", "service.router", "--listen", tcp_endpoint(port)]
 
 
+def configured_router_command(config: Path, endpoint: str) -> list[str]:
+    """A zenoh router from the config file ``config``, listening on ``endpoint``."""
+    return [sys.executable, "-m", "service.router", "--config", str(config), "--listen", endpoint]
+
+
+def plan_with_config(config: Path, request: str) -> subprocess.CompletedProcess[str]:
+    """``armplan plan --config config --request - --json`` given ``request`` on its input."""
+    return subprocess.run(
+        plan_command("--config", str(config), "--request", "-", "--json"),
+        input=request,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+
+
 def serve_command(*args: str) -> list[str]:
     """``armplan serve`` with ``args``."""
     return [sys.executable, "-m", "cli.main", "serve", *args]
