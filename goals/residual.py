@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 
 from goals.exceptions import InvalidGoalError
 from goals.goal import Goal, GoalKind
-from robots import KinematicState, Robot
+from robots import KinematicState, Robot, frame_jacobian
 
 FloatArray = NDArray[np.float64]
 
@@ -132,13 +132,13 @@ def residual(goal: Goal, robot: Robot, state: KinematicState) -> Residual:
             position, jac = np.asarray(state.position), np.asarray(state.jacobian)
         else:
             position = np.array(data.oMf[fid].translation)
-            jac = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)[:3]
+            jac = frame_jacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)[:3]
         e = position - target
         return Residual(e, jac, position, math.sqrt(float(e @ e)), nan, nan)
     placement = data.oMf[fid]
     error = goal.placement.actInv(placement)
     log = np.asarray(pin.log6(error).vector)
-    jac = pin.Jlog6(error) @ pin.getFrameJacobian(model, data, fid, pin.LOCAL)
+    jac = pin.Jlog6(error) @ frame_jacobian(model, data, fid, pin.LOCAL)
     position = np.array(placement.translation)
     angle = float(np.linalg.norm(log[3:]))
     w = goal.orientation_weight

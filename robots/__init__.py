@@ -24,7 +24,7 @@ from robots.exceptions import (
     UnknownRobotError,
     WrongDimensionError,
 )
-from robots.robot import KinematicState, Robot, RobotInfo
+from robots.robot import KinematicState, Robot, RobotInfo, frame_jacobian
 from robots.scene import BodyDistances, BodyScene, Enclosure, ObstacleGeometry
 
 URDF_DIR = Path(__file__).parent / "urdf"
@@ -131,6 +131,7 @@ def load_urdf(
     task_dim: int = 3,
     name: str | None = None,
     srdf: str | Path | None = None,
+    text: str | None = None,
 ) -> Robot:
     """Load any URDF as a robot.
 
@@ -145,6 +146,8 @@ def load_urdf(
         task_dim: 3 for spatial arms, 2 for robots that move in the plane z = 0.
         name: Name of the robot; the file's stem if omitted.
         srdf: SRDF file whose disabled collision pairs :attr:`Robot.self_pairs` leaves out.
+        text: The URDF document to parse instead of reading ``path`` (e.g. one whose mesh
+            paths were checked and made absolute); ``path`` still names the robot.
 
     Raises:
         RobotDataError: The file (or ``srdf``) does not exist, is not a valid URDF or SRDF (or
@@ -169,6 +172,7 @@ def load_urdf(
             locked_joints=locked_joints,
             description=f"URDF {urdf.name}",
             srdf=None if srdf is None else Path(srdf),
+            text=text,
         )
     except (ValueError, RuntimeError) as exc:  # Pinocchio's parse and mesh errors
         raise RobotDataError(f"urdf = {str(urdf)!r} cannot be loaded: {exc}") from exc
@@ -192,6 +196,7 @@ __all__ = [
     "UnknownFrameError",
     "UnknownRobotError",
     "WrongDimensionError",
+    "frame_jacobian",
     "load",
     "load_urdf",
     "names",

@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Final
 
 import numpy as np
 import pinocchio as pin
@@ -80,11 +81,51 @@ def _frozen(values: object) -> FloatArray:
     return out
 
 
-def _convex(geometry: object) -> object:
-    """A mesh's convex hull (coal ``Convex``), or the geometry itself if it is not a mesh."""
+def frame_jacobian(model: pin.Model, data: pin.Data, frame: int, reference: object) -> FloatArray:
+    """A frame's Jacobian from the last joint-Jacobian update, always of shape (6, nv).
+
+    Pinocchio's Python bindings give the 6 × 1 Jacobian of a one-joint model as a vector.
+
+    Args:
+        model: The model.
+        data: Its data, after ``computeJointJacobians`` and ``updateFramePlacements``.
+        frame: The frame's id.
+        reference: ``pin.LOCAL``, ``pin.WORLD`` or ``pin.LOCAL_WORLD_ALIGNED``.
+    """
+    jac = pin.getFrameJacobian(model, data, frame, reference)
+    return np.asarray(jac, dtype=float).reshape(6, model.nv)
+
+
+MAX_MESH_EXTENT: Final = 1e4
+"""Farthest a collision mesh's vertex may lie from its link's frame [m]."""
+FLAT_TOLERANCE: Final = 1e-9
+"""Smallest extent of a mesh across its thinnest direction, relative to its largest."""
+
+
+def _convex(geometry: object, name: str) -> object:
+    """A mesh's convex hull (coal ``Convex``), or the geometry itself if it is not a mesh.
+
+    Raises:
+        RobotDataError: The mesh has fewer than 4 vertices, a vertex that is not finite or
+            farther than :data:`MAX_MESH_EXTENT` from its frame, or all its vertices on one
+            plane (a zero ``scale``): its hull has no volume (and qhull would not survive it).
+    """
     build = getattr(geometry, "buildConvexHull", None)
     if build is None:
         return geometry
+    vertices = np.array(geometry.vertices(), dtype=np.float64)  # type: ignore[attr-defined]
+    if len(vertices) < 4 or not np.all(np.abs(vertices) <= MAX_MESH_EXTENT):
+        raise RobotDataError(
+            f"urdf: collision mesh {name!r} has {len(vertices)} vertices or one that is not a "
+            f"finite number within {MAX_MESH_EXTENT:g} m of its link (check its scale); a mesh "
+            "needs 4 such vertices or more"
+        )
+    extents = np.linalg.svd(vertices - vertices.mean(axis=0), compute_uv=False)
+    if not extents[0] > 0.0 or extents[-1] <= FLAT_TOLERANCE * extents[0]:
+        raise RobotDataError(
+            f"urdf: collision mesh {name!r} is flat: its vertices lie on a plane, a line or "
+            "a point (check its scale); a collision mesh must enclose a volume"
+        )
     build(True, "Qt")
     return geometry.convex  # type: ignore[attr-defined]
 
@@ -143,6 +184,8 @@ class Robot:
         description: One line for listings.
         srdf: Path of an SRDF file whose ``disable_collisions`` entries name the link pairs
             that never collide (or need not be checked).
+        text: The URDF document to parse instead of reading ``urdf`` (which then only names
+            the robot's file and folder).
 
     Raises:
         UnknownFrameError: ``tool_frame`` or a locked joint is not in the model.
@@ -160,6 +203,7 @@ class Robot:
         locked_joints: Sequence[str] = (),
         description: str = "",
         srdf: Path | None = None,
+        text: str | None = None,
     ) -> None:
         if srdf is not None and not Path(srdf).is_file():
             raise RobotDataError(f"srdf = {str(srdf)!r}: no such file")
@@ -168,7 +212,14 @@ class Robot:
         self.urdf = urdf
         self.description = description
         self.srdf = None if srdf is None else Path(srdf)
-        model, collision, visual = pin.buildModelsFromUrdf(str(urdf), package_dirs=dirs)
+        if text is None:
+            model, collision, visual = pin.buildModelsFromUrdf(str(urdf), package_dirs=dirs)
+        else:
+            model = pin.buildModelFromXML(text)
+            collision, visual = (
+                pin.buildGeomFromUrdfString(model, text, kind, package_dirs=dirs)
+                for kind in (pin.GeometryType.COLLISION, pin.GeometryType.VISUAL)
+            )
         if locked_joints:
             known = [str(n) for n in list(model.names)[1:]]
             for joint in locked_joints:
@@ -263,10 +314,13 @@ class Robot:
 
         coal computes signed distances (negative in penetration) only between convex shapes;
         the hulls are built once per robot. Primitive shapes are returned as they are.
+
+        Raises:
+            RobotDataError: A mesh is flat or has a vertex that is not finite.
         """
         if self._convex_geometries is None:
             self._convex_geometries = [
-                _convex(g.geometry) for g in self.collision_model.geometryObjects
+                _convex(g.geometry, g.name) for g in self.collision_model.geometryObjects
             ]
         return self._convex_geometries
 
@@ -286,9 +340,7 @@ class Robot:
         """
         pin.computeJointJacobians(self.model, self.data, q)
         pin.updateFramePlacements(self.model, self.data)
-        jac = pin.getFrameJacobian(
-            self.model, self.data, self.tool_frame_id, pin.LOCAL_WORLD_ALIGNED
-        )
+        jac = frame_jacobian(self.model, self.data, self.tool_frame_id, pin.LOCAL_WORLD_ALIGNED)
         self._stamp += 1
         return KinematicState(
             q=_frozen(q),
@@ -325,7 +377,8 @@ class Robot:
         origins = np.array([m.translation for m in data.oMi])
         jacs = np.zeros((model.njoints, 6, model.nv))
         for j in range(1, model.njoints):
-            jacs[j] = pin.getJointJacobian(model, data, j, pin.LOCAL_WORLD_ALIGNED)
+            jac = pin.getJointJacobian(model, data, j, pin.LOCAL_WORLD_ALIGNED)
+            jacs[j] = np.asarray(jac).reshape(6, model.nv)
         return origins, jacs
 
     def tool_twist_jacobian(self, state: KinematicState) -> FloatArray:
@@ -339,10 +392,7 @@ class Robot:
             StaleStateError: The data was updated after ``state`` was computed.
         """
         self.require_current(state)
-        jac: FloatArray = pin.getFrameJacobian(
-            self.model, self.data, self.tool_frame_id, pin.LOCAL_WORLD_ALIGNED
-        )
-        return jac
+        return frame_jacobian(self.model, self.data, self.tool_frame_id, pin.LOCAL_WORLD_ALIGNED)
 
     def clamp(self, q: FloatArray) -> FloatArray:
         """``q`` clipped to the joint position limits."""

@@ -40,12 +40,14 @@ class RequestError(ServiceError):
     Attributes:
         code: The error code sent to the client.
         field: Dotted path of the offending field, or ``None`` for the whole request.
+        allowed: The values the field allows, when they are few (empty: not listed).
     """
 
     code: ErrorCode = ErrorCode.INTERNAL
 
-    def __init__(self, message: str, field: str | None = None) -> None:
+    def __init__(self, message: str, field: str | None = None, allowed: Sequence[str] = ()) -> None:
         self.field = field
+        self.allowed = tuple(allowed)
         super().__init__(message)
 
 
@@ -129,6 +131,15 @@ class InvalidUrdfError(RequestError):
     """A URDF robot whose file or folders cannot be used (missing, not absolute, ...)."""
 
     code = ErrorCode.INVALID_REQUEST
+
+
+class UrdfTooLargeError(RequestError):
+    """A URDF file, one of its meshes or all of them together above a cap."""
+
+    code = ErrorCode.TOO_LARGE
+
+    def __init__(self, what: str, cap: str) -> None:
+        super().__init__(f"{what}, above the cap of {cap}", "robot.urdf")
 
 
 class WorkerStoppingError(RequestError):
@@ -216,7 +227,8 @@ def error_detail(exc: BaseException) -> ErrorDetail:
     """
     match exc:
         case RequestError():
-            return ErrorDetail(code=exc.code, message=str(exc), field=exc.field)
+            allowed = list(exc.allowed) if exc.allowed else None
+            return ErrorDetail(code=exc.code, message=str(exc), field=exc.field, allowed=allowed)
         case ValidationError():
             return _validation_detail(exc)
         case robots.UnknownRobotError():

@@ -3,7 +3,8 @@
 A request may name a URDF file instead of a registered robot only when the service was started
 with ``armplan serve --allow-urdf DIR`` (repeatable). The file and every package folder of the
 request are resolved first (symlinks and ``..``, as :func:`os.path.realpath` does), and the
-result must lie inside one of the allowed folders, themselves resolved when the service starts.
+result must lie inside one of the allowed folders, themselves resolved when the service starts;
+so must every mesh the file names (:mod:`service.urdf_files`).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from typing import Final
 import robots
 from service.errors import ForbiddenError, InvalidUrdfError
 from service.protocol import UrdfRobotSpec
+from service.urdf_files import read_urdf
 
 URDF_CACHE_SIZE: Final = 8
 """Most URDF robots a worker keeps loaded."""
@@ -91,14 +93,28 @@ class UrdfAccess:
                 "on the service's host",
                 field,
             )
+        return self.confine(path, f"{field} = {path!r}", field)
+
+    def confine(self, path: str, what: str, field: str = "robot.urdf") -> Path:
+        """The resolved ``path``, if it lies inside an allowed folder.
+
+        Args:
+            path: An absolute path.
+            what: What it is, for errors (e.g. ``mesh 'meshes/a.stl'``).
+            field: The request field errors name.
+
+        Raises:
+            ForbiddenError: The resolved path is outside every allowed folder.
+            InvalidUrdfError: The path holds a NUL byte.
+        """
         try:
             real = _real(path)
         except ValueError as exc:
-            raise InvalidUrdfError(f"{field} = {path!r} is not a path: {exc}", field) from exc
+            raise InvalidUrdfError(f"{what} is not a path: {exc}", field) from exc
         if not any(real.is_relative_to(folder) for folder in self.folders):
             allowed = ", ".join(str(f) for f in self.folders)
             raise ForbiddenError(
-                f"{field} = {path!r} resolves to {str(real)!r}, outside the folders this "
+                f"{what} resolves to {str(real)!r}, outside the folders this "
                 f"service allows URDF files from ({allowed}); start it with another "
                 f"`{ALLOW_OPTION} DIR` to allow that folder",
                 field,
@@ -143,10 +159,14 @@ class UrdfRobots:
         """The robot of a request's ``robot`` object, loaded or from the cache.
 
         Raises:
-            ForbiddenError: URDF robots are not allowed, or a path lies outside the allowed
-                folders (field ``robot.urdf`` or ``robot.package_dirs[i]``).
-            InvalidUrdfError: The file or a package folder does not exist, or a path is not
-                absolute.
+            ForbiddenError: URDF robots are not allowed, or a path (the file, a package
+                folder, a mesh) lies outside the allowed folders (field ``robot.urdf`` or
+                ``robot.package_dirs[i]``).
+            InvalidUrdfError: The file, a package folder or a mesh does not exist, a path is
+                not absolute, the file is not well-formed XML or holds a DTD or an entity, or
+                a mesh's format is not supported.
+            UrdfTooLargeError: The file or its meshes are above the caps of
+                :mod:`service.urdf_files`.
             robots.RobotDataError: The file is not a valid URDF, or a mesh cannot be loaded.
             robots.UnknownFrameError: The tool frame is not in the model (``known`` lists
                 the frames).
@@ -167,9 +187,11 @@ class UrdfRobots:
         if robot is not None:
             self._robots.move_to_end(key)
             return robot
+        document = read_urdf(urdf, (*dirs, *self.access.folders), self.access.confine)
         robot = robots.load_urdf(
-            urdf, spec.tool_frame, dirs, task_dim=spec.task_dim, name=spec.name
+            urdf, spec.tool_frame, dirs, task_dim=spec.task_dim, name=spec.name, text=document.text
         )
+        document.check_loaded(robot.collision_model.ngeoms, robot.visual_model.ngeoms)
         self._robots[key] = robot
         while len(self._robots) > self.size:
             self._robots.popitem(last=False)

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from urdf_documents import TOOL, one_joint
 
 import robots
 from robots.outlines import convex_pieces, link1_outline, link2_outline
@@ -145,3 +146,17 @@ def test_two_link_collision_meshes_follow_the_link_outlines(two_link: robots.Rob
     for joint, outline in ((1, link1_outline()), (2, link2_outline())):
         points = np.unique(np.vstack(union[joint]), axis=0)
         np.testing.assert_allclose(points, np.unique(np.round(outline, 9), axis=0), atol=1e-9)
+
+
+def test_a_one_joint_arm_has_jacobians_of_one_column(tmp_path: Path) -> None:
+    urdf = tmp_path / "one.urdf"
+    urdf.write_text(one_joint("<box size='0.1 0.1 0.1'/>"))
+    arm = robots.load_urdf(urdf, TOOL)
+    q = np.array([0.7])
+    state = arm.kinematics(q)
+    assert state.jacobian.shape == (3, 1) and arm.tool_twist_jacobian(state).shape == (6, 1)
+    assert arm.joint_jacobians(state)[1].shape == (arm.model.njoints, 6, 1)
+    h = 1e-6
+    numeric = (arm.tool_position(q + h) - arm.tool_position(q - h)) / (2 * h)
+    np.testing.assert_allclose(state.jacobian[:, 0], numeric, atol=1e-8)
+    np.testing.assert_allclose(state.jacobian[:, 0], 0.5 * np.array([-np.sin(0.7), np.cos(0.7), 0]))

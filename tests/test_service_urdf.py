@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from zenoh_fixtures import running, serve_command
+from zenoh_fixtures import serve_command, serving
 
 import planners
 import robots
@@ -98,6 +98,10 @@ def files(tmp_path_factory: pytest.TempPathFactory) -> Files:
     (allowed / "escape.urdf").symlink_to(outside / "urdf" / "two_link.urdf")
     (allowed / "inside.urdf").symlink_to(TWO_LINK_URDF)
     (allowed / "bad.urdf").write_text('<robot name="bad"><link name="a"/><joint')
+    outside_mesh = f'filename="{outside}/urdf/meshes/link1.stl"'
+    text = TWO_LINK_URDF.read_text().replace('filename="meshes/link1.stl"', outside_mesh)
+    (allowed / "mesh_out.urdf").write_text(text)
+    (allowed / "entity.urdf").write_text('<!DOCTYPE r [<!ENTITY e "x">]><robot name="&e;"/>')
     return Files(allowed, outside)
 
 
@@ -109,11 +113,7 @@ def logs(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @contextmanager
 def _service(log: Path, *args: str) -> Iterator[PlanClient]:
     """A service started with ``args``, and a client that has seen its worker."""
-    port = free_port()
-    command = serve_command("--listen", tcp_endpoint(port), "--workers", "1", *args)
-    with running(command, log, port) as proc, PlanClient(tcp_endpoint(port)) as client:
-        if not client.workers(1, timeout=WAIT_S):
-            raise RuntimeError(f"no worker appeared:\n{proc.log_text()}")
+    with serving(log, *args, wait_s=WAIT_S) as (_, client):
         yield client
 
 
@@ -207,6 +207,18 @@ ERRORS: dict[str, tuple[str, Robot, ErrorCode, str]] = {
     "malformed file": (
         "urdf",
         lambda f: {**TWO_LINK, "urdf": str(f.allowed / "bad.urdf")},
+        ErrorCode.INVALID_REQUEST,
+        "robot.urdf",
+    ),
+    "mesh out": (
+        "urdf",
+        lambda f: {**TWO_LINK, "urdf": str(f.allowed / "mesh_out.urdf")},
+        ErrorCode.FORBIDDEN,
+        "robot.urdf",
+    ),
+    "entity": (
+        "urdf",
+        lambda f: {**TWO_LINK, "urdf": str(f.allowed / "entity.urdf")},
         ErrorCode.INVALID_REQUEST,
         "robot.urdf",
     ),

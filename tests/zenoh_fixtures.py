@@ -18,9 +18,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Final
 
+from clients import PlanClient
 from planners import CancelFlag
 from service.planning import PlanExecutor
-from service.ports import port_is_free, tcp_endpoint
+from service.ports import free_port, port_is_free, tcp_endpoint
 from service.progress import ProgressSink
 from service.protocol import PlanResponse
 
@@ -151,6 +152,23 @@ def running(command: Sequence[str], log: Path, port: int | None = None) -> Itera
         yield proc
     finally:
         proc.stop()
+
+
+@contextmanager
+def serving(
+    log: Path, *args: str, wait_s: float = 60.0
+) -> Iterator[tuple[RunningProcess, PlanClient]]:
+    """A one-worker service started with ``args``, and a client that has seen its worker.
+
+    Raises:
+        RuntimeError: No worker appeared within ``wait_s`` [s].
+    """
+    port = free_port()
+    command = serve_command("--listen", tcp_endpoint(port), "--workers", "1", *args)
+    with running(command, log, port) as proc, PlanClient(tcp_endpoint(port)) as client:
+        if not client.workers(1, timeout=wait_s):
+            raise RuntimeError(f"no worker appeared:\n{proc.log_text()}")
+        yield proc, client
 
 
 def router_command(port: int) -> list[str]:
