@@ -196,9 +196,10 @@ def run_ik(args: argparse.Namespace, stdin: TextIO = sys.stdin, stdout: TextIO =
 
 
 def _viewer_lines(reply: PlanResponse) -> list[str]:
-    """The line on the worker's viewer of a ``"visualize": true`` request, if it was asked."""
+    """The line on the page of a ``"visualize": true`` request, if it was asked."""
     if reply.viewer_url is not None:
-        return [f"  viewer: {reply.viewer_url}  (the answering worker's meshcat scene)"]
+        kept = "" if reply.viewer_ttl_s is None else f", kept {reply.viewer_ttl_s:g} s"
+        return [f"  viewer: {reply.viewer_url}  (this plan's page on the answering worker{kept})"]
     if reply.viewer_error is not None:
         return [f"  viewer: not drawn: {reply.viewer_error}"]
     return []

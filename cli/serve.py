@@ -8,6 +8,7 @@ import sys
 
 from service.keys import DEFAULT_PREFIX
 from service.session import DEFAULT_ENDPOINT
+from viewer.scene_pages import DEFAULT_MAX_PAGES, DEFAULT_TTL_S
 
 
 def add_serve_arguments(parser: argparse.ArgumentParser) -> None:
@@ -41,12 +42,29 @@ def add_serve_arguments(parser: argparse.ArgumentParser) -> None:
         help="let requests load URDF robots from files under DIR, repeatable (paths are "
         "resolved first: no symlink or .. leads out of DIR; default: none, robots by name only)",
     )
+    parser.add_argument(
+        "--scene-ttl",
+        type=float,
+        default=DEFAULT_TTL_S,
+        metavar="S",
+        help='how long the page of a plan drawn for "visualize" stays at its viewer_url [s]; '
+        "then the address answers 410 Gone",
+    )
+    parser.add_argument(
+        "--max-scenes",
+        type=int,
+        default=DEFAULT_MAX_PAGES,
+        metavar="N",
+        help="most pages of plans each worker keeps; a newer one expires the oldest first "
+        "(a two-link page is about 1 MB, a Panda's 15 MB, in a temporary folder)",
+    )
 
 
 def run_serve(args: argparse.Namespace) -> int:
     """Run ``armplan serve`` until SIGINT or SIGTERM; the exit code."""
     from service.server import ServiceOptions, serve
     from service.session import SessionSettings
+    from viewer.scene_pages import PageLimits
 
     logging.basicConfig(
         level=args.log_level,
@@ -69,6 +87,7 @@ def run_serve(args: argparse.Namespace) -> int:
             args.workers,
             args.log_level,
             allow_urdf=tuple(args.allow_urdf or ()),
+            scenes=PageLimits(args.scene_ttl, args.max_scenes),
         )
     except ValueError as exc:
         logging.error("%s", exc)

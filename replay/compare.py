@@ -24,6 +24,7 @@ VOLATILE: dict[str, Any] = {
     "worker": True,
     "planning_time_s": True,
     "viewer_url": True,
+    "viewer_ttl_s": True,
     "provenance": True,
     "trajectory": {"timing_s"},
 }

@@ -473,16 +473,17 @@ class PlanExecutor:
 
     Every registered robot is loaded once; one whose files are missing is left out (and
     reported as unknown). Not thread-safe: a robot's Pinocchio data is updated in place, so
-    one thread plans. Requests with ``visualize`` are drawn in ``view``; :meth:`close` stops
-    its meshcat server. URDF robots of requests are loaded from the folders of ``urdf`` only,
-    and the last :data:`service.urdf_robots.URDF_CACHE_SIZE` of them are kept loaded; the
-    last :data:`WORLD_CACHE_SIZE` inline worlds are kept built, by content, so that a world
-    sent again reuses its coal objects; the last :data:`PREPARED_CACHE_SIZE` plan payloads are
-    kept validated with their problems, so that a payload sent again is planned at once.
+    one thread plans. Requests with ``visualize`` are drawn by ``view``, each on a page of its
+    own; :meth:`close` stops its meshcat server and its pages. URDF robots of requests are
+    loaded from the folders of ``urdf`` only, and the last
+    :data:`service.urdf_robots.URDF_CACHE_SIZE` of them are kept loaded; the last
+    :data:`WORLD_CACHE_SIZE` inline worlds are kept built, by content, so that a world sent
+    again reuses its coal objects; the last :data:`PREPARED_CACHE_SIZE` plan payloads are kept
+    validated with their problems, so that a payload sent again is planned at once.
 
     Args:
         worker_id: Id written in every reply.
-        view: The worker's meshcat scene; a new one (started on first use) if omitted.
+        view: The worker's pages of plans; a new one (started on first use) if omitted.
         urdf: The folders whose URDF files requests may use; none if omitted.
     """
 
@@ -785,8 +786,8 @@ class PlanExecutor:
     ) -> PlanResponse:
         """The reply of a plan, with its trajectory if it was timed.
 
-        A request with ``visualize`` is drawn in the worker's scene, at the trajectory's own
-        time if there is one.
+        A request with ``visualize`` is drawn on a page of its own (:attr:`view`), at the
+        trajectory's own time if there is one.
         """
         trajectory = None if timed is None else TrajectoryReply.from_trajectory(timed)
         if not request.visualize:
@@ -803,6 +804,7 @@ class PlanExecutor:
                 elapsed,
                 viewer_url=shown.url,
                 viewer_error=shown.error,
+                viewer_ttl_s=shown.ttl_s,
                 warnings=warnings,
                 problem=problem,
             )
@@ -945,5 +947,5 @@ class PlanExecutor:
         return SweepResponse.from_result(result, request, self.worker_id, elapsed)
 
     def close(self) -> None:
-        """Stop the meshcat server of :attr:`view`, if it was started."""
+        """Stop the meshcat server and the pages of :attr:`view`, if they were started."""
         self.view.close()

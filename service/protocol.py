@@ -818,8 +818,9 @@ class PlanRequest(TargetFields):
     visualize: bool = Field(
         default=False,
         description=(
-            "Also draw the plan, animated, in the answering worker's meshcat scene; the reply's "
-            "viewer_url is the page (served on the worker's host, on 127.0.0.1 only)."
+            "Also draw the plan, animated, in meshcat on a page of its own; the reply's "
+            "viewer_url is that page (served by the answering worker on its host, on "
+            "127.0.0.1 only, for viewer_ttl_s)."
         ),
     )
 
@@ -1268,9 +1269,18 @@ class PlanResponse(BaseModel):
     viewer_url: str | None = Field(
         default=None,
         description=(
-            "With visualize: the page of the worker's meshcat scene, which shows this plan "
-            "until the worker draws another one (http://127.0.0.1:<port>/static/, reachable on "
-            "the worker's host only); null without visualize or when drawing failed."
+            "With visualize: this plan's own meshcat page, which shows this plan and no other "
+            "(http://127.0.0.1:<port>/scenes/<scene id>, reachable on the worker's host only) "
+            "for viewer_ttl_s, and then answers 410 Gone with a page saying it expired; null "
+            "without visualize or when drawing failed."
+        ),
+    )
+    viewer_ttl_s: float | None = Field(
+        default=None,
+        description=(
+            "With visualize: how long viewer_url is kept from this reply [s] (the worker's "
+            "armplan serve --scene-ttl), unless the worker draws --max-scenes newer plans "
+            "first (the oldest expire first); null when viewer_url is."
         ),
     )
     viewer_error: str | None = Field(
@@ -1300,6 +1310,7 @@ class PlanResponse(BaseModel):
         *,
         viewer_url: str | None = None,
         viewer_error: str | None = None,
+        viewer_ttl_s: float | None = None,
         warnings: list[str] | None = None,
         problem: Problem | None = None,
     ) -> PlanResponse:
@@ -1314,8 +1325,9 @@ class PlanResponse(BaseModel):
             request: What was asked (validated).
             worker: Id of the worker that planned.
             planning_time_s: Time spent planning [s].
-            viewer_url: Page of the scene that shows the plan, if it was drawn.
+            viewer_url: The plan's own page, if it was drawn.
             viewer_error: Why the plan could not be drawn, if drawing was asked and failed.
+            viewer_ttl_s: How long the page is kept [s], if it was drawn.
             warnings: Why the goal cannot be reached, one sentence each; none if omitted.
             problem: What was planned (goal kind, frame, margin, self-collision in force).
         """
@@ -1348,6 +1360,7 @@ class PlanResponse(BaseModel):
             worker=worker,
             viewer_url=viewer_url,
             viewer_error=viewer_error,
+            viewer_ttl_s=None if viewer_ttl_s is None else float(viewer_ttl_s),
             warnings=[str(w) for w in warnings or ()],
         )
 

@@ -32,7 +32,8 @@ from service.session import (
 )
 from service.signals import StopRequest
 from service.urdf_robots import ALLOW_OPTION, UrdfAccess
-from service.worker import READY_LINE
+from service.worker import MAX_SCENES_OPTION, READY_LINE, SCENE_TTL_OPTION
+from viewer.scene_pages import PageLimits
 
 LOG = logging.getLogger(__name__)
 
@@ -58,6 +59,8 @@ class ServiceOptions:
         log_level: Logging level name of the workers.
         allow_urdf: Folders whose URDF files requests may use (resolved on construction);
             none: requests may name registered robots only.
+        scenes: How long and how many pages of plans drawn for ``visualize`` each worker
+            keeps.
     """
 
     session: SessionSettings = field(default_factory=SessionSettings.for_service)
@@ -65,6 +68,7 @@ class ServiceOptions:
     workers: int = 1
     log_level: str = "INFO"
     allow_urdf: tuple[str, ...] = ()
+    scenes: PageLimits = field(default_factory=PageLimits)
 
     def __post_init__(self) -> None:
         """Check the options.
@@ -170,6 +174,8 @@ class Service:
         ]
         for folder in self.options.allow_urdf:
             command += [ALLOW_OPTION, folder]
+        scenes = self.options.scenes
+        command += [SCENE_TTL_OPTION, repr(scenes.ttl_s), MAX_SCENES_OPTION, str(scenes.max_pages)]
         slot.process = subprocess.Popen(
             command, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, text=True
         )

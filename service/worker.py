@@ -64,6 +64,8 @@ from service.session import SessionOpenError, SessionSettings, open_session
 from service.signals import StopRequest
 from service.streams import StreamHub
 from service.urdf_robots import ALLOW_OPTION, UrdfAccess
+from service.worker_view import WorkerView
+from viewer.scene_pages import DEFAULT_MAX_PAGES, DEFAULT_TTL_S, PageLimits
 
 LOG = logging.getLogger(__name__)
 
@@ -72,6 +74,11 @@ STOP_GRACE_S: Final = 5.0
 PARENT_POLL_S: Final = 1.0
 """How often a worker process checks that its supervisor is still alive [s]."""
 READY_LINE: Final = "ready"
+"""What a worker process writes on its standard output once it answers queries."""
+SCENE_TTL_OPTION: Final = "--scene-ttl"
+"""The worker's option: how long a page of a plan drawn for ``visualize`` is kept [s]."""
+MAX_SCENES_OPTION: Final = "--max-scenes"
+"""The worker's option: how many pages of plans it keeps at most."""
 
 WARM_ECHOES: Final = 3
 """Largest echoes a starting worker sends itself through its zenoh link (see
@@ -79,7 +86,6 @@ WARM_ECHOES: Final = 3
 WARM_ECHO_TIMEOUT_S: Final = 1.0
 WORLD_SYNC_TIMEOUT_S: Final = 1.0
 """How long a starting worker waits for the other workers' shared worlds [s]."""
-"""What a worker process writes on its standard output once it answers queries."""
 _JSON: Final = zenoh.Encoding(JSON_ENCODING)
 """The encoding of every reply but the echo's, built once."""
 
@@ -237,7 +243,7 @@ class Worker:
 
         The plan in progress may finish for up to :data:`STOP_GRACE_S`; a query still open
         then is dropped with the session, and its client asks another worker. The executor's
-        meshcat server, if one was started, is stopped last.
+        meshcat server and pages of plans, if they were started, are stopped last.
         """
         with self._lock:
             if self._stopping:
@@ -555,6 +561,7 @@ def run_worker(
     on_ready: Callable[[str], None],
     stop: StopRequest | threading.Event,
     allow_urdf: Sequence[str] = (),
+    scenes: PageLimits | None = None,
 ) -> int:
     """Serve until ``stop`` is set.
 
@@ -565,12 +572,16 @@ def run_worker(
         stop: Set to stop the worker (a :class:`StopRequest` handling the signals in a
             worker process: the main thread's wait then wakes whichever thread takes them).
         allow_urdf: Folders whose URDF files requests may use.
+        scenes: How long and how many pages of plans drawn for ``visualize`` are kept
+            (:class:`viewer.scene_pages.PageLimits`'s defaults if omitted).
 
     Returns:
         The exit code: 0 after a clean stop, 1 if the worker could not start.
     """
     try:
-        executor = PlanExecutor(new_worker_id(), urdf=UrdfAccess.create(allow_urdf))
+        executor = PlanExecutor(
+            new_worker_id(), WorkerView(limits=scenes), urdf=UrdfAccess.create(allow_urdf)
+        )
         worker = Worker(settings, Keys(prefix), executor)
         worker.start()
         # The robots, worlds and modules loaded so far live as long as the process: leave
@@ -610,6 +621,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--prefix", required=True)
     parser.add_argument("--log-level", default="INFO")
     parser.add_argument(ALLOW_OPTION, action="append", default=[], metavar="DIR", dest="allow_urdf")
+    parser.add_argument(SCENE_TTL_OPTION, type=float, default=DEFAULT_TTL_S, dest="scene_ttl")
+    parser.add_argument(MAX_SCENES_OPTION, type=int, default=DEFAULT_MAX_PAGES, dest="max_scenes")
     args = parser.parse_args(argv)
     logging.basicConfig(
         level=args.log_level,
@@ -620,7 +633,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     settings = SessionSettings.from_json(args.settings)
     with stop.handling_signals():
         threading.Thread(target=_watch_parent, args=(os.getppid(), stop), daemon=True).start()
-        return run_worker(settings, args.prefix, _announce, stop, args.allow_urdf)
+        scenes = PageLimits(args.scene_ttl, args.max_scenes)
+        return run_worker(settings, args.prefix, _announce, stop, args.allow_urdf, scenes)
 
 
 if __name__ == "__main__":

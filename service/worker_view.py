@@ -1,9 +1,14 @@
-"""One worker's meshcat scene: started on first use, drawn one plan at a time, closed with it.
+"""One worker's pages of plans: each plan drawn gets a page of its own, kept for a time.
 
-A plan request with ``visualize`` is drawn into the answering worker's scene. The meshcat
-server (:class:`viewer.meshcat_server.MeshcatServer`, loopback only, free ports) starts on the
-first such request and stops when the worker stops; its child process also exits when the
-worker's process dies. The scene shows the last plan drawn.
+A plan request with ``visualize`` is drawn, animated, by the answering worker into its meshcat
+server (:class:`viewer.meshcat_server.MeshcatServer`, loopback only, free ports, started on the
+first such request), whose scene is cleared before each plan; the scene is then exported as a
+self-contained page and kept by the worker's :class:`viewer.scene_pages.ScenePages` at an
+address of its own, ``http://127.0.0.1:<port>/scenes/<scene id>``, which shows exactly that plan
+until it expires (:class:`viewer.scene_pages.PageLimits`: ``armplan serve --scene-ttl`` and
+``--max-scenes``) and then answers ``410 Gone``. Both stop when the worker stops (the meshcat
+server by its PID; its child process also exits when the worker's process dies), and the pages'
+files are deleted with them.
 """
 
 from __future__ import annotations
@@ -11,11 +16,13 @@ from __future__ import annotations
 import logging
 import threading
 from dataclasses import dataclass
+from enum import StrEnum
 from typing import Final
 
 from planners import PlanResult, Problem
 from viewer.meshcat_server import START_TIMEOUT, MeshcatServer
 from viewer.motion import TimedMotion
+from viewer.scene_pages import PageLimits, ScenePages, ScenePagesClosedError
 
 LOG = logging.getLogger(__name__)
 
@@ -23,33 +30,57 @@ CLOSE_TIMEOUT_S: Final = 3.0
 """How long :meth:`WorkerView.close` waits for a drawing in progress [s]."""
 
 
+class ViewStatus(StrEnum):
+    """How drawing a plan went."""
+
+    DRAWN = "drawn"
+    """The plan has a page of its own."""
+    FAILED = "failed"
+    """Drawing or keeping the page failed; the plan is answered all the same."""
+    CLOSED = "closed"
+    """The worker is stopping; nothing is drawn any more."""
+
+
 @dataclass(frozen=True)
 class ViewOutcome:
     """How drawing a plan went: the page that shows it, or why it could not be drawn.
 
     Attributes:
-        url: Page of the scene, ``http://127.0.0.1:<port>/static/``; ``None`` on failure.
-        error: Why the plan could not be drawn; ``None`` on success.
+        status: Drawn, failed or closed.
+        url: The plan's own page, ``http://127.0.0.1:<port>/scenes/<scene id>``; ``None``
+            unless drawn.
+        error: Why the plan could not be drawn; ``None`` when drawn.
+        ttl_s: How long the page is kept from now [s] (unless newer plans expire it
+            first); ``None`` unless drawn.
     """
 
+    status: ViewStatus
     url: str | None
     error: str | None
+    ttl_s: float | None = None
 
 
 class WorkerView:
-    """The meshcat scene of one worker.
+    """The pages of the plans one worker draws.
 
     Drawing is serialised by a lock (a meshcat client's ZMQ socket is not thread-safe). A
-    drawing that fails discards the server, so that the next one starts afresh.
+    drawing that fails discards the meshcat server, so that the next one starts afresh; the
+    pages already kept stay.
 
     Args:
         start_timeout: Bound on the wait for the meshcat server to start [s].
+        limits: How long and how many pages are kept (the defaults of
+            :class:`viewer.scene_pages.PageLimits` if omitted).
     """
 
-    def __init__(self, start_timeout: float = START_TIMEOUT) -> None:
+    def __init__(
+        self, start_timeout: float = START_TIMEOUT, limits: PageLimits | None = None
+    ) -> None:
         self.start_timeout = start_timeout
+        self.limits = limits if limits is not None else PageLimits()
         self._lock = threading.Lock()
         self._server: MeshcatServer | None = None
+        self._pages: ScenePages | None = None
         self._closed = False
 
     @property
@@ -58,10 +89,15 @@ class WorkerView:
         server = self._server
         return server.pid if server is not None and server.running else None
 
+    @property
+    def pages(self) -> ScenePages | None:
+        """The kept pages, ``None`` before the first plan drawn."""
+        return self._pages
+
     def draw(
         self, problem: Problem, result: PlanResult, timed: TimedMotion | None = None
     ) -> ViewOutcome:
-        """Draw a plan (world, goal, tool path, robot and its animated motion).
+        """Draw a plan (world, goal, tool path, robot and its animated motion) on a new page.
 
         Never raises: any failure is reported in the outcome, so that the plan is not lost.
 
@@ -71,27 +107,38 @@ class WorkerView:
             timed: The plan's trajectory: the motion then plays at its own time.
 
         Returns:
-            The page of the scene, or why the plan could not be drawn.
+            The plan's own page and how long it is kept, or why the plan could not be drawn.
         """
         with self._lock:
             if self._closed:
-                return ViewOutcome(None, "the worker is stopping; its meshcat scene is closed")
+                return ViewOutcome(
+                    ViewStatus.CLOSED, None, "the worker is stopping; its meshcat scene is closed"
+                )
             try:
-                from viewer.scene import draw_plan, finite_prefix
+                from viewer.scene import clear_scene, finite_prefix, plan_html
 
                 server = self._running_server()
                 path, tool_path = finite_prefix(result.path, result.tool_path)
-                robot, world = problem.robot, problem.world
-                draw_plan(
-                    server.visualizer, robot, world, problem.goal, path, tool_path, timed=timed
+                clear_scene(server.visualizer)
+                page = plan_html(
+                    problem.robot,
+                    problem.world,
+                    problem.goal,
+                    path,
+                    tool_path,
+                    server=server,
+                    timed=timed,
                 )
+                kept = self._running_pages().add(page)
             except Exception as exc:  # any drawing failure leaves the plan intact
                 LOG.warning("could not draw the plan in meshcat", exc_info=True)
                 self._discard()
                 return ViewOutcome(
-                    None, f"the plan could not be drawn in meshcat: {type(exc).__name__}: {exc}"
+                    ViewStatus.FAILED,
+                    None,
+                    f"the plan could not be drawn in meshcat: {type(exc).__name__}: {exc}",
                 )
-            return ViewOutcome(server.url, None)
+            return ViewOutcome(ViewStatus.DRAWN, kept.url, None, kept.ttl_s)
 
     def _running_server(self) -> MeshcatServer:
         """The server, started on first use or when the previous one has exited."""
@@ -105,6 +152,25 @@ class WorkerView:
             LOG.info("meshcat server (pid %d) at %s", self._server.pid, self._server.url)
         return self._server
 
+    def _running_pages(self) -> ScenePages:
+        """The pages, started on first use.
+
+        Raises:
+            ScenePagesClosedError: The view was closed while this plan was drawn.
+        """
+        if self._closed:
+            raise ScenePagesClosedError("the worker is stopping; its pages are closed")
+        if self._pages is None:
+            self._pages = ScenePages(self.limits)
+            LOG.info(
+                "pages of plans at %s<scene id>, kept %g s each, the last %d (files in %s)",
+                self._pages.url,
+                self.limits.ttl_s,
+                self.limits.max_pages,
+                self._pages.folder,
+            )
+        return self._pages
+
     def _discard(self) -> None:
         server, self._server = self._server, None
         if server is not None:
@@ -113,15 +179,20 @@ class WorkerView:
     def close(self, timeout: float = CLOSE_TIMEOUT_S) -> None:
         """Stop the meshcat server, after the drawing in progress (up to ``timeout`` [s]).
 
-        If the drawing does not end in time, the server is left to exit with this process (its
-        child exits when its owner dies). Safe to call more than once.
+        The pages stop being served and their files are deleted. If the drawing does not end
+        in time, the meshcat server is left to exit with this process (its child exits when
+        its owner dies). Safe to call more than once.
         """
-        if not self._lock.acquire(timeout=timeout):
-            LOG.warning("a drawing is still in progress; the meshcat server stops on exit")
-            self._closed = True
-            return
+        drawing_done = self._lock.acquire(timeout=timeout)
         try:
             self._closed = True
-            self._discard()
+            if drawing_done:
+                self._discard()
+            else:
+                LOG.warning("a drawing is still in progress; the meshcat server stops on exit")
+            pages, self._pages = self._pages, None
+            if pages is not None:
+                pages.close()
         finally:
-            self._lock.release()
+            if drawing_done:
+                self._lock.release()

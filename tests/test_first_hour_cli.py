@@ -228,7 +228,8 @@ def test_the_summary_shows_the_workers_viewer_url(peer_service: RunningProcess) 
     viewer = [line for line in done.stdout.splitlines() if line.startswith("  viewer: ")]
     assert len(viewer) == 1, done.stdout
     assert re.fullmatch(
-        r"  viewer: http://127\.0\.0\.1:\d+/static/  \(the answering worker's meshcat scene\)",
+        r"  viewer: http://127\.0\.0\.1:\d+/scenes/[0-9a-f]{32}  "
+        r"\(this plan's page on the answering worker, kept 600 s\)",
         viewer[0],
     ), viewer[0]
 

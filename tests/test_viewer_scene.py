@@ -19,7 +19,7 @@ from planners.classic import ARM_GRADIENT, POINT_GRADIENT
 from planners.sampling import arclength_indices, frame_indices
 from viewer.meshcat_server import MeshcatServer
 from viewer.motion import FRAME_RATE, TimedMotion
-from viewer.scene import PlanArrays, draw_plan, export_html
+from viewer.scene import PlanArrays, clear_scene, draw_plan, export_html, plan_html
 
 __all__ = ["meshcat_server"]
 
@@ -96,6 +96,32 @@ def test_draw_plan_takes_plain_arrays(meshcat_server: MeshcatServer) -> None:
     (body,) = tracks.values()
     np.testing.assert_allclose(body[".position"][0]["value"], [-7.5, 1.5, 0.0], atol=1e-6)
     np.testing.assert_allclose(body[".position"][-1]["value"], [-6.0, 1.0, 0.0], atol=1e-6)
+
+
+def _camera_positions(commands: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    return [
+        c
+        for c in commands
+        if c["type"] == "set_property" and c["path"] == "/Cameras/default/rotated/<object>"
+    ]
+
+
+def test_a_cleared_scene_exports_the_next_plan_alone(
+    meshcat_server: MeshcatServer, arm_plan: PlanResult
+) -> None:
+    vis = meshcat_server.visualizer
+    draw_plan(vis, POINT, WORLD, GOAL[:2], np.linspace([-7.5, 1.5], [-6.0, 1.0], 30))
+    draw_plan(vis, ARM, WORLD, GOAL, arm_plan)
+    piled = scene_commands(vis.static_html())
+    clear_scene(vis)
+    draw_plan(vis, ARM, WORLD, GOAL, arm_plan)
+    alone = scene_commands(vis.static_html())
+    fresh = scene_commands(plan_html(ARM, WORLD, GOAL, arm_plan))  # a server of its own
+
+    assert len(_camera_positions(piled)) >= 2  # meshcat keeps every property ever set
+    assert len(_camera_positions(alone)) == 1
+    assert [(c["type"], c["path"]) for c in alone] == [(c["type"], c["path"]) for c in fresh]
+    assert _camera_positions(alone) == _camera_positions(fresh)
 
 
 def test_plan_arrays_from_a_result_or_a_path(arm_plan: PlanResult) -> None:

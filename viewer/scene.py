@@ -482,6 +482,17 @@ def draw_plan(
     return scene
 
 
+def clear_scene(visualizer: Any) -> None:
+    """Forget everything drawn in the visualizer's server (its whole scene tree).
+
+    A page exported next holds what is drawn after this call and nothing before it: meshcat's
+    server keeps every property ever set (the camera, the background) and every node not
+    deleted, so a server that draws one plan after another, each for a page of its own, is
+    cleared before each. A browser showing the server's own address loses the whole scene.
+    """
+    visualizer["/"].delete()
+
+
 def plan_html(
     robot: Robot,
     world: World,
