@@ -38,10 +38,17 @@ def workers_of(request: pytest.FixtureRequest) -> int:
 def service(
     router: RunningProcess, logs: Path, request: pytest.FixtureRequest
 ) -> Iterator[RunningProcess]:
-    """The module's workers (one unless it says), connected to the router as zenoh clients."""
-    count = str(workers_of(request))
-    args = ("--mode", "client", "--connect", router.listening, "--workers", count)
+    """The module's workers (one unless it says), connected to the router as zenoh clients.
+
+    Yielded once every worker registered, so that a test's own client (or ``armplan`` command
+    with its short discovery wait) finds them.
+    """
+    count = workers_of(request)
+    args = ("--mode", "client", "--connect", router.listening, "--workers", str(count))
     with running(serve_command(*args), logs / "service.log") as proc:
+        with PlanClient(router.listening) as watcher:
+            if len(watcher.workers(count, timeout=90.0)) < count:
+                raise RuntimeError(f"{count} worker(s) did not appear:\n{proc.log_text()}")
         yield proc
 
 
