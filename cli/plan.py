@@ -75,7 +75,9 @@ def add_client_arguments(
         type=float,
         default=DEFAULT_TIMEOUT_S,
         metavar="S",
-        help="seconds one attempt waits before asking another worker",
+        help="seconds one attempt waits before asking another worker, besides the time of "
+        "the requests queued ahead of it on its worker; also how long a request waits for a "
+        "worker to come back when none lives",
     )
     parser.add_argument(
         "--attempts", type=int, default=DEFAULT_ATTEMPTS, help="most workers to ask"

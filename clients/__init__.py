@@ -1,5 +1,6 @@
 """Clients of the armplan service: plans, filters and filter streams, discovery, errors."""
 
+from clients.backoff import Backoff
 from clients.errors import (
     ClientError,
     ConfigFileError,
@@ -13,6 +14,7 @@ from clients.filter_stream import FilterStream, SafeCommand
 from clients.plan_client import PlanClient, Request, encode_request
 
 __all__ = [
+    "Backoff",
     "ClientError",
     "ConfigFileError",
     "FilterStream",

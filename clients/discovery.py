@@ -27,6 +27,7 @@ class WorkerRegistry:
         self.keys = keys
         self._cond = threading.Condition()
         self._alive: set[str] = set()
+        self._ever_seen = False
         self._inflight: dict[str, list[zenoh.CancellationToken]] = {}
         self._turn = itertools.count(random.randrange(1 << 16))
 
@@ -38,11 +39,18 @@ class WorkerRegistry:
         with self._cond:
             if sample.kind == zenoh.SampleKind.PUT:
                 self._alive.add(worker)
+                self._ever_seen = True
                 self._cond.notify_all()
                 return
             self._alive.discard(worker)
             for token in self._inflight.get(worker, []):
                 token.cancel()  # type: ignore[no-untyped-call]
+
+    @property
+    def ever_seen(self) -> bool:
+        """Whether a worker's token has ever appeared (its workers may have vanished since)."""
+        with self._cond:
+            return self._ever_seen
 
     def workers(self) -> list[str]:
         """The live workers, sorted."""

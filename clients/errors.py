@@ -29,7 +29,15 @@ class PlanError(ClientError):
 
 
 class ServiceUnavailableError(ClientError):
-    """No worker of the service answered: none found, unreachable, or every attempt failed."""
+    """No worker of the service answered: none found, unreachable, or every attempt failed.
+
+    Retryable, as an ``unavailable`` error reply is: the same request may be sent again later.
+
+    Attributes:
+        code: ``unavailable``, the code of a retryable failure.
+    """
+
+    code: ErrorCode = ErrorCode.UNAVAILABLE
 
 
 class ConfigFileError(ClientError):

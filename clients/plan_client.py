@@ -24,6 +24,8 @@ from typing import Any, Final, TypeVar
 import zenoh
 from pydantic import BaseModel, ValidationError
 
+from clients.backoff import Backoff
+from clients.deadlines import Deadlines
 from clients.discovery import InFlight, WorkerRegistry
 from clients.errors import (
     ConfigFileError,
@@ -53,7 +55,10 @@ from service.filter_protocol import (
 from service.keys import DEFAULT_PREFIX, Endpoint, Keys
 from service.protocol import (
     JSON_ENCODING,
+    MAX_PENDING_PLANS,
+    MAX_TIME_LIMIT_S,
     PROGRESS_ATTACHMENT,
+    QUEUED_ATTACHMENT,
     RETRYABLE_CODES,
     ErrorReply,
     HealthReply,
@@ -62,6 +67,7 @@ from service.protocol import (
     PlanRequest,
     PlanResponse,
     ProgressReply,
+    QueuedReply,
     RobotsReply,
     SelfTestReply,
     SweepRequest,
@@ -75,7 +81,8 @@ from service.worlds import check_name, world_hash
 LOG = logging.getLogger(__name__)
 
 DEFAULT_TIMEOUT_S: Final = 60.0
-"""How long one attempt waits for its reply before another worker is asked [s]."""
+"""How long one attempt waits for its reply before another worker is asked [s], besides the
+time of the requests queued ahead of it (see :meth:`PlanClient._ask`)."""
 DEFAULT_ATTEMPTS: Final = 3
 """How many workers a request is sent to, at most, before giving up."""
 DISCOVERY_TIMEOUT_S: Final = 5.0
@@ -87,6 +94,9 @@ SELFTEST_TIMEOUT_S: Final = 30.0
 after the plan it is busy with)."""
 CANCEL_TIMEOUT_S: Final = 1.0
 """How long a cancel waits for the worker's answer [s] (it is answered at once)."""
+QUEUE_ALLOWANCE_S: Final = (MAX_PENDING_PLANS - 1) * MAX_TIME_LIMIT_S
+"""The most time an attempt adds to its wait for the requests queued ahead of it on its
+worker [s]: a full queue's, 15 × 30 s (see :meth:`PlanClient._ask`)."""
 
 ANSWERED_AT_ONCE: Final = frozenset({Endpoint.FILTER})
 """Endpoints a worker answers in its zenoh callback, at once: their queries carry no request
@@ -142,10 +152,12 @@ class _Retry:
     Attributes:
         reason: Why.
         answered: Whether the worker answered (an error reply): the request is over there.
+        waited: Whether the attempt waited its whole time (no pause before the next one).
     """
 
     reason: str
     answered: bool = False
+    waited: bool = False
 
 
 class PlanClient:
@@ -161,17 +173,32 @@ class PlanClient:
     itself in every request's attachment: if the client vanishes without a word (killed, its
     host lost), its token disappears and the workers cancel its requests.
 
+    Failover: every request (plans, sweeps, IK, filters; they are idempotent: the same request
+    gives the same answer) is sent again to another worker when its worker answers
+    ``unavailable`` (full or stopping), times out, or vanishes with it (killed, its link cut,
+    the router restarted: its token disappears, within zenoh's lease, 3 s with the default
+    settings). A retry after an attempt that failed before its time ran out waits first
+    (:attr:`backoff`: exponential, capped, with jitter). When no worker lives, the request
+    waits for one to come back, up to the attempt's ``timeout`` (its session connects again on
+    its own when the router returns, see :class:`service.session.LinkTiming`);
+    ``discovery_timeout`` for a client that has not seen one yet.
+
     Args:
         connect: Endpoint(s) of a router or of the service, e.g. ``tcp/127.0.0.1:7447``.
         config_file: A zenoh JSON5 config file (credentials, TLS, ...).
         prefix: Key prefix of the service.
-        timeout: How long one attempt waits for its reply [s].
+        timeout: How long one attempt waits for its reply [s], besides the time of the
+            requests queued ahead of it on its worker (see :meth:`_ask`); and how long a
+            request waits for a worker to come back when none lives.
         attempts: Most workers a request is sent to.
         discovery_timeout: How long the first request waits for a worker to appear [s].
+        backoff: The pauses before retries; a :class:`Backoff` with its own random
+            generator if omitted.
 
     Attributes:
         client_id: This client's id (32 hex digits, new for each client), the key of its
             liveliness token.
+        backoff: The pauses before retries.
     """
 
     def __init__(
@@ -183,6 +210,7 @@ class PlanClient:
         timeout: float = DEFAULT_TIMEOUT_S,
         attempts: int = DEFAULT_ATTEMPTS,
         discovery_timeout: float = DISCOVERY_TIMEOUT_S,
+        backoff: Backoff | None = None,
     ) -> None:
         endpoints = (connect,) if isinstance(connect, str) else tuple(connect)
         self.settings = SessionSettings.for_client(connect=endpoints, config_file=config_file)
@@ -190,6 +218,8 @@ class PlanClient:
         self.timeout = timeout
         self.attempts = max(1, attempts)
         self.discovery_timeout = discovery_timeout
+        self.backoff = backoff or Backoff()
+        self._deadlines = Deadlines()
         self.registry = WorkerRegistry(self.keys)
         self.client_id = new_client_id()
         self._session: zenoh.Session | None = None
@@ -241,6 +271,7 @@ class PlanClient:
         if self._session is not None:
             self._session.close()  # type: ignore[no-untyped-call]
             self._session = None
+        self._deadlines.close()
 
     @property
     def session(self) -> zenoh.Session:
@@ -528,29 +559,30 @@ class PlanClient:
         timeout: float | None,
         on_progress: Callable[[ProgressReply], None] | None = None,
     ) -> tuple[bytes, str | None]:
-        """Ask the workers in turn until one answers; the reply payload and who answered."""
+        """Ask the workers in turn until one answers; the reply payload and who answered.
+
+        An attempt that failed before its wait ran out (``unavailable``, the worker vanished,
+        no queryable) is followed by a pause of :attr:`backoff`; when no worker lives, the
+        next attempt waits for one to come back (see :meth:`_reserve`).
+
+        Raises:
+            ServiceUnavailableError: Every attempt failed, or no worker came back in time.
+        """
         session = self._require_session()
+        wait = timeout or self.timeout
         tried: set[str] = set()
         failures: list[str] = []
+        quick = 0
         for attempt in range(self.attempts):
             if attempt:
                 with self._lock:
                     self._retries += 1
-            flight = self.registry.reserve(tried)
-            if flight is None and not attempt:
-                self.registry.wait_for(1, self.discovery_timeout)
-                flight = self.registry.reserve(tried)
-                if flight is None:
-                    raise self._no_worker()
+            flight = self._reserve(tried, wait)
             if flight is None:
-                flight = self.registry.in_flight(None)
+                failures.append(f"no worker came back within {wait:g} s")
+                break
             worker = flight.worker
-            key = (
-                self.keys.worker(worker, endpoint)
-                if worker is not None
-                else self.keys.shared(endpoint)
-            )
-            wait = timeout or self.timeout
+            key = self.keys.worker(worker, endpoint) if worker else self.keys.shared(endpoint)
             outcome = (
                 self._ask_at_once(session, key, flight, payload, wait)
                 if endpoint in ANSWERED_AT_ONCE
@@ -562,10 +594,36 @@ class PlanClient:
             LOG.info("no answer from %s (%s)", worker or key, outcome.reason)
             if worker is not None:
                 tried.add(worker)
+            if not outcome.waited and attempt + 1 < self.attempts:
+                quick += 1
+                time.sleep(self.backoff.delay(quick))
         raise ServiceUnavailableError(
-            f"no worker answered on {self.keys.shared(endpoint)} after {self.attempts} "
+            f"no worker answered on {self.keys.shared(endpoint)} after {len(failures)} "
             f"attempt(s): {'; '.join(failures)}"
         )
+
+    def _reserve(self, tried: set[str], wait: float) -> InFlight | None:
+        """The next attempt's worker, waiting for one to live if none does.
+
+        A client that has never seen a worker waits ``discovery_timeout``; one whose workers
+        all vanished (a restarted router, lost links) waits up to ``wait``, the attempt's
+        timeout, for one to come back.
+
+        Returns:
+            The request counted in flight to its worker; ``None`` if none came back.
+
+        Raises:
+            NoWorkerError: No worker ever registered within ``discovery_timeout``.
+        """
+        flight = self.registry.reserve(tried)
+        if flight is not None:
+            return flight
+        seen = self.registry.ever_seen
+        self.registry.wait_for(1, wait if seen else self.discovery_timeout)
+        flight = self.registry.reserve(tried)
+        if flight is None and not seen:
+            raise self._no_worker()
+        return flight
 
     def _no_worker(self) -> NoWorkerError:
         """The error of a session that reached the service's network but no worker on it."""
@@ -593,9 +651,17 @@ class PlanClient:
             key: The worker's key (or the shared one).
             flight: The request, counted in flight to its worker until it ends.
             payload: The request's JSON.
-            timeout: How long to wait for the reply [s].
+            timeout: How long to wait for the reply [s], once the requests queued ahead of
+                this one on the worker had their time (see below).
             on_progress: Given each intermediate (progress) reply; the wait goes on for the
                 final one. Progress replies that do not follow protocol v1 are ignored.
+
+        A worker holds up to :data:`service.protocol.MAX_PENDING_PLANS` requests and plans
+        them one at a time, each for up to :data:`service.protocol.MAX_TIME_LIMIT_S`. A request
+        queued behind others gets a queue notice at once (:class:`QueuedReply`: ``ahead``
+        requests, which may take ``wait_s``); the attempt then waits ``wait_s + timeout`` from
+        the notice, so that a request is never given up for the queue it waits in while its
+        worker lives (a worker that vanishes ends the wait at once).
 
         A request to a worker carries a request id and this client's id (the query's
         attachment, see :mod:`service.cancel`); if the attempt ends without the worker's
@@ -612,15 +678,21 @@ class PlanClient:
         if worker is not None:
             with self._lock:
                 self._open[request_id] = worker
+        started = time.monotonic()
         try:
             with flight as token:
-                attachment = request_attachment(request_id, self.client_id)
-                replies = _start_get(session, key, payload, timeout, token, attachment)
+                attachment = request_attachment(request_id, self.client_id, queue_notices=True)
+                longest = timeout + QUEUE_ALLOWANCE_S
+                replies = _start_get(session, key, payload, longest, token, attachment)
                 if isinstance(replies, _Retry):
                     return replies
+                watch = self._deadlines.watch(token, started + timeout)
                 outcome: bytes | _Retry | None = None
                 try:
                     for reply in replies:
+                        if reply.ok is not None and _is_queued(reply.ok):
+                            watch.extend(_queued_deadline(reply.ok, timeout))
+                            continue
                         if reply.ok is not None and _is_progress(reply.ok):
                             if on_progress is not None:
                                 _report(on_progress, reply.ok.payload.to_bytes())
@@ -634,13 +706,18 @@ class PlanClient:
                 except BaseException:  # KeyboardInterrupt: the caller gives up
                     self._cancel_open(request_id, "the client was interrupted")
                     raise
-                if outcome is None:
+                finally:
+                    watch.end()
+                if outcome is None and watch.expired:
+                    outcome = _Retry("no reply", waited=True)
+                elif outcome is None:
                     gone = token.is_cancelled
                     outcome = _Retry("the worker disappeared" if gone else "no reply", gone)
             if isinstance(outcome, _Retry) and not outcome.answered:
+                waited = time.monotonic() - started
                 self._cancel_open(
                     request_id,
-                    f"the client stopped waiting ({outcome.reason}, after {timeout:g} s)",
+                    f"the client stopped waiting ({outcome.reason}, after {waited:.3g} s)",
                 )
             return outcome
         finally:
@@ -772,6 +849,25 @@ def _start_get(
         if token.is_cancelled:
             return _Retry("the worker disappeared", answered=True)
         raise
+
+
+def _is_queued(sample: zenoh.Sample) -> bool:
+    """Whether a reply's sample is a queue notice."""
+    attachment = sample.attachment
+    return attachment is not None and attachment.to_bytes() == QUEUED_ATTACHMENT
+
+
+def _queued_deadline(sample: zenoh.Sample, timeout: float) -> float:
+    """When an attempt told it waits in a queue gives up: ``wait_s + timeout`` from now [s].
+
+    A notice that does not follow protocol v1 is ignored (the deadline is now + ``timeout``).
+    """
+    try:
+        wait_s = QueuedReply.model_validate_json(sample.payload.to_bytes()).wait_s
+    except ValidationError:
+        LOG.warning("ignoring a queue notice that does not follow protocol v1")
+        wait_s = 0.0
+    return time.monotonic() + min(wait_s, QUEUE_ALLOWANCE_S) + timeout
 
 
 def _is_progress(sample: zenoh.Sample) -> bool:

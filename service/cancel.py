@@ -12,12 +12,16 @@ token ``<prefix>/client/<client id>`` and names itself in the attachment too; a 
 those tokens and, when one disappears, cancels every request of that client it holds
 (:meth:`CancelFlags.client_gone`).
 
-The attachment is ASCII text, in one of two forms:
+The attachment is ASCII text, in one of three forms:
 
-- ``<request id>:<client id>`` (65 bytes): both ids are :data:`REQUEST_ID_BYTES` lowercase hex
-  digits; what :class:`clients.PlanClient` sends (:func:`request_attachment`).
+- ``<request id>:<client id>:queue`` (71 bytes): both ids are :data:`REQUEST_ID_BYTES`
+  lowercase hex digits, and the client reads the worker's queue notices
+  (:class:`service.protocol.QueuedReply`); what :class:`clients.PlanClient` sends
+  (:func:`request_attachment`).
+- ``<request id>:<client id>`` (65 bytes): the same without queue notices (what earlier
+  clients send; still accepted).
 - ``<request id>`` (32 bytes): a request that a cancel message can stop but that no client
-  token follows (what earlier clients send; still accepted).
+  token follows (what the first clients send; still accepted).
 
 Anything else (or no attachment) is a request that no client can cancel.
 """
@@ -40,7 +44,11 @@ ATTACHMENT_SEPARATOR: Final = ":"
 """Between the request id and the client id in a query's attachment."""
 GONE_CLIENTS_KEPT: Final = 1024
 """How many vanished clients a worker remembers (see :meth:`CancelFlags.client_gone`)."""
-_ATTACHMENT: Final = re.compile(r"([0-9a-f]{32})(?::([0-9a-f]{32}))?")
+QUEUE_NOTICES: Final = "queue"
+"""The last part of an attachment whose client reads queue notices."""
+_ATTACHMENT: Final = re.compile(r"([0-9a-f]{32})(?::([0-9a-f]{32})(:queue)?)?")
+_LONGEST: Final = 2 * REQUEST_ID_BYTES + 2 + len(QUEUE_NOTICES)
+"""Length of the longest attachment [bytes]."""
 
 
 def new_request_id() -> str:
@@ -60,25 +68,37 @@ class RequestTag(NamedTuple):
         request_id: The request's id (what a :class:`CancelRequest` names).
         client_id: The id of the client whose liveliness token follows the request, or
             ``None`` if the attachment names no client.
+        queue_notices: Whether the client reads a :class:`service.protocol.QueuedReply`
+            before the final reply.
     """
 
     request_id: str
     client_id: str | None
+    queue_notices: bool = False
 
 
-def request_attachment(request_id: str, client_id: str | None = None) -> bytes:
-    """The attachment of a query: ``<request id>:<client id>``, or ``<request id>`` alone."""
+def request_attachment(
+    request_id: str, client_id: str | None = None, *, queue_notices: bool = False
+) -> bytes:
+    """The attachment of a query: ``<request id>:<client id>[:queue]``, or the request id alone.
+
+    Args:
+        request_id: The request's id.
+        client_id: The client's id (its liveliness token), if a token follows the request.
+        queue_notices: Whether the client reads queue notices (only with a client id).
+    """
     if client_id is None:
         return request_id.encode()
-    return f"{request_id}{ATTACHMENT_SEPARATOR}{client_id}".encode()
+    tail = f"{ATTACHMENT_SEPARATOR}{QUEUE_NOTICES}" if queue_notices else ""
+    return f"{request_id}{ATTACHMENT_SEPARATOR}{client_id}{tail}".encode()
 
 
 def parse_attachment(attachment: bytes | None) -> RequestTag | None:
     """The request and client ids of a query's attachment; ``None`` if it has no request id."""
-    if attachment is None or len(attachment) > 2 * REQUEST_ID_BYTES + 1:
+    if attachment is None or len(attachment) > _LONGEST:
         return None
     found = _ATTACHMENT.fullmatch(attachment.decode("ascii", "replace"))
-    return RequestTag(found[1], found[2]) if found else None
+    return RequestTag(found[1], found[2], found[3] is not None) if found else None
 
 
 def parse_request_id(attachment: bytes | None) -> str | None:

@@ -125,6 +125,8 @@ PROGRESS_RATE_HZ: Final = 5.0
 """Most intermediate replies a plan with ``progress`` sends per second."""
 PROGRESS_ATTACHMENT: Final = b"armplan-progress/1"
 """The attachment that marks an intermediate (progress) reply."""
+QUEUED_ATTACHMENT: Final = b"armplan-queued/1"
+"""The attachment that marks a queue notice (:class:`QueuedReply`)."""
 ShapeName = Literal["conic", "quadratic"]
 """Shape of the attractive potential in a request."""
 ProtectName = Literal["tool", "body"]
@@ -1610,6 +1612,25 @@ class ProgressReply(BaseModel):
     elapsed_s: float = Field(description="Time since the plan started [s].")
 
 
+class QueuedReply(BaseModel):
+    """A worker's notice that a request waits behind others, sent before its final reply.
+
+    Sent at once, to clients that ask for it (see :mod:`service.cancel`), when a plan, sweep,
+    IK or self-test request is queued behind others: each of those may plan up to
+    :data:`MAX_TIME_LIMIT_S`, so the request may start only after ``wait_s``.
+    """
+
+    model_config = ConfigDict(frozen=True)
+
+    version: Literal[1] = Field(default=PROTOCOL_VERSION, description="Protocol version.")
+    ahead: int = Field(description="Requests held before this one (planning or queued).")
+    wait_s: float = Field(
+        description="Longest time they may take before this one starts [s]: ahead × the "
+        "compute deadline's cap."
+    )
+    worker: str = Field(description="The worker that holds the request.")
+
+
 class SelfTestCheck(BaseModel):
     """One check of the self-test."""
 
@@ -1689,6 +1710,7 @@ def schemas() -> dict[str, Any]:
         "health": HealthReply.model_json_schema(),
         "selftest": SelfTestReply.model_json_schema(),
         "progress": ProgressReply.model_json_schema(),
+        "queued": QueuedReply.model_json_schema(),
         "cancel_request": CancelRequest.model_json_schema(),
         "cancel_reply": CancelReply.model_json_schema(),
         "worlds": planners.shipped_worlds(),

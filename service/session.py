@@ -19,6 +19,44 @@ DEFAULT_ENDPOINT: Final = "tcp/127.0.0.1:7447"
 
 
 @dataclass(frozen=True)
+class LinkTiming:
+    """How fast a session notices a dead link and connects again.
+
+    A zenoh session in client mode whose router goes away (restarted, or its link cut) keeps
+    running and connects again on its own, with its declarations (queryables, subscribers,
+    liveliness tokens); these settings say how quickly.
+
+    Attributes:
+        lease_ms: The lease this session announces [ms]: a node that hears nothing from it
+            for that long (its host lost, its link cut) closes their link. Keep-alives go
+            out four times per lease.
+        retry_init_ms: First wait before connecting again to a lost endpoint [ms].
+        retry_max_ms: Longest wait between two tries [ms].
+        retry_factor: Growth of the wait from one try to the next.
+    """
+
+    lease_ms: int = 3000
+    retry_init_ms: int = 100
+    retry_max_ms: int = 1000
+    retry_factor: float = 2.0
+
+    def insert_into(self, cfg: zenoh.Config) -> None:
+        """Set these timings in ``cfg`` (``transport/link/tx/lease``, ``connect/retry``)."""
+        cfg.insert_json5("transport/link/tx/lease", json.dumps(self.lease_ms))
+        retry = {
+            "period_init_ms": self.retry_init_ms,
+            "period_max_ms": self.retry_max_ms,
+            "period_increase_factor": self.retry_factor,
+        }
+        cfg.insert_json5("connect/retry", json.dumps(retry))
+
+
+RECONNECTING: Final = LinkTiming()
+"""The timings of every session opened without a config file: a lost peer noticed within 3 s,
+a restarted router reconnected within 1 s of its return."""
+
+
+@dataclass(frozen=True)
 class SessionSettings:
     """What a zenoh session is opened with: a config file and overrides on top of it.
 
@@ -30,6 +68,8 @@ class SessionSettings:
         listen: Endpoints to listen on, e.g. ``tcp/127.0.0.1:7447``.
         connect: Endpoints to connect to.
         multicast_scouting: Whether to discover peers by UDP multicast.
+        link: How fast a dead link is noticed and a lost endpoint connected again (see
+            :class:`LinkTiming`).
     """
 
     config_file: str | None = None
@@ -37,6 +77,7 @@ class SessionSettings:
     listen: tuple[str, ...] | None = None
     connect: tuple[str, ...] | None = None
     multicast_scouting: bool | None = None
+    link: LinkTiming | None = None
 
     @classmethod
     def for_service(
@@ -50,15 +91,16 @@ class SessionSettings:
         """Settings of ``armplan serve``.
 
         Without a config file: a peer listening on :data:`DEFAULT_ENDPOINT` with multicast
-        scouting off, unless ``mode``, ``listen`` or ``connect`` say otherwise (a client
-        listens nowhere). With one, the file decides what the arguments leave unset.
+        scouting off and the link timings :data:`RECONNECTING`, unless ``mode``, ``listen``
+        or ``connect`` say otherwise (a client listens nowhere). With one, the file decides
+        what the arguments leave unset.
         """
         if config_file is not None:
             return cls(str(config_file), mode, listen, connect, None)
         mode = mode or "peer"
         if listen is None:
             listen = () if mode == "client" else (DEFAULT_ENDPOINT,)
-        return cls(None, mode, listen, connect, False)
+        return cls(None, mode, listen, connect, False, RECONNECTING)
 
     @classmethod
     def for_client(
@@ -66,11 +108,12 @@ class SessionSettings:
     ) -> SessionSettings:
         """Settings of a client: a zenoh client connecting to ``connect``.
 
-        With a config file, the file decides the mode and what ``connect`` leaves unset.
+        Without a config file, with the link timings :data:`RECONNECTING`; with one, the file
+        decides the mode, the timings and what ``connect`` leaves unset.
         """
         if config_file is not None:
             return cls(str(config_file), None, None, connect or None, None)
-        return cls(None, "client", (), connect or (DEFAULT_ENDPOINT,), False)
+        return cls(None, "client", (), connect or (DEFAULT_ENDPOINT,), False, RECONNECTING)
 
     def to_json(self) -> str:
         """These settings as JSON (for a worker process's command line)."""
@@ -83,6 +126,8 @@ class SessionSettings:
         for key in ("listen", "connect"):
             if data[key] is not None:
                 data[key] = tuple(data[key])
+        if data.get("link") is not None:
+            data["link"] = LinkTiming(**data["link"])
         return cls(**data)
 
     def config(self) -> zenoh.Config:
@@ -96,6 +141,8 @@ class SessionSettings:
             cfg.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
         if self.multicast_scouting is not None:
             cfg.insert_json5("scouting/multicast/enabled", json.dumps(self.multicast_scouting))
+        if self.link is not None:
+            self.link.insert_into(cfg)
         return cfg
 
     def effective_mode(self) -> Mode:

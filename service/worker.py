@@ -5,17 +5,21 @@ and ``<prefix>/worker/<id>/{plan,sweep,robots,health,schema,echo}`` (its own), a
 liveliness token ``<prefix>/worker/<id>``. Plan and sweep queries are queued to one planning thread
 (planning is CPU-bound; parallelism comes from several worker processes); a worker holds at most
 :data:`service.protocol.MAX_PENDING_PLANS` of them and answers the next ones ``unavailable`` at
-once. The other keys are answered at once, so a busy worker still reports its health; ``echo``
-replies with the query's payload unchanged (a diagnostic: the cost of a round trip to this
-worker without any planning), or ``too_large`` above
+once. A query queued behind others whose client asks for it first gets a queue notice
+(:class:`service.protocol.QueuedReply`: how many are ahead, and how long they may take). A
+worker whose router goes away keeps serving: its session connects again on its own (see
+:class:`service.session.LinkTiming`), with its queryables and token. The other keys are
+answered at once, so a busy worker still reports its health; ``echo`` replies with the
+query's payload unchanged (a diagnostic: the cost of a round trip to this worker without any
+planning), or ``too_large`` above
 :data:`service.protocol.MAX_REQUEST_BYTES`. ``<prefix>/worker/<id>/cancel`` (its own key only)
 sets the cancel flag of a plan or sweep request whose client gave up on it (see
 :mod:`service.cancel`): the plan ends ``cancelled`` at its next step and the worker moves on.
 The worker follows the clients' liveliness tokens ``<prefix>/client/*`` too: when one
 disappears (its client closed, was killed or lost its host), every request of that client it
 holds is cancelled the same way.
-Every query gets exactly one reply: a plan, or an error reply whose payload is an
-:class:`service.protocol.ErrorReply`.
+Every query gets exactly one final reply (after its progress replies and queue notice, if any):
+a plan, or an error reply whose payload is an :class:`service.protocol.ErrorReply`.
 """
 
 from __future__ import annotations
@@ -55,9 +59,12 @@ from service.protocol import (
     JSON_ENCODING,
     MAX_PENDING_PLANS,
     MAX_REQUEST_BYTES,
+    MAX_TIME_LIMIT_S,
     PROGRESS_ATTACHMENT,
+    QUEUED_ATTACHMENT,
     HealthReply,
     ProgressReply,
+    QueuedReply,
     schemas,
 )
 from service.session import SessionOpenError, SessionSettings, open_session
@@ -300,20 +307,28 @@ class Worker:
         if endpoint in self._planned:
             attachment = query.attachment
             tag = parse_attachment(attachment.to_bytes() if attachment else None)
-            request_id, client_id = tag if tag is not None else (None, None)
+            request_id = tag.request_id if tag is not None else None
+            client_id = tag.client_id if tag is not None else None
             with self._lock:
                 stopping = self._stopping
-                busy = not stopping and self._pending >= self.max_pending
+                ahead = self._pending
+                busy = not stopping and ahead >= self.max_pending
+                notify = ahead > 0 and tag is not None and tag.queue_notices
                 if busy:
                     self._rejected += 1
                 elif not stopping:
                     self._pending += 1
                     flag = self._cancels.register(request_id, client_id)
-                    self._queue.put(_Pending(endpoint, key, query, request_id, flag))
+                    if not notify:
+                        self._queue.put(_Pending(endpoint, key, query, request_id, flag))
             if stopping:
                 self._reply(query, key, None, WorkerStoppingError())
             elif busy:
                 self._reply(query, key, None, WorkerBusyError(self.max_pending))
+            elif notify:
+                # Before the plan thread may touch the query: one thread at a time uses it.
+                self._notify_queued(query, key, ahead)
+                self._queue_reserved(_Pending(endpoint, key, query, request_id, flag))
             return
         try:
             body = self._static.get(endpoint) or self.health().model_dump_json().encode()
@@ -321,6 +336,28 @@ class Worker:
             self._reply(query, key, None, exc)
         else:
             self._reply(query, key, body, None)
+
+    def _queue_reserved(self, item: _Pending) -> None:
+        """Queue a request already counted in ``_pending``; answer it if the worker stops."""
+        with self._lock:
+            stopping = self._stopping
+            if not stopping:
+                self._queue.put(item)
+        if stopping:
+            self._finish(item, None, WorkerStoppingError())
+
+    def _notify_queued(self, query: zenoh.Query, key: str, ahead: int) -> None:
+        """Tell the client its request waits behind ``ahead`` others; never raises.
+
+        Sent before the request is queued, so that it precedes the final reply.
+        """
+        notice = QueuedReply(ahead=ahead, wait_s=ahead * MAX_TIME_LIMIT_S, worker=self.worker_id)
+        try:
+            query.reply(
+                key, notice.model_dump_json().encode(), encoding=_JSON, attachment=QUEUED_ATTACHMENT
+            )
+        except Exception:  # the querier may be gone, or the session closed
+            LOG.warning("could not send a queue notice on %s", key, exc_info=True)
 
     def _cancel(self, query: zenoh.Query, key: str) -> None:
         """Set the cancel flag of the request a client gave up on; answer what was done."""

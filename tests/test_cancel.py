@@ -199,6 +199,13 @@ def test_the_attachment_carries_the_request_and_client_ids_and_the_old_form_stil
     assert parse_request_id(both) == parse_request_id(request_id.encode()) == request_id
     for other in (None, b"", b"x" * 32, both + b"0", both[:-1], request_id.upper().encode()):
         assert parse_attachment(other) is None
+    reads = request_attachment(request_id, client_id, queue_notices=True)
+    assert reads == f"{request_id}:{client_id}:queue".encode()
+    assert parse_attachment(reads) == RequestTag(request_id, client_id, True)
+    assert parse_attachment(both) == RequestTag(request_id, client_id, False)
+    assert request_attachment(request_id, queue_notices=True) == request_id.encode()
+    for other in (reads + b"0", reads[:-1], both + b":", request_id.encode() + b":queue"):
+        assert parse_attachment(other) is None
 
 
 def test_a_gone_client_s_requests_are_cancelled_and_no_one_else_s() -> None:

@@ -307,6 +307,49 @@ def test_a_full_worker_answers_unavailable_at_once_and_clients_ask_another(
     assert retries >= 1
 
 
+def test_a_request_queued_behind_a_plan_is_waited_for_beyond_the_attempt_timeout(
+    service: RunningProcess, executor: PlanExecutor
+) -> None:
+    settings = SessionSettings.for_client(connect=(service.listening,))
+    keys = Keys("armplan_queued_test")
+    release = threading.Event()
+    held = Worker(settings, keys, BlockingExecutor(new_worker_id(), release))
+    timeout, hold_s = 1.0, 2.5
+    try:
+        held.start()
+        with (
+            client_session(service.listening) as raw,
+            PlanClient(
+                service.listening, prefix=keys.prefix, timeout=timeout, attempts=1
+            ) as client,
+        ):
+            assert client.workers(1, timeout=30.0) == [held.worker_id]
+            first: list[RawReply] = []
+            ahead = threading.Thread(
+                target=lambda: first.extend(
+                    ask(raw, keys.shared(Endpoint.PLAN), encode(VALID), REPLY_TIMEOUT_S)
+                )
+            )
+            ahead.start()
+            wait_for(lambda: held.health().pending == 1, "the held worker planning")
+            threading.Timer(hold_s, release.set).start()
+            started = time.monotonic()
+            reply = client.plan({**VALID, "id": "queued"})
+            waited = time.monotonic() - started
+            ahead.join(REPLY_TIMEOUT_S)
+    finally:
+        release.set()
+        held.stop()
+    expected = plan_locally(executor, encode(VALID))
+    assert isinstance(expected, PlanResponse)
+    # One attempt of 1 s, yet answered after the plan ahead of it was released.
+    assert waited > timeout and client.retries == 0
+    assert (reply.worker, reply.id) == (held.worker_id, "queued")
+    assert comparable(reply) == {**comparable(expected), "id": "queued"}
+    # The request ahead named no client that reads notices: its one reply is its plan.
+    assert len(first) == 1 and not first[0].is_error
+
+
 def test_the_client_library_reports_a_too_large_time_limit(service: RunningProcess) -> None:
     with PlanClient(service.listening) as client, pytest.raises(PlanError) as caught:
         client.plan({**VALID, "time_limit": MAX_TIME_LIMIT_S * 2})

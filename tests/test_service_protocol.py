@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import json
+import random
+import time
 from dataclasses import dataclass, replace
+from pathlib import Path
 from typing import Any, cast, get_args
 
 import numpy as np
@@ -13,6 +16,8 @@ import zenoh
 import planners
 import robots
 from clients import encode_request
+from clients.backoff import Backoff
+from clients.deadlines import Deadlines
 from clients.discovery import WorkerRegistry
 from rrt import RrtConnectPlanner
 from service.errors import error_detail, field_path
@@ -36,7 +41,9 @@ from service.protocol import (
     WorldSpec,
     schemas,
 )
-from service.session import DEFAULT_ENDPOINT, SessionSettings
+from service.session import DEFAULT_ENDPOINT, RECONNECTING, SessionSettings
+
+DEPLOY = Path(__file__).resolve().parent.parent / "deploy"
 
 BASE: dict[str, Any] = {
     "robot": "point",
@@ -444,6 +451,71 @@ def test_service_settings_default_to_a_loopback_peer_without_multicast() -> None
     assert SessionSettings.from_json(worker.to_json()) == worker
     client = SessionSettings.for_client(connect=("tcp/127.0.0.1:9",))
     assert json.loads(client.config().get_json("connect/endpoints")) == ["tcp/127.0.0.1:9"]
+
+
+def test_sessions_without_a_config_file_reconnect_quickly_and_a_config_file_decides() -> None:
+    for settings in (
+        SessionSettings.for_service(),
+        SessionSettings.for_service(mode="router", listen=("tcp/127.0.0.1:9",)),
+        SessionSettings.for_client(connect=("tcp/127.0.0.1:9",)),
+        SessionSettings.for_service().as_client_of("tcp/127.0.0.1:9"),
+    ):
+        config = settings.config()
+        assert json.loads(config.get_json("transport/link/tx/lease")) == RECONNECTING.lease_ms
+        assert json.loads(config.get_json("connect/retry")) == {
+            "period_init_ms": RECONNECTING.retry_init_ms,
+            "period_max_ms": RECONNECTING.retry_max_ms,
+            "period_increase_factor": RECONNECTING.retry_factor,
+        }
+        assert SessionSettings.from_json(settings.to_json()) == settings
+    assert RECONNECTING.lease_ms < 10_000  # shorter than zenoh's own default
+    filed = SessionSettings.for_client(config_file=DEPLOY / "client.json5").config()
+    assert json.loads(filed.get_json("transport/link/tx/lease")) == RECONNECTING.lease_ms
+    assert json.loads(filed.get_json("connect/retry"))["period_max_ms"] == RECONNECTING.retry_max_ms
+    bare = SessionSettings(connect=("tcp/127.0.0.1:9",)).config()
+    assert json.loads(bare.get_json("connect/retry")) is None
+
+
+def test_the_backoff_doubles_to_its_cap_with_jitter_from_its_own_generator() -> None:
+    backoff = Backoff(base_s=0.05, max_s=0.4, rng=random.Random(7))
+    assert [backoff.ceiling(n) for n in range(1, 6)] == [0.05, 0.1, 0.2, 0.4, 0.4]
+    global_state = random.getstate()
+    delays = [[backoff.delay(n) for _ in range(200)] for n in range(1, 6)]
+    assert random.getstate() == global_state
+    for n, drawn in enumerate(delays, start=1):
+        ceiling = backoff.ceiling(n)
+        assert all(ceiling / 2 <= d <= ceiling for d in drawn)
+        assert len(set(drawn)) == len(drawn)  # spread, not one value
+    again = Backoff(base_s=0.05, max_s=0.4, rng=random.Random(7))
+    assert [again.delay(1) for _ in range(200)] == delays[0]
+    assert Backoff().rng is not Backoff().rng
+
+
+def test_deadlines_cancel_a_query_when_its_wait_runs_out_and_a_later_one_moves_it() -> None:
+    deadlines = Deadlines()
+    try:
+        start = time.monotonic()
+        short = deadlines.watch(zenoh.CancellationToken(), start + 0.05)
+        moved = deadlines.watch(zenoh.CancellationToken(), start + 0.05)
+        moved.extend(start + 0.5)
+        moved.extend(start + 0.1)  # an earlier one does not move it back
+        ended = deadlines.watch(zenoh.CancellationToken(), start + 0.05)
+        ended.end()
+        for watch in (short, moved):
+            give_up = time.monotonic() + 30.0
+            while not watch.token.is_cancelled and time.monotonic() < give_up:
+                time.sleep(0.01)
+            assert watch.token.is_cancelled and watch.expired
+        assert time.monotonic() >= start + 0.5  # the moved one waited for its new deadline
+        assert not ended.token.is_cancelled and not ended.expired
+    finally:
+        deadlines.close()
+    again = deadlines.watch(zenoh.CancellationToken(), time.monotonic())
+    give_up = time.monotonic() + 30.0
+    while not again.expired and time.monotonic() < give_up:
+        time.sleep(0.01)
+    assert again.expired  # a closed one starts its thread again
+    deadlines.close()
 
 
 def test_keys_under_a_prefix() -> None:
