@@ -22,6 +22,7 @@ from typing import IO
 
 import pytest
 from browser_fixtures import meshcat_server
+from netns_fixtures import NetnsHost, linked_to_this_host
 
 from viewer.meshcat_server import MeshcatServer
 
@@ -87,47 +88,15 @@ def open_listeners(pid: int) -> list[Listener]:
     return [lst for lst in listeners(pid) if lst.address not in ("127.0.0.1", "::1")]
 
 
-@dataclass(frozen=True)
-class NetnsHost:
-    """A network namespace of the test's own, linked to this host by a veth pair.
-
-    Attributes:
-        name: Namespace name.
-        address: The namespace's address on the link; the host side is ``HOST_SIDE``.
-    """
-
-    name: str
-    address: str
-
-
 HOST_SIDE, HOST_ADDRESS = "198.18.0.1/30", "198.18.0.2"
 """Addresses of the test link (the benchmarking range, never routed)."""
-
-
-def _ip(*args: str) -> None:
-    subprocess.run(["ip", *args], check=True, capture_output=True, timeout=10.0)
 
 
 @pytest.fixture(scope="module")
 def test_host() -> Iterator[NetnsHost]:
     """A namespace reachable from this host at ``HOST_ADDRESS``, deleted afterwards."""
-    tag = f"{os.getpid() % 100000}"
-    name, here, there = f"armplan-{tag}", f"apa{tag}", f"apb{tag}"
-    try:
-        _ip("netns", "add", name)
-        _ip("link", "add", here, "type", "veth", "peer", "name", there)
-        _ip("link", "set", there, "netns", name)
-        _ip("addr", "add", HOST_SIDE, "dev", here)
-        _ip("link", "set", here, "up")
-        _ip("netns", "exec", name, "ip", "addr", "add", f"{HOST_ADDRESS}/30", "dev", there)
-        _ip("netns", "exec", name, "ip", "link", "set", there, "up")
-        _ip("netns", "exec", name, "ip", "link", "set", "lo", "up")
-        yield NetnsHost(name, HOST_ADDRESS)
-    finally:
-        with contextlib.suppress(subprocess.SubprocessError, OSError):
-            _ip("link", "del", here)
-        with contextlib.suppress(subprocess.SubprocessError, OSError):
-            _ip("netns", "del", name)
+    with linked_to_this_host(HOST_SIDE, HOST_ADDRESS) as host:
+        yield host
 
 
 IN_NAMESPACE = {
