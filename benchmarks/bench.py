@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import socket
 import statistics
 import subprocess
@@ -320,23 +321,33 @@ def body_part(repeats: int) -> list[str]:
 
 
 class Service:
-    """``armplan serve --workers N`` on a free loopback port, stopped by its PID."""
+    """``armplan serve --workers N`` on a free loopback port, stopped by its PID.
 
-    def __init__(self, workers: int) -> None:
+    Args:
+        workers: Worker processes.
+        log: A file for the service's output (warnings and errors); none: discarded.
+    """
+
+    def __init__(self, workers: int, log: Path | None = None) -> None:
         self.port = free_port()
         self.endpoint = tcp_endpoint(self.port)
-        self.process = subprocess.Popen(
-            [sys.executable, "-m", "cli.main", "serve", "--workers", str(workers),
-             "--listen", self.endpoint, "--log-level", "WARNING"],
-            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-        )  # fmt: skip
+        with open(log or os.devnull, "wb") as out:
+            self.process = subprocess.Popen(
+                [sys.executable, "-m", "cli.main", "serve", "--workers", str(workers),
+                 "--listen", self.endpoint, "--log-level", "WARNING"],
+                stdin=subprocess.DEVNULL, stdout=out, stderr=subprocess.STDOUT,
+            )  # fmt: skip
         self.workers = workers
         deadline = time.monotonic() + 60.0
-        while time.monotonic() < deadline and self.process.poll() is None:
-            with socket.socket() as sock:
-                if sock.connect_ex(("127.0.0.1", self.port)) == 0:
-                    return
-            time.sleep(0.05)
+        try:
+            while time.monotonic() < deadline and self.process.poll() is None:
+                with socket.socket() as sock:
+                    if sock.connect_ex(("127.0.0.1", self.port)) == 0:
+                        return
+                time.sleep(0.05)
+        except BaseException:  # Ctrl-C while it starts: it is stopped all the same
+            self.stop()
+            raise
         self.stop()
         raise SystemExit(f"armplan serve did not listen on {self.endpoint}")
 
