@@ -21,6 +21,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -79,6 +80,11 @@ class Timing:
         return f"{self.median * f:8.2f} µs [{self.low * f:.2f}–{self.high * f:.2f}]"
 
 
+def _gradient_plan(problem: Problem, desc: DescentParams) -> object:
+    """A gradient plan of ``problem``, planner built and run (one timed repeat)."""
+    return GradientPlanner(desc).plan(problem)
+
+
 def repeat(fn: Callable[[], object], n: int) -> Timing:
     """Time ``fn`` ``n`` times."""
     out = []
@@ -133,13 +139,11 @@ def gradient_part(repeats: int) -> list[str]:
         start, goal = starts[1], WORLD.goals[1, :2]
         problem = Problem.create(robot, WORLD, start, goal, pot)
         steps = GradientPlanner(desc).plan(problem).steps
-        t_ours = repeat(
-            lambda problem=problem, desc=desc: GradientPlanner(desc).plan(problem), repeats
-        )
+        t_ours = repeat(partial(_gradient_plan, problem, desc), repeats)
         t_ref = repeat(
-            lambda start=start, goal=goal, pot=pot, desc=desc, arm=arm: ref.gradient_plan(
-                start, SPHERES, goal, pot.repulsive_weight, pot.shape.power, desc.epsilon,
-                desc.nb_steps, desc.tolerance, arm,
+            partial(
+                ref.gradient_plan, start, SPHERES, goal, pot.repulsive_weight, pot.shape.power,
+                desc.epsilon, desc.nb_steps, desc.tolerance, arm,
             ),
             repeats,
         )  # fmt: skip
@@ -525,7 +529,7 @@ FILTER_CELL = {
 }
 """A ball just ahead of the Panda's tool at ``FILTER_START``."""
 FILTER_START = [0.0, -0.6, 0.0, -2.2, 0.0, 1.6, 0.8]
-FILTERS = {
+FILTERS: dict[str, dict[str, Any]] = {
     "two_link": {"robot": "two_link", "q": [0.3, 0.5], "qdot_ref": [1.0, 1.0]},
     "panda": {
         "robot": "panda", "world": FILTER_CELL, "q": FILTER_START,

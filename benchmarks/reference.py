@@ -52,7 +52,7 @@ def repulsive(x: Array, sphere: dict[str, Any]) -> float:
         return float("nan")
     if d >= sphere["influence"]:
         return 0.0
-    return 0.5 * (1.0 / d - 1.0 / sphere["influence"]) ** 2
+    return float(0.5 * (1.0 / d - 1.0 / sphere["influence"]) ** 2)
 
 
 def repulsive_gradient(x: Array, sphere: dict[str, Any]) -> Array:
@@ -63,7 +63,8 @@ def repulsive_gradient(x: Array, sphere: dict[str, Any]) -> Array:
     if d >= sphere["influence"]:
         return np.zeros_like(x)
     grad_d = sphere_distance_gradient(x, sphere["center"], sphere["radius"])
-    return -(1.0 / d - 1.0 / sphere["influence"]) * (1.0 / d**2) * grad_d
+    gradient: Array = -(1.0 / d - 1.0 / sphere["influence"]) * (1.0 / d**2) * grad_d
+    return gradient
 
 
 def total(x: Array, world: list[dict[str, Any]], goal: Array, alpha: float, p: int) -> float:

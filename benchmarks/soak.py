@@ -54,7 +54,7 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Final, Literal, cast
+from typing import Any, Final, Literal
 
 import numpy as np
 
@@ -103,7 +103,7 @@ STREAM_STATES: Final = 20
 PAGE: Final = os.sysconf("SC_PAGE_SIZE")
 
 WORLD = bench.WORLD
-FILTERS: Final = cast(dict[str, dict[str, Any]], bench.FILTERS)
+FILTERS: Final = bench.FILTERS
 """The benchmark's filter queries, by name (two_link, panda, panda_shared)."""
 POINT_STARTS: Final = WORLD.starts[:, :2].tolist()
 GOALS: Final = WORLD.goals[:, :2].tolist()
