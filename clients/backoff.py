@@ -14,7 +14,7 @@ BACKOFF_MAX_S: Final = 2.0
 
 @dataclass(frozen=True)
 class Backoff:
-    """Waits before retries: up to ``base_s × 2^(n−1)``, at most ``max_s``, the lower half drawn.
+    """Waits before retries: up to ``base_s × 2^(n−1)``, at most ``max_s``, in its upper half.
 
     Each wait is drawn uniformly in ``[ceiling / 2, ceiling]`` ("equal jitter"): never
     shorter than half the ceiling, so that retries thin out, and spread, so that the clients

@@ -1625,8 +1625,9 @@ class QueuedReply(BaseModel):
     version: Literal[1] = Field(default=PROTOCOL_VERSION, description="Protocol version.")
     ahead: int = Field(description="Requests held before this one (planning or queued).")
     wait_s: float = Field(
-        description="Longest time they may take before this one starts [s]: ahead × the "
-        "compute deadline's cap."
+        description="How long they may plan before this one starts [s]: ahead × the "
+        "compute deadline's cap (a bound on their planning; a trajectory's timing, a drawing "
+        "or a sampling-based fallback may add to it, which the client's own timeout covers)."
     )
     worker: str = Field(description="The worker that holds the request.")
 

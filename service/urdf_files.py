@@ -8,8 +8,11 @@ allows, be a regular file of a supported format and not be too large. Pinocchio 
 checked document with every mesh path replaced by its resolved absolute path, so it reads
 exactly the files checked here and no search path of its own (``ROS_PACKAGE_PATH``) applies.
 
-The document is read with :mod:`defusedxml`: DTDs, entities and external references are
-refused, so no entity can expand or name a file.
+The files a mesh itself names are checked the same way: an OBJ's material libraries
+(``mtllib``, and ``<name>.mtl`` beside it, which the mesh loader opens) and a COLLADA file's
+images (``<init_from>``, which the viewer embeds into its pages). The document and every COLLADA
+file are read with :mod:`defusedxml`: DTDs, entities and external references are refused, so no
+entity can expand or name a file.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Final
+from urllib.parse import unquote
 
 from defusedxml import DefusedXmlException
 from defusedxml.ElementTree import fromstring
@@ -107,32 +111,65 @@ def _regular_size(path: Path, what: str) -> int:
     return info.st_size
 
 
-def _parse(path: Path, data: bytes) -> ET.Element:
-    """The root ``<robot>`` element of a URDF file's bytes.
+def _parse(path: Path, data: bytes, what: str = "", root_tag: str | None = "robot") -> ET.Element:
+    """The root element of an XML file's bytes.
+
+    Args:
+        path: The file.
+        data: Its bytes.
+        what: What it is, for errors (``robot.urdf = '<path>'`` if empty).
+        root_tag: The root element it must have, if any.
 
     Raises:
         InvalidUrdfError: The bytes are not well-formed XML, hold a DTD, an entity or an
-            external reference, or the root element is not ``<robot>``.
+            external reference, or the root element is not ``root_tag``.
     """
-    what = f"{FIELD} = {str(path)!r}"
+    what = what or f"{FIELD} = {str(path)!r}"
     try:
         root: ET.Element = fromstring(data, forbid_dtd=True)
     except DefusedXmlException as exc:
         raise InvalidUrdfError(
             f"{what} is refused: DTDs, entities and external references are not allowed "
-            f"in a URDF ({type(exc).__name__})",
+            f"in a URDF or its meshes ({type(exc).__name__})",
             FIELD,
         ) from exc
     except ET.ParseError as exc:
         raise InvalidUrdfError(f"{what} is not well-formed XML: {exc}", FIELD) from exc
-    except ValueError as exc:  # an encoding declaration that Python cannot decode
+    except (ValueError, LookupError) as exc:  # an encoding Python cannot decode, or unknown
         raise InvalidUrdfError(f"{what} is not readable XML: {exc}", FIELD) from exc
-    if root.tag != "robot":
+    if root_tag is not None and root.tag != root_tag:
         raise InvalidUrdfError(
-            f"{what}: the root element is <{root.tag}>; a URDF's root element must be <robot>",
+            f"{what}: the root element is <{root.tag}>; a URDF's root element must be <{root_tag}>",
             FIELD,
         )
     return root
+
+
+def _obj_libraries(data: bytes) -> list[str]:
+    """The material libraries an OBJ file names (``mtllib``), each whole and word by word."""
+    names: list[str] = []
+    for line in data.splitlines():
+        words = line.strip().split()
+        if words and words[0] == b"mtllib":
+            rest = [w.decode("utf-8", "replace") for w in words[1:]]
+            names += [" ".join(rest), *rest] if len(rest) > 1 else rest
+    return names
+
+
+def _dae_images(mesh: Path, what: str) -> list[str]:
+    """The image files a COLLADA file names (``<init_from>``, URIs unquoted).
+
+    Raises:
+        InvalidUrdfError: The file is not well-formed XML, or holds a DTD or an entity.
+    """
+    root = _parse(mesh, mesh.read_bytes(), what=what, root_tag=None)
+    names = []
+    for element in root.iter():
+        if element.tag.rsplit("}", 1)[-1] == "init_from":
+            text = "".join(element.itertext()).strip()
+            if text:
+                names.append(unquote(text))
+    return names
 
 
 class _Meshes:
@@ -149,6 +186,7 @@ class _Meshes:
         self.package_dirs = tuple(package_dirs)
         self.confine = confine
         self.sizes: dict[Path, int] = {}
+        self.total = 0
 
     def resolve(self, name: str) -> Path:
         """The checked, resolved file of a mesh ``filename``.
@@ -180,17 +218,52 @@ class _Meshes:
                 allowed=MESH_FORMATS,
             )
         real = self.confine(candidate, what)
-        if real not in self.sizes:
+        if real.suffix.lower() not in MESH_FORMATS:
+            raise InvalidUrdfError(
+                f"{what} resolves to {str(real)!r}, whose format {real.suffix!r} is not "
+                f"supported; the supported mesh formats are {', '.join(MESH_FORMATS)}",
+                FIELD,
+                allowed=MESH_FORMATS,
+            )
+        size = self.sizes.get(real)
+        if size is None:
             size = _regular_size(real, what)
             if size > MAX_MESH_BYTES:
                 raise UrdfTooLargeError(f"{what} has {size} bytes", f"{MAX_MESH_BYTES} bytes")
             self.sizes[real] = size
-            total = sum(self.sizes.values())
-            if total > MAX_MESH_TOTAL_BYTES:
-                raise UrdfTooLargeError(
-                    f"the URDF's meshes have {total} bytes or more", f"{MAX_MESH_TOTAL_BYTES} bytes"
-                )
+            self._check_references(real, what)
+        self.total += size
+        if self.total > MAX_MESH_TOTAL_BYTES:
+            raise UrdfTooLargeError(
+                f"the URDF's <mesh> elements load {self.total} bytes or more",
+                f"{MAX_MESH_TOTAL_BYTES} bytes",
+            )
         return real
+
+    def _check_references(self, mesh: Path, what: str) -> None:
+        """Check the files a mesh itself names: an OBJ's material libraries, a DAE's images.
+
+        Pinocchio's mesh loader opens an OBJ's ``mtllib`` files (and ``<name>.mtl`` beside
+        it); the viewer embeds the images a DAE's ``<init_from>`` names into its pages. Each
+        must lie inside the allowed folders and, if it exists, be a regular file.
+
+        Raises:
+            ForbiddenError: A named file resolves outside the allowed folders.
+            InvalidUrdfError: A named file is not a regular file, or a DAE is not well-formed
+                XML or holds a DTD or an entity.
+        """
+        suffix = mesh.suffix.lower()
+        if suffix == ".obj":
+            names = [*_obj_libraries(mesh.read_bytes()), mesh.with_suffix(".mtl").name]
+        elif suffix == ".dae":
+            names = _dae_images(mesh, what)
+        else:
+            return
+        for name in names:
+            named = f"{name!r}, named by {what},"
+            real = self.confine(str(mesh.parent / name.removeprefix("file://")), named)
+            if real.exists():
+                _regular_size(real, f"{name!r}, named by {what}")
 
     def _package(self, name: str, what: str) -> str:
         """The path of a ``package://`` mesh in the first package folder that holds it.

@@ -167,7 +167,8 @@ class UrdfRobots:
                 a mesh's format is not supported.
             UrdfTooLargeError: The file or its meshes are above the caps of
                 :mod:`service.urdf_files`.
-            robots.RobotDataError: The file is not a valid URDF, or a mesh cannot be loaded.
+            robots.RobotDataError: The file is not a valid URDF, a mesh cannot be loaded, or a
+                collision mesh is flat or unbounded.
             robots.UnknownFrameError: The tool frame is not in the model (``known`` lists
                 the frames).
         """
@@ -192,6 +193,7 @@ class UrdfRobots:
             urdf, spec.tool_frame, dirs, task_dim=spec.task_dim, name=spec.name, text=document.text
         )
         document.check_loaded(robot.collision_model.ngeoms, robot.visual_model.ngeoms)
+        robot.convex_geometries()  # a flat or unbounded collision mesh is refused here, once
         self._robots[key] = robot
         while len(self._robots) > self.size:
             self._robots.popitem(last=False)

@@ -40,7 +40,7 @@ def _quietly(*args: str) -> None:
 
 def new_tag() -> str:
     """A short tag unique to this process and call, for namespace and link names (≤ 8 chars)."""
-    return f"{os.getpid() % 100000}{next(_NUMBERS)}"
+    return f"{os.getpid() % 100000}x{next(_NUMBERS)}"
 
 
 @dataclass(frozen=True)

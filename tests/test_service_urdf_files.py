@@ -16,6 +16,7 @@ from urdf_documents import ENTITIES, TOOL, Folders, escaping_meshes, make_folder
 
 import robots
 from robots import erd
+from service import urdf_files
 from service.errors import ForbiddenError, InvalidUrdfError, UrdfTooLargeError, error_detail
 from service.protocol import ErrorCode, UrdfRobotSpec
 from service.urdf_files import MAX_URDF_BYTES, MESH_FORMATS
@@ -151,13 +152,118 @@ def test_a_huge_file_is_too_large_before_it_is_parsed(cache: UrdfRobots, folders
 
 
 @pytest.mark.parametrize("scale", ["0 0 0", "1 1 0", "1e300 1e300 1e300"])
-def test_a_flat_or_unbounded_collision_mesh_is_refused_before_its_hull_is_built(
+def test_a_flat_or_unbounded_collision_mesh_is_refused_when_loaded(
     cache: UrdfRobots, folders: Folders, scale: str
 ) -> None:
     mesh = f'<mesh filename="meshes/link1.stl" scale="{scale}"/>'
-    robot = _load(cache, folders, one_joint(mesh), "flat.urdf")
     with pytest.raises(robots.RobotDataError, match=r"is flat|not a finite number") as caught:
-        robot.convex_geometries()
+        _load(cache, folders, one_joint(mesh), "flat.urdf")
+    assert len(cache) == 0
     detail = error_detail(caught.value)
     assert (detail.code, detail.field) == (ErrorCode.INVALID_REQUEST, "robot.urdf")
     assert detail.message.startswith("robot.urdf: collision mesh 'arm_0'")
+
+
+TETRAHEDRON = "v 0 0 0\nv 0.1 0 0\nv 0 0.1 0\nv 0 0 0.1\nf 1 2 3\nf 1 2 4\nf 1 3 4\nf 2 3 4\n"
+"""A small closed OBJ mesh."""
+
+
+def _obj(folders: Folders, name: str, mtllib: str | None) -> str:
+    """An OBJ tetrahedron ``name`` in the allowed folder that names ``mtllib``; its URDF."""
+    header = "" if mtllib is None else f"mtllib {mtllib}\n"
+    (folders.allowed / name).write_text(header + TETRAHEDRON)
+    return one_joint(f'<mesh filename="{name}"/>')
+
+
+def test_an_obj_whose_materials_stay_inside_loads(cache: UrdfRobots, folders: Folders) -> None:
+    (folders.allowed / "inside.mtl").write_text("newmtl grey\nKd 0.5 0.5 0.5\n")
+    robot = _load(cache, folders, _obj(folders, "inside.obj", "inside.mtl"), "obj_in.urdf")
+    assert robot.collision_model.geometryObjects[0].meshPath.endswith("inside.obj")
+
+
+def test_an_obj_naming_materials_outside_is_forbidden(cache: UrdfRobots, folders: Folders) -> None:
+    escape = f"../outside/{folders.canary.name}"
+    with pytest.raises(ForbiddenError, match=re.escape(f"{escape!r}, named by mesh 'out.obj'")):
+        _load(cache, folders, _obj(folders, "out.obj", escape), "obj_out.urdf")
+    (folders.allowed / "beside.mtl").symlink_to(folders.canary)
+    with pytest.raises(ForbiddenError, match=re.escape("'beside.mtl', named by mesh 'beside.obj'")):
+        _load(cache, folders, _obj(folders, "beside.obj", None), "obj_beside.urdf")
+
+
+def test_an_obj_naming_a_fifo_is_refused_without_opening_it(
+    cache: UrdfRobots, folders: Folders
+) -> None:
+    with pytest.raises(InvalidUrdfError, match="not a regular file"):
+        _load(cache, folders, _obj(folders, "fifo.obj", "meshes/fifo.stl"), "obj_fifo.urdf")
+
+
+def _dae(folders: Folders, name: str, body: str) -> str:
+    """A COLLADA file ``name`` in the allowed folder holding ``body``; its URDF (visual)."""
+    (folders.allowed / name).write_text(
+        '<?xml version="1.0"?><COLLADA xmlns="http://www.collada.org/2005/11/COLLADASchema" '
+        f'version="1.4.1">{body}</COLLADA>'
+    )
+    return _with_visual(name)
+
+
+def _with_visual(name: str) -> str:
+    """The URDF of :func:`one_joint` whose base link shows the mesh ``name``."""
+    visual = f'<visual><geometry><mesh filename="{name}"/></geometry></visual>'
+    return one_joint().replace('<link name="base"/>', f'<link name="base">{visual}</link>')
+
+
+def test_a_dae_naming_an_image_outside_is_forbidden(cache: UrdfRobots, folders: Folders) -> None:
+    image = f"file://{folders.canary}"
+    body = f"<library_images><image id='i'><init_from>{image}</init_from></image></library_images>"
+    with pytest.raises(ForbiddenError, match=re.escape("named by mesh 'image.dae'")):
+        _load(cache, folders, _dae(folders, "image.dae", body), "dae_out.urdf")
+    body = body.replace(image, "../outside/canary%2Estl")
+    with pytest.raises(ForbiddenError, match="resolves to"):
+        _load(cache, folders, _dae(folders, "quoted.dae", body), "dae_quoted.urdf")
+
+
+def test_a_dae_with_an_entity_is_refused(cache: UrdfRobots, folders: Folders) -> None:
+    path = folders.allowed / "entity.dae"
+    entity = ENTITIES["external entity"].format(canary=folders.canary)
+    path.write_text(f"<!DOCTYPE COLLADA [ {entity} ]><COLLADA>&e;</COLLADA>")
+    text = _with_visual("entity.dae")
+    with pytest.raises(InvalidUrdfError, match="DTDs, entities and external references"):
+        _load(cache, folders, text, "dae_entity.urdf")
+
+
+@pytest.mark.parametrize("encoding", ["bogus", "rot13", "hex"])
+def test_an_unknown_encoding_is_an_invalid_request(
+    cache: UrdfRobots, folders: Folders, encoding: str
+) -> None:
+    text = f'<?xml version="1.0" encoding="{encoding}"?>' + one_joint()
+    with pytest.raises(InvalidUrdfError, match="is not readable XML") as caught:
+        _load(cache, folders, text, "encoding.urdf")
+    assert error_detail(caught.value).code == ErrorCode.INVALID_REQUEST
+
+
+def test_the_mesh_cap_counts_every_element(
+    cache: UrdfRobots, folders: Folders, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    size = (folders.allowed / "meshes" / "link1.stl").stat().st_size
+    monkeypatch.setattr(urdf_files, "MAX_MESH_TOTAL_BYTES", 3 * size)
+    three = one_joint().replace(
+        "</link>\n  <link name",
+        "<collision><geometry><mesh filename='meshes/link1.stl'/>"
+        "</geometry></collision>" * 2 + "</link>\n  <link name",
+        1,
+    )
+    assert three.count("meshes/link1.stl") == 3
+    _load(cache, folders, three, "three.urdf")
+    extra = "<collision><geometry><mesh filename='meshes/link1.stl'/></geometry></collision>"
+    four = three.replace("<collision>", extra + "<collision>", 1)
+    with pytest.raises(UrdfTooLargeError, match=f"load {4 * size} bytes"):
+        _load(cache, folders, four, "four.urdf")
+
+
+def test_a_mesh_whose_file_has_another_format_is_refused(
+    cache: UrdfRobots, folders: Folders
+) -> None:
+    (folders.allowed / "blob.gltf").write_text("{}")
+    (folders.allowed / "alias.stl").symlink_to(folders.allowed / "blob.gltf")
+    with pytest.raises(InvalidUrdfError, match=re.escape("whose format '.gltf' is not supported")):
+        _load(cache, folders, one_joint('<mesh filename="alias.stl"/>'), "alias.urdf")

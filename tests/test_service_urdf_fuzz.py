@@ -50,6 +50,8 @@ MESHES: Final = st.sampled_from(
         "http://127.0.0.1:1/a.stl",
         "package://nowhere/a.stl",
         "/dev/zero.stl",
+        "meshes/materials_out.obj",
+        "meshes/image_out.dae",
         *["{escape}"] * 4,
     ]
 )
@@ -110,7 +112,9 @@ def documents(draw: st.DrawFn) -> str:
     mesh = draw(MESHES.map(lambda m: f'<mesh filename="{m}"/>'))
     one = one_joint(draw(st.one_of(st.just(mesh), _geometry())))
     text = draw(st.sampled_from([one, one, f'<robot name="fuzz">{"".join(parts)}</robot>']))
-    mutation = draw(st.sampled_from(["none"] * 4 + ["truncate", "entity", "root", "junk"]))
+    mutation = draw(
+        st.sampled_from(["none"] * 4 + ["truncate", "entity", "root", "junk", "encoding"])
+    )
     if mutation == "truncate":
         text = text[: draw(st.integers(0, max(0, len(text) - 1)))]
     elif mutation == "entity":
@@ -118,6 +122,9 @@ def documents(draw: st.DrawFn) -> str:
         text = f"<!DOCTYPE robot [ {entity} ]>" + text.replace('name="fuzz"', 'name="&e;"')
     elif mutation == "root":
         text = text.replace("<robot", "<model", 1).replace("</robot>", "</model>")
+    elif mutation == "encoding":
+        name = draw(st.sampled_from(["utf-8", "latin-1", "utf-16", "bogus", "rot13", "hex"]))
+        text = f'<?xml version="1.0" encoding="{name}"?>' + text
     elif mutation == "junk":
         at = draw(st.integers(0, len(text)))
         text = (

@@ -7,6 +7,8 @@ The layout (:func:`make_folders`)::
     root/allowed/meshes/fifo.stl        a FIFO (opening it for reading would block)
     root/allowed/meshes/folder.stl/     a folder named like a mesh
     root/allowed/escape -> root/outside a symlink out
+    root/allowed/meshes/materials_out.obj  an OBJ whose material library is the canary
+    root/allowed/meshes/image_out.dae   a COLLADA file whose image is the canary
     root/outside/canary.stl             a mesh the service must never open
 """
 
@@ -67,6 +69,12 @@ def make_folders(root: Path) -> Folders:
     os.mkfifo(folders.allowed / "meshes" / "fifo.stl")
     (folders.allowed / "meshes" / "folder.stl").mkdir()
     (folders.allowed / "escape").symlink_to(folders.outside, target_is_directory=True)
+    obj = "mtllib ../../outside/canary.stl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\n"
+    (folders.allowed / "meshes" / "materials_out.obj").write_text(obj)
+    image = (
+        f"<library_images><image><init_from>{folders.canary}</init_from></image></library_images>"
+    )
+    (folders.allowed / "meshes" / "image_out.dae").write_text(f"<COLLADA>{image}</COLLADA>")
     return folders
 
 

@@ -25,6 +25,8 @@ from pathlib import Path
 from types import FrameType, TracebackType
 from typing import IO, Any
 
+from viewer.errors import ViewerError
+
 LOOPBACK = "127.0.0.1"
 """The only address the server listens on."""
 START_TIMEOUT = 20.0
@@ -37,7 +39,7 @@ POLL_INTERVAL = 0.5
 """How often :func:`wait_for_interrupt` checks that the server is still running [s]."""
 
 
-class MeshcatServerError(RuntimeError):
+class MeshcatServerError(ViewerError):
     """The meshcat server could not be started or did not answer."""
 
 

@@ -38,6 +38,7 @@ from types import TracebackType
 from typing import IO, Final
 from urllib.parse import urlsplit
 
+from viewer.errors import ViewerError
 from viewer.meshcat_server import LOOPBACK
 
 LOG = logging.getLogger(__name__)
@@ -52,12 +53,14 @@ EXPIRED_MEMORY: Final = 4096
 """How many expired scene ids are remembered, to answer them ``410`` rather than ``404``."""
 STOP_TIMEOUT_S: Final = 5.0
 """Bound on the wait for the server thread to end [s]."""
+HANDLER_TIMEOUT_S: Final = 30.0
+"""How long a connection may stay silent before its handler gives up on it [s]."""
 SCENES_PATH: Final = "/scenes/"
 """Path under which the pages are served."""
 _SCENE_PATH = re.compile(r"/scenes/([0-9a-f]{32})/?")
 
 
-class ScenePagesClosedError(RuntimeError):
+class ScenePagesClosedError(ViewerError):
     """A page was added to (or drawn for) pages that were closed: the worker is stopping."""
 
 
@@ -189,11 +192,16 @@ class ScenePages:
         """
         body = page.encode() if isinstance(page, str) else page
         scene_id = uuid.uuid4().hex
+        file = self.folder / f"{scene_id}.html"
         with self._lock:
             if self._closed:
                 raise ScenePagesClosedError("the scene pages are closed")
-            file = self.folder / f"{scene_id}.html"
-            file.write_bytes(body)
+        # Written outside the lock (a Panda page is ~15 MB), so that pages are served meanwhile.
+        file.write_bytes(body)
+        with self._lock:
+            if self._closed:
+                file.unlink(missing_ok=True)
+                raise ScenePagesClosedError("the scene pages are closed")
             self._kept[scene_id] = _Kept(file, self._clock() + self.limits.ttl_s)
             self._prune()
         return ScenePage(scene_id, f"{self.url}{scene_id}", self.limits.ttl_s)
@@ -324,6 +332,7 @@ class _PageHandler(http.server.BaseHTTPRequestHandler):
 
     server: _PageServer
     server_version = "armplan-scenes"
+    timeout = HANDLER_TIMEOUT_S
 
     def do_GET(self) -> None:
         """Serve the page, or say that it expired or never existed."""
