@@ -294,22 +294,25 @@ def read_process(pid: int, at: float) -> Sample | None:
     return Sample(at, int(statm[1]) * PAGE, fds, threads)
 
 
-def parent_of(pid: int) -> int | None:
-    """The parent of process ``pid`` (from /proc), or ``None`` once it is gone."""
+def _stat(pid: int) -> list[str] | None:
+    """The fields of ``/proc/<pid>/stat`` after the command name (state first), if it exists."""
     try:
         stat = Path(f"/proc/{pid}/stat").read_text()
     except OSError:
         return None
-    return int(stat[stat.rindex(")") + 2 :].split()[1])
+    return stat[stat.rindex(")") + 2 :].split()
+
+
+def parent_of(pid: int) -> int | None:
+    """The parent of process ``pid`` (from /proc), or ``None`` once it is gone."""
+    fields = _stat(pid)
+    return None if fields is None else int(fields[1])
 
 
 def is_alive(pid: int) -> bool:
     """Whether process ``pid`` exists and is not a zombie."""
-    try:
-        stat = Path(f"/proc/{pid}/stat").read_text()
-    except OSError:
-        return False
-    return stat[stat.rindex(")") + 2 :].split()[0] != "Z"
+    fields = _stat(pid)
+    return fields is not None and fields[0] != "Z"
 
 
 @dataclass(frozen=True)

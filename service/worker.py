@@ -163,6 +163,12 @@ class Worker:
             Endpoint.IK: executor.ik,
             Endpoint.SELFTEST: executor.selftest,
         }
+        self._answered_at_once: dict[Endpoint, Callable[[zenoh.Query, str], None]] = {
+            Endpoint.ECHO: self._echo,
+            Endpoint.CANCEL: self._cancel,
+            Endpoint.FILTER: self._filter,
+            Endpoint.STREAM: self._open_stream,
+        }
         self._cancels = CancelFlags()
         self._static = {
             Endpoint.ROBOTS: executor.robots_reply.model_dump_json().encode(),
@@ -292,17 +298,9 @@ class Worker:
 
     def _on_query(self, endpoint: Endpoint, key: str, query: zenoh.Query) -> None:
         """Queue a plan or sweep query, or answer any other query at once; never raises."""
-        if endpoint is Endpoint.ECHO:
-            self._echo(query, key)
-            return
-        if endpoint is Endpoint.CANCEL:
-            self._cancel(query, key)
-            return
-        if endpoint is Endpoint.FILTER:
-            self._filter(query, key)
-            return
-        if endpoint is Endpoint.STREAM:
-            self._open_stream(query, key)
+        answer = self._answered_at_once.get(endpoint)
+        if answer is not None:
+            answer(query, key)
             return
         if endpoint in self._planned:
             attachment = query.attachment
