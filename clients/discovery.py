@@ -21,17 +21,16 @@ class WorkerRegistry:
 
     Args:
         keys: The service's keys.
-        rng: Draws the first turn (so that clients started together spread over the workers);
-            a generator of the registry's own if omitted.
     """
 
-    def __init__(self, keys: Keys, rng: random.Random | None = None) -> None:
+    def __init__(self, keys: Keys) -> None:
         self.keys = keys
         self._cond = threading.Condition()
         self._alive: set[str] = set()
         self._ever_seen = False
         self._inflight: dict[str, list[zenoh.CancellationToken]] = {}
-        self._turn = itertools.count((rng or random.Random()).randrange(1 << 16))
+        # A first turn of its own, so that clients started together spread over the workers.
+        self._turn = itertools.count(random.Random().randrange(1 << 16))
 
     def on_sample(self, sample: zenoh.Sample) -> None:
         """Liveliness callback: a token appeared (PUT) or disappeared (DELETE)."""

@@ -89,11 +89,15 @@ class Keys:
         """Key expression matching every worker's liveliness token."""
         return f"{self.prefix}/worker/*"
 
+    def _tail(self, head: str, key: str) -> str | None:
+        """The one chunk of ``key`` after ``<prefix>/<head>``, or ``None`` if it is not so."""
+        start = f"{self.prefix}/{head}"
+        rest = key[len(start) :] if key.startswith(start) else ""
+        return rest if rest and "/" not in rest else None
+
     def worker_of_token(self, key: str) -> str | None:
         """The worker id of a liveliness token key, or ``None`` if it is not one."""
-        head = f"{self.prefix}/worker/"
-        rest = key[len(head) :] if key.startswith(head) else ""
-        return rest if rest and "/" not in rest else None
+        return self._tail("worker/", key)
 
     def client_token(self, client_id: str) -> str:
         """The liveliness token of client ``client_id``."""
@@ -115,9 +119,7 @@ class Keys:
 
     def world_of_key(self, key: str) -> str | None:
         """The name of a shared world's key, or ``None`` if it is not one."""
-        head = f"{self.prefix}/worlds/"
-        rest = key[len(head) :] if key.startswith(head) else ""
-        return rest if rest and "/" not in rest else None
+        return self._tail("worlds/", key)
 
     def stream_state(self, worker_id: str, stream: str) -> str:
         """Where a filter stream's client puts its states."""
@@ -129,6 +131,4 @@ class Keys:
 
     def client_of_token(self, key: str) -> str | None:
         """The client id of a client's liveliness token key, or ``None`` if it is not one."""
-        head = f"{self.prefix}/client/"
-        rest = key[len(head) :] if key.startswith(head) else ""
-        return rest if rest and "/" not in rest else None
+        return self._tail("client/", key)

@@ -505,6 +505,9 @@ class PlanExecutor:
                 LOG.warning("robot %s is not available on this worker: %s", name, exc)
         self._worlds = {name: planners.load_world(name) for name in planners.shipped_worlds()}
         self._inline_worlds: OrderedDict[str, planners.World] = OrderedDict()
+        # Each executor builds its own world of a shared version: the coal objects of a world
+        # are used by one thread at a time (the planning thread, or the filters').
+        self._shared_built: dict[str, tuple[SharedWorld, planners.World]] = {}
         self._prepared: OrderedDict[bytes, _Prepared] = OrderedDict()
         self.shared_worlds = worlds if worlds is not None else WorldStore.create()
         self.robots_reply = RobotsReply(
@@ -564,7 +567,8 @@ class PlanExecutor:
     def world_entry(self, spec: str | WorldSpec) -> tuple[planners.World, SharedWorld | None]:
         """The world of a request, and the shared world's version it is (``None`` if not one).
 
-        A name is a shipped world's, else a shared world's (its current version). An inline
+        A name is a shipped world's, else a shared world's (its current version, built by this
+        executor once per version). An inline
         world is built once per content (its JSON) and kept among the last
         :data:`WORLD_CACHE_SIZE` used; one the core rejects is not kept.
 
@@ -575,8 +579,15 @@ class PlanExecutor:
         if isinstance(spec, str):
             if spec in self._worlds:
                 return self._worlds[spec], None
-            shared = self.shared_worlds.lookup(spec)
-            return shared.world, shared
+            try:
+                shared = self.shared_worlds.lookup(spec)
+            except planners.UnknownWorldError:
+                self._shared_built.pop(spec, None)
+                raise
+            kept = self._shared_built.get(spec)
+            if kept is None or kept[0] is not shared:
+                kept = self._shared_built[spec] = (shared, build_world(shared.spec, self._worlds))
+            return kept[1], shared
         return self.build_world(spec), None
 
     def build_world(self, spec: WorldSpec) -> planners.World:
@@ -704,7 +715,7 @@ class PlanExecutor:
                 unreached = PlanResponse.from_result(
                     result, request, self.worker_id, elapsed, problem=problem
                 )
-                stamp = self.world_stamp(problem.world)
+                stamp = self.world_stamp(request.world, problem.world)
                 return unreached.model_copy(update={"world_version": stamp}) if stamp else unreached
             solved, asked = answer.configuration, problem.goal_spec
             target = goals.Goal.configuration_goal(problem.robot, solved)
@@ -755,7 +766,7 @@ class PlanExecutor:
             update["provenance"] = provenance(problem.robot, problem.world, named)
         if solved is not None:
             update.update(ik_configuration=solved.tolist(), tool_frame=asked.frame)
-        stamp = self.world_stamp(problem.world)
+        stamp = self.world_stamp(request.world, problem.world)
         if stamp is not None:
             update["world_version"] = stamp
         return response.model_copy(update=update) if update else response
@@ -903,13 +914,18 @@ class PlanExecutor:
             ],
             planning_time_s=float(elapsed),
             worker=self.worker_id,
-            world_version=self.world_stamp(world),
+            world_version=self.world_stamp(request.world, world),
         )
 
-    def world_stamp(self, world: planners.World) -> WorldVersion | None:
-        """Which shared world version ``world`` is, for a reply (``None``: not a shared one)."""
-        entry = self.shared_worlds.version_of(world)
-        return None if entry is None else entry.stamp
+    def world_stamp(self, spec: str | WorldSpec, world: planners.World) -> WorldVersion | None:
+        """Which shared world version ``world`` is, for a reply (``None``: not a shared one).
+
+        Args:
+            spec: The request's world.
+            world: The world it was planned in (built by :meth:`world_entry`).
+        """
+        kept = self._shared_built.get(spec) if isinstance(spec, str) else None
+        return kept[0].stamp if kept is not None and kept[1] is world else None
 
     def sweep(self, payload: bytes, cancel: planners.CancelFlag | None = None) -> SweepResponse:
         """Validate and plan one sweep request, every cell of its grid.

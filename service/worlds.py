@@ -13,9 +13,8 @@ import hashlib
 import logging
 import re
 import threading
-from collections import OrderedDict
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Final
 
 import planners
@@ -29,9 +28,6 @@ WORLD_NAME: Final = re.compile(r"[A-Za-z0-9_.\-]{1,64}")
 """What a shared world's name may be: 1 to 64 letters, digits, ``_``, ``.`` and ``-``."""
 MAX_SHARED_WORLDS: Final = 256
 """Most shared worlds a worker keeps."""
-RECENT_VERSIONS: Final = 64
-"""How many of the last versions taken a store can still name from their built world (a plan
-may have started on a version that was replaced since)."""
 
 
 class InvalidWorldNameError(RequestError):
@@ -83,15 +79,13 @@ class SharedWorld:
         name: Its name.
         version: Its version.
         sha256: SHA-256 of its canonical JSON.
-        spec: The world as put.
-        world: The world as the planners use it (built once per version).
+        spec: The world as put (each executor builds its own world of it).
     """
 
     name: str
     version: int
     sha256: str
     spec: WorldSpec
-    world: planners.World = field(compare=False)
 
     @property
     def stamp(self) -> WorldVersion:
@@ -127,7 +121,6 @@ class WorldStore:
         self.shipped = frozenset(shipped)
         self._lock = threading.Lock()
         self._worlds: dict[str, SharedWorld] = {}
-        self._recent: OrderedDict[int, SharedWorld] = OrderedDict()
         self._listeners: list[WorldListener] = []
 
     @classmethod
@@ -172,9 +165,8 @@ class WorldStore:
         held = self.get(name)
         if held is not None and (held.version, held.sha256) >= (document.version, digest):
             return None
-        entry = SharedWorld(
-            name, document.version, digest, document.world, self._build(document.world)
-        )
+        self._build(document.world)  # a world the planners reject is not taken
+        entry = SharedWorld(name, document.version, digest, document.world)
         with self._lock:
             current = self._worlds.get(name)
             if not entry.newer_than(current):
@@ -186,9 +178,6 @@ class WorldStore:
                     "world",
                 )
             self._worlds[name] = entry
-            self._recent[id(entry.world)] = entry
-            while len(self._recent) > RECENT_VERSIONS:
-                self._recent.popitem(last=False)
             listeners = list(self._listeners)
         for listener in listeners:
             listener(name, entry)
@@ -203,12 +192,6 @@ class WorldStore:
             for listener in listeners:
                 listener(name, None)
         return entry
-
-    def version_of(self, world: planners.World) -> SharedWorld | None:
-        """The shared world version whose built world is ``world`` (``None``: not a recent one)."""
-        with self._lock:
-            entry = self._recent.get(id(world))
-        return entry if entry is not None and entry.world is world else None
 
     def lookup(self, name: str) -> SharedWorld:
         """The current version of ``name``.
