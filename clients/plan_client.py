@@ -679,6 +679,7 @@ class PlanClient:
             with self._lock:
                 self._open[request_id] = worker
         started = time.monotonic()
+        answered = False  # an error reply raised: nothing is left to cancel
         try:
             with flight as token:
                 attachment = request_attachment(request_id, self.client_id, queue_notices=True)
@@ -700,12 +701,10 @@ class PlanClient:
                         if reply.ok is not None:
                             outcome = reply.ok.payload.to_bytes()
                         elif reply.err is not None:
+                            answered = True
                             outcome = self._error(reply.err.payload.to_bytes(), worker)
                         if outcome is not None:
                             break
-                except BaseException:  # KeyboardInterrupt: the caller gives up
-                    self._cancel_open(request_id, "the client was interrupted")
-                    raise
                 finally:
                     watch.end()
                 if outcome is None and watch.expired:
@@ -720,6 +719,10 @@ class PlanClient:
                     f"the client stopped waiting ({outcome.reason}, after {waited:.3g} s)",
                 )
             return outcome
+        except BaseException as exc:  # KeyboardInterrupt or a failure here: the caller gives up
+            if not answered:
+                self._cancel_open(request_id, _gave_up(exc))
+            raise
         finally:
             with self._lock:
                 self._open.pop(request_id, None)
@@ -821,6 +824,13 @@ class PlanClient:
         if error.error.code in RETRYABLE_CODES:
             return _Retry(f"{error.error.code.value}: {error.error.message}", answered=True)
         raise PlanError(error.error, error.worker or worker)
+
+
+def _gave_up(exc: BaseException) -> str:
+    """Why a request is cancelled when its attempt ends by ``exc`` (the cancel's reason)."""
+    if isinstance(exc, KeyboardInterrupt):
+        return "the client was interrupted"
+    return f"the client failed: {type(exc).__name__}"
 
 
 def _start_get(

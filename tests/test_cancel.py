@@ -272,11 +272,7 @@ def test_a_client_that_stops_waiting_cancels_its_plan(service: RunningProcess) -
     ):
         client.plan(LONG, timeout=1.0)
     assert _short_plan_time(service.listening) < ANSWER_BOUND_S
-    deadline = time.monotonic() + 10.0
-    while "cancelled" not in service.log_text() and time.monotonic() < deadline:
-        time.sleep(0.1)
-    assert "the client stopped waiting" in service.log_text()
-    assert "Traceback" not in service.log_text()
+    assert "Traceback" not in service.log_after("the client stopped waiting")
 
 
 def test_a_client_that_closes_cancels_its_plan(service: RunningProcess) -> None:
@@ -297,7 +293,7 @@ def test_a_client_that_closes_cancels_its_plan(service: RunningProcess) -> None:
     asking.join(30.0)
     assert not asking.is_alive()
     assert _short_plan_time(service.listening) < ANSWER_BOUND_S
-    assert "the client closed" in service.log_text()
+    service.log_after("the client closed")
 
 
 def test_ctrl_c_of_armplan_plan_exits_130_and_frees_the_worker(
@@ -325,7 +321,7 @@ def test_ctrl_c_of_armplan_plan_exits_130_and_frees_the_worker(
     assert "interrupted" in lines[0]
     assert b"Traceback" not in err + out
     assert _short_plan_time(service.listening) < ANSWER_BOUND_S
-    assert "the client was interrupted" in service.log_text()
+    service.log_after("the client was interrupted")
 
 
 def test_a_killed_client_s_plan_is_cancelled_when_its_token_disappears(
@@ -335,9 +331,8 @@ def test_a_killed_client_s_plan_is_cancelled_when_its_token_disappears(
         killed = time.monotonic()
         _short_plan_time(service.listening)
         assert time.monotonic() - killed < KILLED_BOUND_S
-    assert f"the client {client_id} went away: cancelled request(s)" in service.log_text()
-    assert "answered cancelled request" in service.log_text()
-    assert "Traceback" not in service.log_text()
+    service.log_after(f"the client {client_id} went away: cancelled request(s)")
+    assert "Traceback" not in service.log_after("answered cancelled request")
 
 
 def test_a_set_flag_cancels_the_cells_a_sweep_plans_one_at_a_time() -> None:

@@ -99,6 +99,19 @@ class RunningProcess:
         """Everything the process wrote so far."""
         return self.log.read_text(errors="replace")
 
+    def log_after(self, text: str, timeout: float = 10.0) -> str:
+        """The log once it holds ``text`` (threads of the process log in their own order).
+
+        Raises:
+            AssertionError: ``text`` did not appear within ``timeout`` [s].
+        """
+        deadline = time.monotonic() + timeout
+        while text not in (log := self.log_text()):
+            if time.monotonic() > deadline:
+                raise AssertionError(f"{text!r} not logged within {timeout} s:\n{log[-2000:]}")
+            time.sleep(0.05)
+        return log
+
     def signal(self, signum: int) -> None:
         """Send ``signum`` to this process (by its PID) if it still runs."""
         if self.process.poll() is None:
