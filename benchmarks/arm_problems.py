@@ -489,11 +489,16 @@ def rrt_summaries(runs: int, peers: Sequence[Path]) -> list[RrtRow]:
 
 def rrt_rows(runs: int, peers: Sequence[Path]) -> str:
     """The table of :func:`rrt_summaries`."""
+    return rrt_table(rrt_summaries(runs, peers))
+
+
+def rrt_table(rows: Sequence[RrtRow]) -> str:
+    """The table of RRT rows, a line each."""
     lines = [
         "problem  planner                     ok   median [ms]   ratio   worst obstacle [m]  "
         "worst self [m]"
     ]
-    for row in rrt_summaries(runs, peers):
+    for row in rows:
         s = row.summary
         lines.append(
             f"{row.problem:8} {row.label:27} {s.successes}/{s.runs}  {s.time_s * 1e3:11.1f}  "

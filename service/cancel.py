@@ -218,6 +218,11 @@ class CancelFlags:
         with self._lock:
             self._gone.pop(client_id, None)
 
+    def cancelled(self) -> int:
+        """How many of the requests held are cancelled (they end at their next step)."""
+        with self._lock:
+            return sum(flag.is_set for flag in self._flags.values())
+
     def __len__(self) -> int:
         with self._lock:
             return len(self._flags)

@@ -1623,7 +1623,10 @@ class QueuedReply(BaseModel):
     model_config = ConfigDict(frozen=True)
 
     version: Literal[1] = Field(default=PROTOCOL_VERSION, description="Protocol version.")
-    ahead: int = Field(description="Requests held before this one (planning or queued).")
+    ahead: int = Field(
+        description="Requests held before this one (planning or queued), not counting the "
+        "cancelled ones (they end at their next step)."
+    )
     wait_s: float = Field(
         description="How long they may plan before this one starts [s]: ahead × the "
         "compute deadline's cap (a bound on their planning; a trajectory's timing, a drawing "

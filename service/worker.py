@@ -309,8 +309,9 @@ class Worker:
             client_id = tag.client_id if tag is not None else None
             with self._lock:
                 stopping = self._stopping
-                ahead = self._pending
-                busy = not stopping and ahead >= self.max_pending
+                busy = not stopping and self._pending >= self.max_pending
+                # A cancelled request ahead ends at its next step: it does not delay this one.
+                ahead = self._pending - self._cancels.cancelled()
                 notify = ahead > 0 and tag is not None and tag.queue_notices
                 if busy:
                     self._rejected += 1

@@ -25,7 +25,7 @@ def test_rrt_rows_cover_p1_to_p4_and_every_armplan_plan_succeeds() -> None:
     for row in rows:
         stalls = row.label == "armplan clfcbf"  # P4's wall: CLF-CBF alone stops in front of it
         assert row.summary.successes == (0 if stalls else 1), row
-    assert "P4       armplan clfcbf + fallback" in AP.rrt_rows(1, ())
+    assert "P4       armplan clfcbf + fallback" in AP.rrt_table(rows)
 
 
 def test_the_wall_stalls_clfcbf_and_its_fallback_goes_around() -> None:

@@ -221,6 +221,7 @@ def test_a_gone_client_s_requests_are_cancelled_and_no_one_else_s() -> None:
     assert own[0].reason == "the client closed"  # a cancel message's reason stays
     assert own[1].reason == f"the client {gone} went away"
     assert not any(f.is_set for f in kept)
+    assert flags.cancelled() == 2
     late_id, back_id = new_request_id(), new_request_id()
     assert flags.register(late_id, gone).is_set  # its query overtaken by the token's end
     flags.client_back(gone)
@@ -228,7 +229,7 @@ def test_a_gone_client_s_requests_are_cancelled_and_no_one_else_s() -> None:
     for r in [*mine, late_id]:
         flags.withdraw(r)
     assert flags.client_gone(gone, "again") == [back_id]
-    assert len(flags) == 3
+    assert len(flags) == 3 and flags.cancelled() == 1
 
 
 # --- the service -----------------------------------------------------------------------------

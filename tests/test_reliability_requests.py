@@ -34,7 +34,7 @@ from zenoh_fixtures import BlockingExecutor, RunningProcess, running, serve_comm
 
 import planners
 import robots
-from clients import PlanClient, PlanError
+from clients import PlanClient, PlanError, ServiceUnavailableError
 from service.keys import Endpoint, Keys
 from service.planning import PlanExecutor
 from service.ports import free_port, tcp_endpoint
@@ -348,6 +348,35 @@ def test_a_request_queued_behind_a_plan_is_waited_for_beyond_the_attempt_timeout
     assert comparable(reply) == {**comparable(expected), "id": "queued"}
     # The request ahead named no client that reads notices: its one reply is its plan.
     assert len(first) == 1 and not first[0].is_error
+
+
+def test_a_request_queued_behind_a_cancelled_plan_is_not_waited_for(
+    service: RunningProcess,
+) -> None:
+    settings = SessionSettings.for_client(connect=(service.listening,))
+    keys = Keys("armplan_queued_cancelled_test")
+    release = threading.Event()
+    held = Worker(settings, keys, BlockingExecutor(new_worker_id(), release))  # ignores cancels
+    timeout = 1.0
+    try:
+        held.start()
+        with PlanClient(
+            service.listening, prefix=keys.prefix, timeout=timeout, attempts=1
+        ) as client:
+            assert client.workers(1, timeout=30.0) == [held.worker_id]
+            with pytest.raises(ServiceUnavailableError):
+                client.plan(VALID)  # given up after 1 s and cancelled, still "planning"
+            wait_for(lambda: held.health().pending == 1, "the cancelled plan held")
+            started = time.monotonic()
+            with pytest.raises(ServiceUnavailableError, match="no reply"):
+                client.plan({**VALID, "id": "behind"})
+            waited = time.monotonic() - started
+    finally:
+        release.set()
+        held.stop()
+    # No queue notice for a cancelled plan ahead (it ends at its next step): one attempt's
+    # timeout, not the MAX_TIME_LIMIT_S a notice would add.
+    assert timeout <= waited < MAX_TIME_LIMIT_S / 2
 
 
 def test_the_client_library_reports_a_too_large_time_limit(service: RunningProcess) -> None:
