@@ -12,6 +12,7 @@ the ``osqp`` package loads (its public headers come with that wheel too).
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
@@ -99,4 +100,8 @@ advance = _extension(
     "trajectories._advance", "trajectories/_advance.cpp", [*LIBRARIES, "dl"], COLLISION
 )
 
-setup(ext_modules=[native, scene, advance])
+# The three extensions compile side by side, one per core.
+setup(
+    ext_modules=[native, scene, advance],
+    options={"build_ext": {"parallel": os.cpu_count() or 1}},
+)
