@@ -444,7 +444,7 @@ class Worker:
         try:
             copy = SharedWorldReply.model_validate_json(body)
             document = SharedWorldDocument(version=copy.world_version.version, world=copy.world)
-            self.worlds.offer(copy.world_version.name, document.model_dump_json().encode())
+            self.worlds.take(copy.world_version.name, document)
         except Exception:  # a copy that cannot be read is left out
             LOG.warning("ignoring a shared world copy that cannot be read", exc_info=True)
 

@@ -160,7 +160,20 @@ class WorldStore:
             planners.PlannerError: A world the planners reject.
         """
         check_name(name, self.shipped)
-        document = SharedWorldDocument.model_validate_json(payload)
+        return self._take(name, SharedWorldDocument.model_validate_json(payload))
+
+    def take(self, name: str, document: SharedWorldDocument) -> SharedWorld | None:
+        """Take an already read ``document`` for ``name``, as :meth:`offer` does a payload.
+
+        Raises:
+            InvalidWorldNameError: ``name`` is not allowed.
+            planners.PlannerError: A world the planners reject.
+        """
+        check_name(name, self.shipped)
+        return self._take(name, document)
+
+    def _take(self, name: str, document: SharedWorldDocument) -> SharedWorld | None:
+        """Take ``document`` for the checked ``name`` if it is newer than what is held."""
         digest = world_hash(document.world)
         held = self.get(name)
         if held is not None and (held.version, held.sha256) >= (document.version, digest):
