@@ -312,20 +312,33 @@ class SafetyFilter:
         ref = qp.qdot_ref
         data = qp.data
         shift = qp.values(ref)
-        h_min, closest = self._closest(qp.h)
         with np.errstate(invalid="ignore"):
             keeps = bool(np.all((shift >= data.lower) & (shift <= data.upper)))
         if keeps:
-            why = "the reference keeps every row"
-            return FilterResult(FilterStatus.OK, ref.copy(), ref, (), h_min, closest, why)
+            return self._unmodified(ref, qp.h, None, 0)
         sol = self._solver.solve_arrays(data.A_data, data.lower - shift, data.upper - shift)
         if sol.velocity is None:
-            why = f"no velocity keeps every row ({sol.status}): zero velocity"
-            zero = np.zeros(ref.size)
-            return FilterResult(
-                FilterStatus.INFEASIBLE, zero, ref, (), h_min, closest, why, sol.iterations
-            )
+            return self._unmodified(ref, qp.h, sol.status, sol.iterations)
         return self._modified(qp, ref + sol.velocity, sol.iterations)
+
+    def _unmodified(
+        self, ref: FloatArray, h: FloatArray, failure: str | None, iterations: int
+    ) -> FilterResult:
+        """The reference kept (``failure`` is ``None``), or zero velocity when no QP answer.
+
+        Args:
+            ref: The reference velocity.
+            h: The barrier values.
+            failure: The QP's status when it found no velocity, else ``None``.
+            iterations: The QP's iterations.
+        """
+        h_min, closest = self._closest(h)
+        if failure is None:
+            why = "the reference keeps every row"
+            return FilterResult(FilterStatus.OK, ref.copy(), ref, (), h_min, closest, why)
+        why = f"no velocity keeps every row ({failure}): zero velocity"
+        zero = np.zeros(ref.size)
+        return FilterResult(FilterStatus.INFEASIBLE, zero, ref, (), h_min, closest, why, iterations)
 
     def _modified(
         self, qp: FilterQp, qdot: FloatArray, iterations: int, values: FloatArray | None = None
@@ -368,13 +381,7 @@ class SafetyFilter:
                 out.upper.copy()), held.copy(), out.h.copy(), self._columns,
             )  # fmt: skip
             return self._modified(qp, out.qdot.copy(), iterations, out.values)
-        h_min, closest = self._closest(out.h)
-        if code == 0:
-            why = "the reference keeps every row"
-            return FilterResult(FilterStatus.OK, ref.copy(), ref, (), h_min, closest, why)
-        why = f"no velocity keeps every row ({status}): zero velocity"
-        zero = np.zeros(ref.size)
-        return FilterResult(FilterStatus.INFEASIBLE, zero, ref, (), h_min, closest, why, iterations)
+        return self._unmodified(ref, out.h, None if code == 0 else status, iterations)
 
     def _closest(self, h: FloatArray) -> tuple[float, str]:
         """The smallest of the barrier values ``h`` and its row's label."""
