@@ -91,12 +91,11 @@ class WorkerRegistry:
             flight.registered = True
             return flight
 
-    def in_flight(self, worker: str | None) -> InFlight:
+    def in_flight(self, worker: str) -> InFlight:
         """A cancellation token for one request to ``worker``, cancelled if it disappears.
 
         Use as a context manager: the token is registered on entry (unless
-        :meth:`reserve` did) and withdrawn on exit. ``None`` (a request on a shared key)
-        gives a token that is never cancelled.
+        :meth:`reserve` did) and withdrawn on exit.
         """
         return InFlight(self, worker)
 
@@ -118,25 +117,24 @@ class InFlight:
     """One request in flight to a worker of a :class:`WorkerRegistry` (a context manager).
 
     Attributes:
-        worker: The worker asked, or ``None`` for a request on a shared key.
+        worker: The worker asked.
         token: Cancelled when the worker disappears.
         registered: Whether the request is already counted in flight.
     """
 
     __slots__ = ("registered", "registry", "token", "worker")
 
-    def __init__(self, registry: WorkerRegistry, worker: str | None) -> None:
+    def __init__(self, registry: WorkerRegistry, worker: str) -> None:
         self.registry = registry
         self.worker = worker
         self.token = zenoh.CancellationToken()
         self.registered = False
 
     def __enter__(self) -> zenoh.CancellationToken:
-        if self.worker is not None and not self.registered:
+        if not self.registered:
             self.registry._register(self.worker, self.token)
             self.registered = True
         return self.token
 
     def __exit__(self, *_exc: object) -> None:
-        if self.worker is not None:
-            self.registry._withdraw(self.worker, self.token)
+        self.registry._withdraw(self.worker, self.token)

@@ -558,7 +558,7 @@ class PlanClient:
         payload: bytes,
         timeout: float | None,
         on_progress: Callable[[ProgressReply], None] | None = None,
-    ) -> tuple[bytes, str | None]:
+    ) -> tuple[bytes, str]:
         """Ask the workers in turn until one answers; the reply payload and who answered.
 
         An attempt that failed before its wait ran out (``unavailable``, the worker vanished,
@@ -582,7 +582,7 @@ class PlanClient:
                 failures.append(f"no worker came back within {wait:g} s")
                 break
             worker = flight.worker
-            key = self.keys.worker(worker, endpoint) if worker else self.keys.shared(endpoint)
+            key = self.keys.worker(worker, endpoint)
             outcome = (
                 self._ask_at_once(session, key, flight, payload, wait)
                 if endpoint in ANSWERED_AT_ONCE
@@ -590,10 +590,9 @@ class PlanClient:
             )
             if isinstance(outcome, bytes):
                 return outcome, worker
-            failures.append(f"{worker or key}: {outcome.reason}")
-            LOG.info("no answer from %s (%s)", worker or key, outcome.reason)
-            if worker is not None:
-                tried.add(worker)
+            failures.append(f"{worker}: {outcome.reason}")
+            LOG.info("no answer from %s (%s)", worker, outcome.reason)
+            tried.add(worker)
             if not outcome.waited and attempt + 1 < self.attempts:
                 quick += 1
                 time.sleep(self.backoff.delay(quick))
@@ -675,9 +674,8 @@ class PlanClient:
         """
         worker = flight.worker
         request_id = new_request_id()
-        if worker is not None:
-            with self._lock:
-                self._open[request_id] = worker
+        with self._lock:
+            self._open[request_id] = worker
         started = time.monotonic()
         answered = False  # an error reply raised: nothing is left to cancel
         try:
@@ -814,7 +812,7 @@ class PlanClient:
         return False
 
     @staticmethod
-    def _error(body: bytes, worker: str | None) -> _Retry:
+    def _error(body: bytes, worker: str) -> _Retry:
         """Raise the service's error reply, or say why another worker should be asked."""
         try:
             error = ErrorReply.model_validate_json(body)
