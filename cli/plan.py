@@ -5,9 +5,10 @@ from __future__ import annotations
 import argparse
 import io
 import json
+import math
 import sys
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Final, TextIO, TypeVar
 
@@ -89,6 +90,51 @@ def add_client_arguments(
         metavar="S",
         help="seconds to wait for a worker to register before saying that none is",
     )
+    parser.add_argument(
+        "--collision-model",
+        metavar="NAME",
+        help="collision model of the robot, e.g. meshes for the Panda; sets the request's "
+        "collision_model (default: the request's, else the robot's)",
+    )
+    parser.add_argument(
+        "--fixed-joint",
+        action="append",
+        type=fixed_joint,
+        metavar="NAME=VALUE",
+        help="fix a joint the robot's model locks at VALUE [rad] or [m], e.g. "
+        "panda_finger_joint1=0.04, repeatable; added to the request's fixed_joints "
+        "(default: the request's, else neutral)",
+    )
+
+
+def fixed_joint(text: str) -> tuple[str, float]:
+    """A ``--fixed-joint NAME=VALUE`` option as its joint name and value.
+
+    Raises:
+        argparse.ArgumentTypeError: Not ``NAME=VALUE`` with a number as VALUE.
+    """
+    name, sep, value = text.partition("=")
+    try:
+        number = float(value)
+    except ValueError:
+        number = float("nan")
+    if not sep or not name.strip() or not math.isfinite(number):
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: write NAME=VALUE with a finite number as VALUE [rad] or [m], e.g. "
+            "panda_finger_joint1=0.04"
+        )
+    return name.strip(), number
+
+
+def robot_options(args: argparse.Namespace) -> dict[str, object]:
+    """The request fields that ``--collision-model`` and ``--fixed-joint`` set."""
+    options: dict[str, object] = {}
+    if getattr(args, "collision_model", None) is not None:
+        options["collision_model"] = args.collision_model
+    fixed: list[tuple[str, float]] | None = getattr(args, "fixed_joint", None)
+    if fixed:
+        options["fixed_joints"] = dict(fixed)
+    return options
 
 
 def add_plan_arguments(parser: argparse.ArgumentParser) -> None:
@@ -301,7 +347,7 @@ def _request_reply(
     """
     command = f"armplan {args.command}"
     try:
-        payload = _read_request(args.request, stdin)
+        payload = _asking(_read_request(args.request, stdin), robot_options(args))
     except OSError as exc:
         print(f"{command}: cannot read the request: {exc}", file=sys.stderr)
         return EXIT_USAGE
@@ -356,11 +402,12 @@ def run_sweep(
     return EXIT_OK
 
 
-def _asking(payload: bytes, asked: dict[str, bool]) -> bytes:
+def _asking(payload: bytes, asked: Mapping[str, object]) -> bytes:
     """The request of ``payload`` with the ``asked`` fields set.
 
-    Unchanged if nothing is asked, or if the payload is not a JSON object (the service's error
-    reply then says why).
+    An asked object is merged into the request's object of that field (``fixed_joints``), its
+    entries first. Unchanged if nothing is asked, or if the payload is not a JSON object (the
+    service's error reply then says why).
     """
     if not asked:
         return payload
@@ -370,7 +417,13 @@ def _asking(payload: bytes, asked: dict[str, bool]) -> bytes:
         return payload
     if not isinstance(request, dict):
         return payload
-    return json.dumps({**request, **asked}).encode()
+    merged = {
+        name: {**request[name], **value}
+        if isinstance(value, dict) and isinstance(request.get(name), dict)
+        else value
+        for name, value in asked.items()
+    }
+    return json.dumps({**request, **merged}).encode()
 
 
 def _plan_showing_progress(client: PlanClient, payload: bytes) -> PlanResponse:
@@ -415,7 +468,7 @@ def run_plan(
         if path is not None and not path.parent.is_dir():
             print(f"armplan plan: {flag} {path}: no folder {path.parent}", file=sys.stderr)
             return EXIT_USAGE
-    asked = {"provenance": True} if save is not None else {}
+    asked: dict[str, object] = {"provenance": True} if save is not None else {}
     if getattr(args, "progress", False):
         asked["progress"] = True
 

@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 import planners
 import robots
 from service.planning import build_world, parse_request
-from service.protocol import PlanResponse, UrdfRobotSpec
+from service.protocol import PlanResponse, RobotRequest
 from viewer.meshcat_server import MeshcatServer, wait_for_interrupt
 from viewer.motion import TimedMotion
 from viewer.scene import draw_plan, export_html, finite_prefix
@@ -26,16 +26,29 @@ from viewer.scene import draw_plan, export_html, finite_prefix
 FloatArray = NDArray[np.float64]
 
 
-def local_robot(spec: str | UrdfRobotSpec) -> robots.Robot:
+def local_robot(request: RobotRequest) -> robots.Robot:
     """The robot of a request, loaded here: by name, or from its URDF file.
 
+    The request's ``collision_model`` and ``fixed_joints`` are those of the robot loaded.
+
     Raises:
-        robots.RobotError: No such robot, or its URDF cannot be loaded here.
+        robots.RobotError: No such robot, or its URDF cannot be loaded here (or the options
+            are not the robot's).
     """
+    spec = request.robot
     if isinstance(spec, str):
-        return robots.load(spec)
+        return robots.load(
+            spec, collision_model=request.collision_model, fixed_joints=request.fixed_joints
+        )
     return robots.load_urdf(
-        spec.urdf, spec.tool_frame, spec.package_dirs, task_dim=spec.task_dim, name=spec.name
+        spec.urdf,
+        spec.tool_frame,
+        spec.package_dirs,
+        locked_joints=spec.locked_joints,
+        fixed_joints=request.fixed_joints,
+        collision_model=request.collision_model,
+        task_dim=spec.task_dim,
+        name=spec.name,
     )
 
 
@@ -74,7 +87,7 @@ class ReplyView:
             ValueError: The request does not validate here, or the plan has no finite point.
         """
         request = parse_request(payload)
-        robot = local_robot(request.robot)
+        robot = local_robot(request)
         world = build_world(request.world)
         target = request.target(robot)
         given = target.position

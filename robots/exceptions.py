@@ -94,3 +94,76 @@ class StaleStateError(RobotError):
         )
         self.stamp = stamp
         self.current = current
+
+
+class UnknownCollisionModelError(RobotError):
+    """A collision model that the robot does not have.
+
+    Attributes:
+        field: ``collision_model``.
+        robot: The robot's name.
+        value: The model that was asked for.
+        known: The robot's collision models.
+    """
+
+    field = "collision_model"
+
+    def __init__(self, robot: str, value: str, known: Sequence[str]) -> None:
+        self.robot = robot
+        self.value = value
+        self.known = tuple(known)
+        super().__init__(
+            f"collision_model = {value!r} is not a collision model of robot {robot!r}; "
+            f"choose one of: {', '.join(self.known)}"
+        )
+
+
+class FixedJointError(RobotError):
+    """A value of ``fixed_joints`` that the robot cannot take.
+
+    Attributes:
+        field: ``fixed_joints``.
+        allowed: The names the field allows, when the error is about a name (else empty).
+    """
+
+    field = "fixed_joints"
+
+    def __init__(self, message: str, allowed: Sequence[str] = ()) -> None:
+        self.allowed = tuple(allowed)
+        super().__init__(message)
+
+
+class UnknownFixedJointError(FixedJointError):
+    """A joint of ``fixed_joints`` that is not one of the robot's locked joints.
+
+    Attributes:
+        joint: The name that was given.
+    """
+
+    def __init__(self, robot: str, joint: str, lockable: Sequence[str]) -> None:
+        self.joint = joint
+        if lockable:
+            which = f"the lockable joints are: {', '.join(lockable)}"
+        else:
+            which = f"robot {robot!r} has no lockable joints"
+        super().__init__(
+            f"fixed_joints: {joint!r} is not a locked joint of robot {robot!r}; {which}",
+            lockable,
+        )
+
+
+class FixedJointLimitError(FixedJointError):
+    """A value of ``fixed_joints`` outside its joint's position limits.
+
+    Attributes:
+        joint: The joint.
+        value: The value that was given [rad] or [m].
+    """
+
+    def __init__(self, joint: str, value: float, lower: float, upper: float) -> None:
+        self.joint = joint
+        self.value = value
+        super().__init__(
+            f"fixed_joints: joint {joint!r} = {value:.6g} is outside its limits "
+            f"[{lower:.6g}, {upper:.6g}]"
+        )

@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
 from pathlib import Path
+from types import MappingProxyType
 from typing import Final
 
 import numpy as np
@@ -12,15 +13,21 @@ import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from robots.exceptions import (
+    FixedJointLimitError,
     NonFiniteError,
     OutOfLimitsError,
     RobotDataError,
     StaleStateError,
+    UnknownCollisionModelError,
+    UnknownFixedJointError,
     UnknownFrameError,
     WrongDimensionError,
 )
 
 FloatArray = NDArray[np.float64]
+
+URDF_COLLISION_MODEL: Final = "urdf"
+"""Name of the one collision model of a robot loaded from any URDF: the file's own."""
 
 
 @dataclass(frozen=True)
@@ -46,6 +53,39 @@ class KinematicState:
 
 
 @dataclass(frozen=True)
+class LockedJoint:
+    """A joint the planning model locks (e.g. a gripper's finger), and the value it is fixed at.
+
+    Attributes:
+        name: Joint name.
+        lower: Lower position limit [rad] or [m].
+        upper: Upper position limit [rad] or [m].
+        neutral: Value it is fixed at unless told (Pinocchio's neutral) [rad] or [m].
+        value: Value it is fixed at in this robot [rad] or [m].
+    """
+
+    name: str
+    lower: float
+    upper: float
+    neutral: float
+    value: float
+
+
+@dataclass(frozen=True)
+class RobotVariant:
+    """Which collision model and fixed joint values a robot is loaded with.
+
+    Attributes:
+        collision_model: Name of the collision model.
+        fixed_joints: ``(joint, value)`` of every lockable joint, in the robot's order
+            [rad] or [m].
+    """
+
+    collision_model: str
+    fixed_joints: tuple[tuple[str, float], ...]
+
+
+@dataclass(frozen=True)
 class RobotInfo:
     """What a listing shows of a robot.
 
@@ -60,6 +100,10 @@ class RobotInfo:
         task_dim: Number of coordinates of a goal.
         collision_bodies: Names of the collision geometries.
         default_protect: ``tool`` or ``body``, what a problem protects unless told.
+        collision_model: Name of the collision model loaded.
+        collision_models: Names of the collision models the robot can be loaded with.
+        lockable_joints: The locked joints that take a fixed value, with their limits and
+            the values they are fixed at.
     """
 
     name: str
@@ -72,6 +116,9 @@ class RobotInfo:
     task_dim: int
     collision_bodies: tuple[str, ...]
     default_protect: str
+    collision_model: str
+    collision_models: tuple[str, ...]
+    lockable_joints: tuple[LockedJoint, ...]
 
 
 def _frozen(values: object) -> FloatArray:
@@ -153,6 +200,58 @@ def _self_pairs(
     return tuple(sorted(pairs))
 
 
+def _locked(model: pin.Model, names: Sequence[str]) -> tuple[list[int], tuple[LockedJoint, ...]]:
+    """The ids of the joints to lock, and the lockable ones (of one coordinate) at neutral.
+
+    Raises:
+        UnknownFrameError: A name is not a joint of ``model``.
+    """
+    known = [str(n) for n in list(model.names)[1:]]
+    ids = []
+    for joint in names:
+        if not model.existJointName(joint):
+            raise UnknownFrameError("locked_joints", joint, known)
+        ids.append(model.getJointId(joint))
+    neutral = pin.neutral(model)
+    lockable = []
+    for joint, index in zip(names, ids, strict=True):
+        if model.joints[index].nq != 1:  # a continuous or free joint stays at its neutral
+            continue
+        i = model.joints[index].idx_q
+        value = float(neutral[i])
+        lower, upper = float(model.lowerPositionLimit[i]), float(model.upperPositionLimit[i])
+        lockable.append(LockedJoint(joint, lower, upper, value, value))
+    return ids, tuple(lockable)
+
+
+def _fixed_values(
+    robot: str, lockable: Sequence[LockedJoint], fixed: Mapping[str, float] | None
+) -> tuple[float, ...]:
+    """The value of every lockable joint: the one ``fixed`` gives, else its neutral value.
+
+    Args:
+        robot: The robot's name, for errors.
+        lockable: The robot's lockable joints.
+        fixed: Values by joint name [rad] or [m]; ``None`` or empty: every joint at neutral.
+
+    Raises:
+        UnknownFixedJointError: A name is not a lockable joint.
+        FixedJointLimitError: A value is outside its joint's limits (or not a number).
+    """
+    given = dict(fixed or {})
+    names = [j.name for j in lockable]
+    for name in given:
+        if name not in names:
+            raise UnknownFixedJointError(robot, name, names)
+    values = []
+    for joint in lockable:
+        value = float(given.get(joint.name, joint.neutral))
+        if joint.name in given and not joint.lower <= value <= joint.upper:
+            raise FixedJointLimitError(joint.name, value, joint.lower, joint.upper)
+        values.append(value)
+    return tuple(values)
+
+
 class Robot:
     """Owns a robot's Pinocchio model, data and geometry models.
 
@@ -169,6 +268,8 @@ class Robot:
         task_dim: Number of task-space coordinates a goal has (2 for planar robots, else 3).
         description: One line for listings.
         srdf: The SRDF whose disabled collision pairs :attr:`self_pairs` leaves out, if any.
+        collision_model_name: Name of the collision model loaded (which URDF of the robot).
+        collision_model_names: Names of the collision models the robot can be loaded with.
         default_protect: ``tool`` (planar robots, and robots without collision geometry) or
             ``body`` (spatial arms): what a problem keeps clear of obstacles unless told
             otherwise.
@@ -179,16 +280,24 @@ class Robot:
         tool_frame: Frame whose origin is the tool point.
         task_dim: Number of coordinates of a goal.
         package_dirs: Folders that contain the packages of ``package://`` mesh paths.
-        locked_joints: Joints fixed at their neutral value (e.g. a gripper's fingers); the
-            kinematic and geometry models are reduced with ``pin.buildReducedModel``.
+        locked_joints: Joints fixed (e.g. a gripper's fingers): the kinematic and geometry
+            models are reduced with ``pin.buildReducedModel`` at the reference configuration
+            that holds them at their ``fixed_joints`` values, the others at neutral.
+        fixed_joints: Values of locked joints of one coordinate (revolute, prismatic)
+            [rad] or [m], within their limits; the omitted ones take their neutral value.
         description: One line for listings.
         srdf: Path of an SRDF file whose ``disable_collisions`` entries name the link pairs
             that never collide (or need not be checked).
         text: The URDF document to parse instead of reading ``urdf`` (which then only names
             the robot's file and folder).
+        collision_model_name: Name of the collision model ``urdf`` holds.
+        collision_model_names: Names of every collision model of the robot;
+            ``(collision_model_name,)`` if empty.
 
     Raises:
         UnknownFrameError: ``tool_frame`` or a locked joint is not in the model.
+        UnknownFixedJointError: A joint of ``fixed_joints`` is not a lockable joint.
+        FixedJointLimitError: A value of ``fixed_joints`` is outside its joint's limits.
         RobotDataError: ``srdf`` is not a file.
     """
 
@@ -201,9 +310,12 @@ class Robot:
         package_dirs: list[str] | None = None,
         *,
         locked_joints: Sequence[str] = (),
+        fixed_joints: Mapping[str, float] | None = None,
         description: str = "",
         srdf: Path | None = None,
         text: str | None = None,
+        collision_model_name: str = URDF_COLLISION_MODEL,
+        collision_model_names: Sequence[str] = (),
     ) -> None:
         if srdf is not None and not Path(srdf).is_file():
             raise RobotDataError(f"srdf = {str(srdf)!r}: no such file")
@@ -220,14 +332,17 @@ class Robot:
                 pin.buildGeomFromUrdfString(model, text, kind, package_dirs=dirs)
                 for kind in (pin.GeometryType.COLLISION, pin.GeometryType.VISUAL)
             )
-        if locked_joints:
-            known = [str(n) for n in list(model.names)[1:]]
-            for joint in locked_joints:
-                if not model.existJointName(joint):
-                    raise UnknownFrameError("locked_joints", joint, known)
-            ids = [model.getJointId(j) for j in locked_joints]
+        self.collision_model_name = collision_model_name
+        self.collision_model_names = tuple(collision_model_names) or (collision_model_name,)
+        ids, lockable = _locked(model, locked_joints)
+        values = _fixed_values(name, lockable, fixed_joints)
+        self._locked = tuple(replace(j, value=v) for j, v in zip(lockable, values, strict=True))
+        if ids:
+            reference = pin.neutral(model)
+            for joint, value in zip(lockable, values, strict=True):
+                reference[model.joints[model.getJointId(joint.name)].idx_q] = value
             model, (collision, visual) = pin.buildReducedModel(
-                model, [collision, visual], ids, pin.neutral(model)
+                model, [collision, visual], ids, reference
             )
         self.model, self.collision_model, self.visual_model = model, collision, visual
         if not self.model.existFrame(tool_frame):
@@ -284,6 +399,47 @@ class Robot:
         return self._velocity
 
     @property
+    def lockable_joints(self) -> tuple[str, ...]:
+        """Names of the locked joints that :attr:`fixed_joints` gives values of."""
+        return tuple(j.name for j in self._locked)
+
+    @property
+    def fixed_joints(self) -> Mapping[str, float]:
+        """Value of every lockable joint in this robot, neutral ones included [rad] or [m].
+
+        A read-only mapping, in the order of :attr:`lockable_joints`.
+        """
+        return MappingProxyType({j.name: j.value for j in self._locked})
+
+    @property
+    def variant(self) -> RobotVariant:
+        """The collision model and fixed joint values this robot was loaded with."""
+        return RobotVariant(
+            self.collision_model_name, tuple((j.name, j.value) for j in self._locked)
+        )
+
+    def variant_for(
+        self, collision_model: str | None = None, fixed_joints: Mapping[str, float] | None = None
+    ) -> RobotVariant:
+        """The variant a request asks for, checked against this robot's choices.
+
+        Args:
+            collision_model: One of :attr:`collision_model_names`; this robot's if ``None``.
+            fixed_joints: Values of lockable joints [rad] or [m]; the omitted ones take their
+                neutral value (not this robot's).
+
+        Raises:
+            UnknownCollisionModelError: The robot has no such collision model.
+            UnknownFixedJointError: A joint of ``fixed_joints`` is not a lockable joint.
+            FixedJointLimitError: A value of ``fixed_joints`` is outside its joint's limits.
+        """
+        model = self.collision_model_name if collision_model is None else collision_model
+        if model not in self.collision_model_names:
+            raise UnknownCollisionModelError(self.name, model, self.collision_model_names)
+        values = _fixed_values(self.name, self._locked, fixed_joints)
+        return RobotVariant(model, tuple(zip(self.lockable_joints, values, strict=True)))
+
+    @property
     def self_pairs(self) -> tuple[tuple[int, int], ...]:
         """Pairs of collision geometries to check against each other, sorted.
 
@@ -307,6 +463,9 @@ class Robot:
             task_dim=self.task_dim,
             collision_bodies=tuple(str(g.name) for g in self.collision_model.geometryObjects),
             default_protect=self.default_protect,
+            collision_model=self.collision_model_name,
+            collision_models=self.collision_model_names,
+            lockable_joints=self._locked,
         )
 
     def convex_geometries(self) -> list[object]:

@@ -245,6 +245,20 @@ def error_detail(exc: BaseException) -> ErrorDetail:
                 field="world",
                 allowed=list(exc.choices),
             )
+        case robots.UnknownCollisionModelError():
+            return ErrorDetail(
+                code=ErrorCode.INVALID_REQUEST,
+                message=str(exc),
+                field=exc.field,
+                allowed=list(exc.known),
+            )
+        case robots.FixedJointError():
+            return ErrorDetail(
+                code=ErrorCode.INVALID_REQUEST,
+                message=str(exc),
+                field=exc.field,
+                allowed=list(exc.allowed) or None,
+            )
         case robots.UnknownFrameError():
             # Only a request's URDF robot is loaded while answering: its field is under robot.
             return ErrorDetail(

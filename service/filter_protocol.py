@@ -16,8 +16,10 @@ from pydantic_core import PydanticCustomError
 import planners
 from service.protocol import (
     PROTOCOL_VERSION,
+    CollisionModelField,
     ErrorDetail,
     Finite,
+    FixedJointsField,
     Message,
     NonNegative,
     Positive,
@@ -87,6 +89,8 @@ class FilterFields(Message):
         default=None, max_length=128, description="Caller's tag, echoed back in the reply."
     )
     robot: RobotField = Field(description="Robot name (see the robots key), or a URDF robot.")
+    collision_model: CollisionModelField = None
+    fixed_joints: FixedJointsField = None
     world: WorldField = Field(
         default="sphereworld",
         description="A shipped world by name, a shared world by name, or an inline world.",

@@ -78,7 +78,7 @@ class FilterEngine:
             robots.RobotError: Unknown robot.
             planners.PlannerError: Unknown world, or a setting the filter cannot use.
         """
-        robot = self._robots.robot(fields.robot)
+        robot = self._robots.robot_of(fields)
         world, shared = self._robots.world_entry(fields.world)
         protect = planners.Protect.parse(fields.protect or robot.default_protect)
         margin = fields.margin if fields.margin is not None else (

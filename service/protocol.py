@@ -25,9 +25,10 @@ A :class:`SweepRequest` asks for one plan per cell of a parameter grid (planners
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from enum import StrEnum
 from pathlib import PurePath
-from typing import TYPE_CHECKING, Annotated, Any, Final, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Final, Literal, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -47,6 +48,7 @@ import goals
 import planners
 import robots
 from planners import PlanResult, Problem, Status
+from planners.params import PROGRESS_RATIO, SPATIAL_PROGRESS_WINDOW
 from planners.sweep import SweepGrid, SweepResult
 from selftest.versions import installed_versions
 from service.cancel import CancelReply, CancelRequest
@@ -94,6 +96,8 @@ MAX_RATE_HZ: Final = 1000.0
 """Highest sampling rate of a trajectory's points [Hz]."""
 MAX_IK_ATTEMPTS: Final = 64
 """Most seeds an inverse-kinematics request may ask for."""
+MAX_LOCKED_JOINTS: Final = 32
+"""Most joints a request may lock (a URDF robot's ``locked_joints``) or fix (``fixed_joints``)."""
 POSITION_GOAL_TAG: Final = "position_goal"
 """Validation tag of a goal given as a list, a tool position (dropped from error paths)."""
 OBJECT_GOAL_TAG: Final = "object_goal"
@@ -228,6 +232,36 @@ ScaleField = Annotated[float, Field(gt=0.0, le=1.0), BeforeValidator(_reject_non
 """A scale of limits, in (0, 1]."""
 TrajectoryRate = Annotated[float, Field(gt=0.0, le=1000.0), BeforeValidator(_reject_non_finite)]
 """A sampling rate [Hz], in (0, :data:`MAX_RATE_HZ`]."""
+JointName = Annotated[str, Field(min_length=1, max_length=256)]
+"""The name of a joint of a robot's model."""
+CollisionModelField = Annotated[
+    str | None,
+    Field(
+        min_length=1,
+        max_length=64,
+        description=(
+            "Collision model of the robot: capsules (the default) or meshes (convex hulls of "
+            "the collision meshes, box fingers) for the Panda, the one model of the other "
+            "robots (the robots key lists each robot's collision_models; urdf for a URDF "
+            "robot); the robot's default if omitted."
+        ),
+    ),
+]
+"""The collision model a request asks for (``None``: the robot's default)."""
+FixedJointsField = Annotated[
+    dict[JointName, Finite] | None,
+    Field(
+        max_length=MAX_LOCKED_JOINTS,
+        description=(
+            "Values of joints the planning model locks [rad] or [m], within their limits, e.g. "
+            'the Panda\'s fingers open {"panda_finger_joint1": 0.04, "panda_finger_joint2": '
+            "0.04} (the robots key lists each robot's lockable_joints; a URDF robot's are its "
+            "locked_joints); the omitted ones keep their neutral value (the Panda's fingers "
+            "closed, 0)."
+        ),
+    ),
+]
+"""The values a request fixes locked joints at (``None``: every one at neutral)."""
 
 
 class Message(BaseModel):
@@ -429,6 +463,14 @@ class UrdfRobotSpec(Message):
             "Goal coordinates: 3 for a spatial arm, 2 for a robot that moves in the plane z = 0."
         ),
     )
+    locked_joints: list[JointName] = Field(
+        default_factory=list,
+        max_length=MAX_LOCKED_JOINTS,
+        description=(
+            "Joints the planning model locks (e.g. a gripper's fingers), at their neutral value "
+            "unless the request's fixed_joints gives others."
+        ),
+    )
 
     @property
     def name(self) -> str:
@@ -534,6 +576,22 @@ RobotField = Annotated[
 """A robot by name, or a URDF robot."""
 
 
+class RobotRequest(Protocol):
+    """A request that names a robot and the variant of it to load (plan, IK, sweep, filter)."""
+
+    @property
+    def robot(self) -> str | UrdfRobotSpec:
+        """The robot's name, or its URDF file."""
+
+    @property
+    def collision_model(self) -> str | None:
+        """The collision model asked for (``None``: the robot's default)."""
+
+    @property
+    def fixed_joints(self) -> Mapping[str, float] | None:
+        """The values of locked joints asked for [rad] or [m] (``None``: neutral)."""
+
+
 class PotentialSpec(Message):
     """Shape and weight of the total potential ``U = U_attr + α Σ U_rep``."""
 
@@ -570,6 +628,8 @@ class TargetFields(Message):
             "robot on the service's host (when the service allows it)."
         )
     )
+    collision_model: CollisionModelField = None
+    fixed_joints: FixedJointsField = None
     goal: GoalField = Field(
         description=(
             "Tool position, task_dim values (2 for planar) [m]; or an object: "
@@ -707,6 +767,19 @@ class PlanRequest(TargetFields):
         json_schema_extra={"maximum": MAX_TIME_LIMIT_S},
     )
     tolerance: NonNegative = Field(default=1e-3, description="Stop when |control| < tolerance.")
+    progress_window: int | None = Field(
+        default=None,
+        ge=0,
+        le=MAX_NB_STEPS,
+        description=(
+            "No-progress rule of a potential or clfcbf plan [steps]: the plan stops stalled "
+            "where its best goal error (the distance to a position goal, the norm of a pose or "
+            f"configuration goal's error) has fallen by less than {PROGRESS_RATIO * 100:g}% over "
+            "this many steps while farther than ten times the goal's tolerances from it, so "
+            "that a stuck plan gives way to the fallback early; 0 for no such stop. "
+            f"{SPATIAL_PROGRESS_WINDOW} on spatial arms and off on planar robots if omitted."
+        ),
+    )
     c_v: Positive = Field(default=1.0, description="CLF rate c_V (clfcbf).")
     c_h: Positive = Field(default=1.0, description="CBF rate c_h (clfcbf).")
     m: Positive | None = Field(
@@ -853,6 +926,12 @@ class PlanRequest(TargetFields):
             orientation_tolerance=self.orientation_tolerance,
             joint_tolerance=self.joint_tolerance,
             stop_at_goal=defaults.stop_at_goal,
+            progress_window=(
+                defaults.progress_window
+                if self.progress_window is None
+                else self.progress_window or None
+            ),
+            progress_ratio=defaults.progress_ratio,
         )
 
     def clfcbf_params(self) -> planners.ClfCbfParams:
@@ -928,6 +1007,8 @@ class SweepRequest(Message):
         default=None, max_length=128, description="Caller's tag, echoed back in the reply."
     )
     robot: Literal["point", "two_link"] = Field(description="Robot: point or two_link.")
+    collision_model: CollisionModelField = None
+    fixed_joints: FixedJointsField = None
     world: WorldField = Field(
         default="sphereworld",
         description=(
@@ -1209,6 +1290,13 @@ class PlanResponse(BaseModel):
         default=None,
         description="Largest joint error at the end (joint goals) [rad] or [m]; else null.",
     )
+    raw_path_length: float | None = Field(
+        default=None,
+        description=(
+            "Joint-space length of the sampling planner's path as its trees joined it, before "
+            "its certified shortcuts [rad] (rrtconnect); null for the local planners."
+        ),
+    )
     goal_reached: bool = Field(
         description=(
             "Whether the end is within every tolerance of the goal (goal_tolerance, "
@@ -1352,6 +1440,7 @@ class PlanResponse(BaseModel):
             final_distance=_finite_or_none(float(result.final_distance)),
             final_orientation_error=_finite_or_none(float(result.final_orientation_error)),
             final_joint_error=_finite_or_none(float(result.final_joint_error)),
+            raw_path_length=_finite_or_none(float(result.raw_path_length)),
             goal_reached=bool(result.goal_reached),
             goal_kind="position" if goal is None else goal.kind.value,
             tool_frame=None if goal is None else goal.frame,
@@ -1557,6 +1646,17 @@ class JointInfo(BaseModel):
     velocity: float = Field(description="Velocity limit of the URDF [m/s] or [rad/s].")
 
 
+class LockableJointInfo(BaseModel):
+    """A joint the planning model locks, which a request's ``fixed_joints`` may set."""
+
+    model_config = ConfigDict(frozen=True)
+
+    name: str
+    lower: float = Field(description="Lower position limit [m] or [rad].")
+    upper: float = Field(description="Upper position limit [m] or [rad].")
+    value: float = Field(description="Value it is fixed at unless told [m] or [rad].")
+
+
 class RobotInfo(BaseModel):
     """A robot the service can load."""
 
@@ -1569,7 +1669,46 @@ class RobotInfo(BaseModel):
     tool_frame: str
     default_protect: ProtectName = Field(description="What a plan protects unless told.")
     joints: list[JointInfo] = Field(description="Actuated joints, in configuration order.")
-    collision_bodies: list[str] = Field(description="Names of the collision geometries.")
+    collision_bodies: list[str] = Field(
+        description="Names of the collision geometries (of the default collision model)."
+    )
+    collision_model: str = Field(description="The collision model a request gets unless told.")
+    collision_models: list[str] = Field(
+        description="The collision models a request may ask for (collision_model)."
+    )
+    lockable_joints: list[LockableJointInfo] = Field(
+        description="The locked joints a request may fix at other values (fixed_joints)."
+    )
+
+    @classmethod
+    def of(cls, robot: robots.Robot) -> RobotInfo:
+        """The listing of a loaded robot."""
+        info = robot.info()
+        return cls(
+            name=info.name,
+            description=info.description,
+            nq=robot.nq,
+            task_dim=info.task_dim,
+            tool_frame=info.tool_frame,
+            default_protect="body" if info.default_protect == "body" else "tool",
+            joints=[
+                JointInfo(name=n, lower=lo, upper=hi, velocity=v)
+                for n, lo, hi, v in zip(
+                    info.joint_names,
+                    info.lower_limits,
+                    info.upper_limits,
+                    info.velocity_limits,
+                    strict=True,
+                )
+            ],
+            collision_bodies=list(info.collision_bodies),
+            collision_model=info.collision_model,
+            collision_models=list(info.collision_models),
+            lockable_joints=[
+                LockableJointInfo(name=j.name, lower=j.lower, upper=j.upper, value=j.value)
+                for j in info.lockable_joints
+            ],
+        )
 
 
 class RobotsReply(BaseModel):

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import os
 from collections import OrderedDict
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Final
@@ -131,6 +131,9 @@ class _Key:
     tool_frame: str
     package_dirs: tuple[Path, ...]
     task_dim: int
+    locked_joints: tuple[str, ...]
+    fixed_joints: tuple[tuple[str, float], ...]
+    collision_model: str | None
 
 
 class UrdfRobots:
@@ -155,8 +158,19 @@ class UrdfRobots:
     def __len__(self) -> int:
         return len(self._robots)
 
-    def get(self, spec: UrdfRobotSpec) -> robots.Robot:
+    def get(
+        self,
+        spec: UrdfRobotSpec,
+        collision_model: str | None = None,
+        fixed_joints: Mapping[str, float] | None = None,
+    ) -> robots.Robot:
         """The robot of a request's ``robot`` object, loaded or from the cache.
+
+        Args:
+            spec: The request's ``robot``.
+            collision_model: The request's ``collision_model``: the file's own
+                (:data:`robots.URDF_COLLISION_MODEL`) if ``None``.
+            fixed_joints: The request's ``fixed_joints``: values of ``spec.locked_joints``.
 
         Raises:
             ForbiddenError: URDF robots are not allowed, or a path (the file, a package
@@ -169,8 +183,11 @@ class UrdfRobots:
                 :mod:`service.urdf_files`.
             robots.RobotDataError: The file is not a valid URDF, a mesh cannot be loaded, or a
                 collision mesh is flat or unbounded.
-            robots.UnknownFrameError: The tool frame is not in the model (``known`` lists
-                the frames).
+            robots.UnknownFrameError: The tool frame or a locked joint is not in the model
+                (``known`` lists the frames or joints).
+            robots.UnknownCollisionModelError: ``collision_model`` is not the file's own.
+            robots.FixedJointError: A joint of ``fixed_joints`` is not locked, or a value is
+                outside its joint's limits.
         """
         urdf = self.access.check(spec.urdf, "robot.urdf")
         dirs = tuple(
@@ -183,14 +200,32 @@ class UrdfRobots:
             if not folder.is_dir():
                 field = f"robot.package_dirs[{i}]"
                 raise InvalidUrdfError(f"{field} = {spec.package_dirs[i]!r}: no such folder", field)
-        key = _Key(urdf, urdf.stat().st_mtime_ns, spec.tool_frame, dirs, spec.task_dim)
+        fixed = tuple(sorted((fixed_joints or {}).items()))
+        key = _Key(
+            urdf,
+            urdf.stat().st_mtime_ns,
+            spec.tool_frame,
+            dirs,
+            spec.task_dim,
+            tuple(spec.locked_joints),
+            fixed,
+            collision_model,
+        )
         robot = self._robots.get(key)
         if robot is not None:
             self._robots.move_to_end(key)
             return robot
         document = read_urdf(urdf, (*dirs, *self.access.folders), self.access.confine)
         robot = robots.load_urdf(
-            urdf, spec.tool_frame, dirs, task_dim=spec.task_dim, name=spec.name, text=document.text
+            urdf,
+            spec.tool_frame,
+            dirs,
+            locked_joints=spec.locked_joints,
+            fixed_joints=dict(fixed),
+            collision_model=collision_model,
+            task_dim=spec.task_dim,
+            name=spec.name,
+            text=document.text,
         )
         document.check_loaded(robot.collision_model.ngeoms, robot.visual_model.ngeoms)
         robot.convex_geometries()  # a flat or unbounded collision mesh is refused here, once
