@@ -10,7 +10,9 @@
 // ClfCbfLoop run the descent loop of planners/descent.py over a field; ClfCbfLoop fills the QP
 // of planners/qp.py block by block, as the layout's blocks say, and solves it with the scheme of
 // include/armplan/osqp_qp.hpp. The loops stop at the first point where any stopping rule of the
-// Python loop could apply and leave that point to it, which evaluates it and words the verdict.
+// Python loop could apply (the no-progress rule of planners/no_progress.py included: both loops
+// keep the best goal error of every point in the path buffer) and leave that point to it, which
+// evaluates it and words the verdict.
 //
 // sweep_point_spheres runs the batched sweep of planners/sweep.py over every cell at once,
 // with the closed-form distances of a point to spheres; its Stop codes are exported.
@@ -147,6 +149,7 @@ class Kinematics {
 
   Py_ssize_t nv() const { return model_.nv; }
   int task_dim() const { return task_dim_; }
+  int power() const { return power_; }
   bool task_space_goal() const { return goal_term_.kind() == GoalTerm::kPosition; }
   const Model& model() const { return model_; }
   Data& data() const { return data_; }
@@ -215,6 +218,10 @@ class Field {
 
   Py_ssize_t nv() const { return kinematics_.nv(); }
   int task_dim() const { return kinematics_.task_dim(); }
+  // ||e|| of the goal's residual at pt, from U_attr = ||e||^p (planners.no_progress.goal_error).
+  double goal_error(const Point& pt) const {
+    return kinematics_.power() == 1 ? pt.attractive : std::sqrt(pt.attractive);
+  }
   const Model& model() const { return kinematics_.model(); }
 
   // Strict (the loops): a protected distance that is not > 0 stops the evaluation. Not strict
@@ -401,13 +408,14 @@ struct PathArrays {
         tool(buffer.attr("tool_path"), "tool_path", 'd', -1, true),
         values(buffer.attr("potential"), "potential", 'd', -1, true),
         clearance(buffer.attr("clearance"), "clearance", 'd', -1, true),
-        slack(buffer.attr("slack"), "slack", 'd', -1, true) {
+        slack(buffer.attr("slack"), "slack", 'd', -1, true),
+        best(buffer.attr("best_error"), "best_error", 'd', -1, true) {
     if (nb_steps > this->values.size() || nb_steps > this->clearance.size() ||
-        nb_steps > this->slack.size() || this->path.size() < nb_steps * nq ||
-        this->tool.size() < nb_steps * task_dim)
+        nb_steps > this->slack.size() || nb_steps > this->best.size() ||
+        this->path.size() < nb_steps * nq || this->tool.size() < nb_steps * task_dim)
       raise(PyExc_ValueError, "the path arrays must hold nb_steps points");
   }
-  Array q, path, tool, values, clearance, slack;
+  Array q, path, tool, values, clearance, slack, best;
 };
 
 // Where a loop stopped: the first point left to the Python loop and, when a stopping rule on
@@ -419,7 +427,8 @@ struct Advance {
 };
 
 // The step rule of planners.descent.descend: q + epsilon v, clipped to the joint limits when
-// clip_lower / clip_upper are given (the gradient planner on spatial arms).
+// clip_lower / clip_upper are given (the gradient planner on spatial arms), and the stopping
+// rules read before the control: the goal reached, no progress (planners.no_progress).
 struct StepRule {
   explicit StepRule(const bp::object& spec, Py_ssize_t nv)
       : epsilon(get<double>(spec, "epsilon")),
@@ -427,7 +436,17 @@ struct StepRule {
         stop_at_goal(get<bool>(spec, "stop_at_goal")),
         goal_tolerance(get<double>(spec, "goal_tolerance")),
         orientation_tolerance(get<double>(spec, "orientation_tolerance")),
-        joint_tolerance(get<double>(spec, "joint_tolerance")) {
+        joint_tolerance(get<double>(spec, "joint_tolerance")),
+        progress_ratio(get<double>(spec, "progress_ratio")),
+        progress_floor(get<double>(spec, "progress_floor")) {
+    const bp::object window = spec.attr("progress_window");
+    progress_window = window.is_none() ? 0 : bp::extract<int>(window)();
+    if (progress_window < 0 || (!window.is_none() && progress_window == 0))
+      raise(PyExc_ValueError, "progress_window must be None or an integer >= 1");
+    if (!(progress_ratio > 0.0 && progress_ratio < 1.0))
+      raise(PyExc_ValueError, "progress_ratio must be a number in (0, 1)");
+    if (!(std::isfinite(progress_floor) && progress_floor >= 0.0))
+      raise(PyExc_ValueError, "progress_floor must be a finite number >= 0");
     const bp::object lo = spec.attr("clip_lower"), up = spec.attr("clip_upper");
     if (lo.is_none() != up.is_none())
       raise(PyExc_ValueError, "clip_lower and clip_upper go together");
@@ -443,10 +462,18 @@ struct StepRule {
     return !(e.position > goal_tolerance || e.orientation > orientation_tolerance ||
              e.joint > joint_tolerance);
   }
+  // Whether the no-progress rule stops the plan at point k, whose best goal error is
+  // best_k; best holds b_0 ... b_{k-1} (planners.no_progress.no_progress).
+  bool no_progress(const double* best, int k, double best_k) const {
+    return progress_window > 0 && k >= progress_window && best_k > progress_floor &&
+           best_k > (1.0 - progress_ratio) * best[k - progress_window];
+  }
 
   double epsilon, tolerance;
   bool stop_at_goal;
   double goal_tolerance, orientation_tolerance, joint_tolerance;
+  double progress_ratio, progress_floor;  // progress_floor [error units]: the rule rests below
+  int progress_window = 0;                 // 0 for no rule
   bool clip = false;
   Eigen::VectorXd lower, upper;
 };
@@ -473,6 +500,10 @@ Advance descend(Field& field, Point& pt, ControlFn&& control, const StepRule& ru
       if (!field.evaluate(q, pt)) break;
       if (Clock::now() > deadline || cancelled.requested()) break;
       if (rule.stop_at_goal && rule.at_goal(pt.errors)) break;
+      // b_k = min(b_{k-1}, e_k), as planners.no_progress.running_best
+      const double error = field.goal_error(pt);
+      const double best = k == 0 || error < out.best.f()[k - 1] ? error : out.best.f()[k - 1];
+      if (rule.no_progress(out.best.f(), k, best)) break;
       slack = kNaN;
       if (!control(pt, q, v, slack)) break;
       computed = true;
@@ -491,6 +522,7 @@ Advance descend(Field& field, Point& pt, ControlFn&& control, const StepRule& ru
       out.values.f()[k] = pt.value;
       out.clearance.f()[k] = pt.minimum;
       out.slack.f()[k] = slack;
+      out.best.f()[k] = best;
       q = next;
     }
   }

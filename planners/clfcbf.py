@@ -114,7 +114,7 @@ class ClfCbfController(Controller):
         if not CompiledLoop.applies(problem):
             return None
         layout = self.layout(problem.robot.nv, problem.protection.n_rows)
-        rule = StepRule.of(params)
+        rule = StepRule.of(params, problem)
         return CompiledLoop.clfcbf(problem, rule, layout, self.scheme, self.buffer)
 
 

@@ -7,7 +7,8 @@ protected rows on the same coal objects (the tool point against the world's
 :class:`robots.BodyScene`), the formulas of :mod:`planners.potentials` and, for CLF-CBF, the QP
 of a :class:`~planners.qp.QpLayout` (the same blocks, filled in the same rows) solved with the
 scheme of :mod:`planners.osqp_backend`. It advances while no stopping rule of
-:func:`planners.descent.descend` can apply and hands the first point where one might back to
+:func:`planners.descent.descend` (the no-progress rule of :mod:`planners.no_progress`
+included) can apply and hands the first point where one might back to
 the Python loop, which evaluates that point and words the verdict, so a plan's status and
 reason come from one place.
 
@@ -31,8 +32,9 @@ from numpy.typing import NDArray
 
 from planners import _native  # type: ignore[attr-defined]
 from planners.cancel import CancelFlag
+from planners.no_progress import error_floor
 from planners.osqp_backend import DEFAULT_SCHEME, SolveScheme
-from planners.params import DescentParams
+from planners.params import PROGRESS_RATIO, DescentParams
 from planners.problem import Problem
 from planners.protection import BodyProtection, Protection
 from planners.qp import QpLayout
@@ -77,6 +79,8 @@ class PathBuffer:
         potential: Total potential per point, (nb_steps,).
         clearance: Smallest protected distance per point, (nb_steps,) [m].
         slack: CLF slack per point, (nb_steps,) (NaN for the gradient planner).
+        best_error: Best goal error up to each point, ``b_k`` of :mod:`planners.no_progress`,
+            (nb_steps,).
     """
 
     path: FloatArray
@@ -84,14 +88,16 @@ class PathBuffer:
     potential: FloatArray
     clearance: FloatArray
     slack: FloatArray
+    best_error: FloatArray
 
     @classmethod
     def create(cls, nb_steps: int, nq: int, task_dim: int) -> PathBuffer:
-        """Arrays for ``nb_steps`` points (clearance and slack NaN until written)."""
+        """Arrays for ``nb_steps`` points (clearance, slack and best error NaN until written)."""
         return cls(
             np.empty((nb_steps, nq)),
             np.empty((nb_steps, task_dim)),
             np.empty(nb_steps),
+            np.full(nb_steps, np.nan),
             np.full(nb_steps, np.nan),
             np.full(nb_steps, np.nan),
         )
@@ -233,6 +239,10 @@ class StepRule:
         goal_tolerance: Position tolerance [m].
         orientation_tolerance: Orientation tolerance [rad].
         joint_tolerance: Joint tolerance of a configuration goal [rad] or [m].
+        progress_window: Window of the no-progress rule [steps], or ``None`` for none.
+        progress_ratio: Its ratio (:mod:`planners.no_progress`).
+        progress_floor: The goal error below which it rests
+            (:func:`planners.no_progress.error_floor`).
     """
 
     epsilon: float
@@ -243,15 +253,19 @@ class StepRule:
     goal_tolerance: float = 0.01
     orientation_tolerance: float = 0.01
     joint_tolerance: float = 1e-3
+    progress_window: int | None = None
+    progress_ratio: float = PROGRESS_RATIO
+    progress_floor: float = 0.0
 
     @classmethod
     def of(
         cls,
         params: DescentParams,
+        problem: Problem,
         clip_lower: FloatArray | None = None,
         clip_upper: FloatArray | None = None,
     ) -> StepRule:
-        """The step rule of a plan's loop parameters."""
+        """The step rule of a plan's loop parameters on ``problem``."""
         return cls(
             params.epsilon,
             params.tolerance,
@@ -261,6 +275,9 @@ class StepRule:
             params.goal_tolerance,
             params.orientation_tolerance,
             params.joint_tolerance,
+            params.progress_window,
+            params.progress_ratio,
+            error_floor(problem.goal_spec, params, problem.robot.nv),
         )
 
 

@@ -10,9 +10,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from goals import GoalTolerance, Residual, residual
+from goals import GoalKind, GoalTolerance, Residual, residual
 from planners.cancel import CancelFlag
 from planners.compiled import CompiledLoop, PathBuffer, seconds_left
+from planners.no_progress import describe, error_floor, goal_error, no_progress, running_best
 from planners.params import DescentParams
 from planners.potentials import PotentialValue, Total, barrier_potential, pull_back
 from planners.problem import Problem
@@ -208,6 +209,24 @@ def _finite(x: FloatArray) -> bool:
     return all(map(math.isfinite, x.tolist()))
 
 
+def _stuck(
+    problem: Problem, params: DescentParams, state: StepState, best: FloatArray, k: int
+) -> tuple[Status, str]:
+    """The no-progress rule's stop at point ``k``: ``stalled``.
+
+    The goal is never within its tolerances there: the rule rests near it
+    (:func:`planners.no_progress.error_floor`).
+    """
+    unit = "" if problem.goal_spec.kind is GoalKind.CONFIGURATION else " m"
+    window = params.progress_window if params.progress_window is not None else 0
+    error = goal_error(state.attractive.value, problem.potential.shape.power)
+    why = describe(best, k, window, params.progress_ratio, error, unit)
+    return Status.STALLED, (
+        f"stalled after {k} steps: {why}; {_goal_text(problem, params, state)}; nearest "
+        f"obstacle {_nearest(problem, state.barrier)}"
+    )
+
+
 def _verdict(
     problem: Problem,
     params: DescentParams,
@@ -294,12 +313,15 @@ def descend(
     cancel: CancelFlag | None = None,
     probe: ProgressProbe | None = None,
 ) -> PlanResult:
-    """Run the descent loop until the tolerance rule, a failure or ``nb_steps`` points.
+    """Run the descent loop until a stopping rule, a failure or ``nb_steps`` points.
+
+    The stopping rules: the tolerance rule, the goal (``stop_at_goal``) and no progress
+    (``progress_window``, :mod:`planners.no_progress`).
 
     Args:
         problem: What to plan.
         controller: Gives the joint velocity at each point.
-        params: Step size, step budget and tolerances.
+        params: Step size, step budget, tolerances and the no-progress rule.
         cancel: Read at every step, where the compute deadline is: once set, the plan ends
             ``cancelled`` at that step with its path so far. ``None`` for none.
         probe: Shown the path buffer, for snapshots of the plan in progress from another
@@ -313,13 +335,16 @@ def descend(
     buffer = PathBuffer.create(n, problem.robot.nq, dim)
     if probe is not None:
         probe.attach(buffer, problem.goal[:dim])
-    path, tool_path, values, clearance, slack = (
+    path, tool_path, values, clearance, slack, best = (
         buffer.path,
         buffer.tool_path,
         buffer.potential,
         buffer.clearance,
         buffer.slack,
+        buffer.best_error,
     )
+    power = problem.potential.shape.power
+    floor = error_floor(problem.goal_spec, params, problem.robot.nv)
     q = problem.start.copy()
     failed: int | None = None
     deadline = math.inf if params.time_limit is None else time.perf_counter() + params.time_limit
@@ -339,6 +364,7 @@ def descend(
             tool_path[k] = state.tool.position[:dim]
             values[k] = state.joint_total.value
             clearance[k] = state.barrier.minimum
+            best[k] = running_best(best, k, goal_error(state.attractive.value, power))
             if not (_finite(q) and _finite(state.tool.position)):
                 status, reason = Status.DIVERGED, f"the configuration became non-finite at step {k}"
                 break
@@ -366,6 +392,9 @@ def descend(
             if params.stop_at_goal and _reached(problem, params, state):
                 status = Status.CONVERGED
                 reason = f"reached the goal in {k} steps: {_goal_text(problem, params, state)}"
+                break
+            if no_progress(best, k, params.progress_window, params.progress_ratio, floor):
+                status, reason = _stuck(problem, params, state, best, k)
                 break
             control = given if given is not None else controller.compute_control(state)
             if control.slack is not None:

@@ -41,7 +41,7 @@ class GradientController(Controller):
             return None
         robot = problem.robot
         clip = (robot.lower_limits, robot.upper_limits) if self.clamps_to_limits else (None, None)
-        return CompiledLoop.gradient(problem, StepRule.of(params, *clip))
+        return CompiledLoop.gradient(problem, StepRule.of(params, problem, *clip))
 
 
 class GradientPlanner:

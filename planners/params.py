@@ -14,6 +14,14 @@ def _positive(field: str, value: float) -> None:
         raise InvalidParameterError(field, value, "a finite number > 0")
 
 
+PROGRESS_RATIO = 0.005
+"""Default share of its best the goal error must lose in every window of the no-progress
+rule."""
+SPATIAL_PROGRESS_WINDOW = 50
+"""Default window of the no-progress rule on spatial arms [steps]: a Panda step in a cluttered
+scene costs 0.1–1 ms, so a stuck plan stops 5–50 ms after its last progress."""
+
+
 @dataclass(frozen=True)
 class PotentialParams:
     """Shape and weights of the total potential.
@@ -49,6 +57,11 @@ class DescentParams:
             [rad] or [m].
         stop_at_goal: Stop ``converged`` at the first point within the goal's tolerances
             (spatial arms), not only when the control falls below ``tolerance``.
+        progress_window: The no-progress rule's window ``K`` [steps]: the plan stops
+            ``stalled`` at point ``k`` when the best goal error so far has not dropped below
+            ``(1 − progress_ratio)`` times the best of point ``k − K``, farther than ten times
+            the goal's tolerances from it (:mod:`planners.no_progress`). ``None`` for no rule.
+        progress_ratio: The share ``r`` of its best the goal error must lose in every window.
     """
 
     epsilon: float = 0.01
@@ -59,6 +72,8 @@ class DescentParams:
     orientation_tolerance: float = 0.01
     joint_tolerance: float = 1e-3
     stop_at_goal: bool = False
+    progress_window: int | None = None
+    progress_ratio: float = PROGRESS_RATIO
 
     def __post_init__(self) -> None:
         _positive("epsilon", self.epsilon)
@@ -72,6 +87,12 @@ class DescentParams:
         t = self.tolerance
         if not (isinstance(t, int | float) and math.isfinite(t) and t >= 0.0):
             raise InvalidParameterError("tolerance", t, "a finite number >= 0")
+        w = self.progress_window
+        if w is not None and not (isinstance(w, int) and not isinstance(w, bool) and w >= 1):
+            raise InvalidParameterError("progress_window", w, "an integer >= 1, or None")
+        r = self.progress_ratio
+        if not (isinstance(r, int | float) and math.isfinite(r) and 0.0 < r < 1.0):
+            raise InvalidParameterError("progress_ratio", r, "a number in (0, 1)")
 
 
 @dataclass(frozen=True)
@@ -158,15 +179,25 @@ GRADIENT_DEFAULTS = DescentParams(epsilon=0.01, nb_steps=1000)
 SPATIAL_GOAL_TOLERANCE = 1e-3
 """Default goal tolerance on spatial arms [m]."""
 SPATIAL_GRADIENT_DEFAULTS = DescentParams(
-    epsilon=0.01, nb_steps=1000, goal_tolerance=SPATIAL_GOAL_TOLERANCE, stop_at_goal=True
+    epsilon=0.01,
+    nb_steps=1000,
+    goal_tolerance=SPATIAL_GOAL_TOLERANCE,
+    stop_at_goal=True,
+    progress_window=SPATIAL_PROGRESS_WINDOW,
 )
-"""Descent defaults of the gradient planner on spatial arms: it stops at the goal."""
+"""Descent defaults of the gradient planner on spatial arms: it stops at the goal, and
+``stalled`` when it makes no progress (so that the fallback starts early)."""
 CLFCBF_DEFAULTS = DescentParams(epsilon=0.5, nb_steps=20)
 """Descent defaults of the CLF-CBF planner (the classic report's)."""
 SPATIAL_CLFCBF_DEFAULTS = DescentParams(
-    epsilon=0.05, nb_steps=1000, goal_tolerance=SPATIAL_GOAL_TOLERANCE, stop_at_goal=True
+    epsilon=0.05,
+    nb_steps=1000,
+    goal_tolerance=SPATIAL_GOAL_TOLERANCE,
+    stop_at_goal=True,
+    progress_window=SPATIAL_PROGRESS_WINDOW,
 )
-"""Descent defaults of the CLF-CBF planner on spatial arms: it stops at the goal."""
+"""Descent defaults of the CLF-CBF planner on spatial arms: it stops at the goal, and
+``stalled`` when it makes no progress (so that the fallback starts early)."""
 SPATIAL_MARGIN = 0.01
 """Default clearance margin on spatial arms [m]."""
 SPATIAL_SLACK_WEIGHT = 1e4

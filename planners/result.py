@@ -17,7 +17,8 @@ class Status(StrEnum):
     CONVERGED = "converged"
     """Stopped on the tolerance rule within ``goal_tolerance`` of the goal."""
     STALLED = "stalled"
-    """Stopped on the tolerance rule away from the goal (a local minimum)."""
+    """Stopped away from the goal on the tolerance rule (a local minimum) or on the
+    no-progress rule (the best goal error stopped falling; the reason names the rule)."""
     MAX_STEPS = "max_steps"
     """Used all ``nb_steps`` points without meeting the tolerance rule."""
     COLLISION = "collision"
@@ -57,6 +58,8 @@ class PlanResult:
             without an orientation goal.
         final_joint_error: Largest joint error at the end [rad] or [m]; NaN without a
             configuration goal.
+        raw_path_length: Joint-space length of a sampling planner's path before its shortcuts
+            [rad]; NaN for the other planners.
     """
 
     status: Status
@@ -73,6 +76,7 @@ class PlanResult:
     slack: FloatArray | None = None
     final_orientation_error: float = float("nan")
     final_joint_error: float = float("nan")
+    raw_path_length: float = float("nan")
 
     def __post_init__(self) -> None:
         for arr in (self.path, self.tool_path, self.potential, self.clearance, self.slack):

@@ -19,7 +19,8 @@ BOXES = [
 def long_plan(nb_steps: int, **options: Any) -> dict[str, Any]:
     """A Panda whole-body CLF-CBF plan among :data:`BOXES` toward a goal beyond its reach.
 
-    It never meets its tolerance, so it takes all ``nb_steps`` steps (~1 ms each).
+    It never meets its tolerance and its no-progress rule is off, so it takes all ``nb_steps``
+    steps (~1 ms each).
     """
     return {
         "robot": "panda",
@@ -29,5 +30,6 @@ def long_plan(nb_steps: int, **options: Any) -> dict[str, Any]:
         "world": {"spheres": [], "obstacles": BOXES},
         "nb_steps": nb_steps,
         "tolerance": 0.0,
+        "progress_window": 0,
         **options,
     }
