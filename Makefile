@@ -77,3 +77,14 @@ bench-peers:
 	  --problem P2 --problem P3 --problem P4 --out $(PEERS)/results_rrt.json
 	@echo "==> RRT-Connect on P1–P4 beside pyroboplan's (benchmarks/arm_problems.py --rrt)"
 	$(BIN)/python benchmarks/arm_problems.py --rrt --peers $(PEERS)/results_rrt.json
+
+# MotionBenchMaker's Panda problems (benchmarks/mbm/problems.tar.bz2: 4 scenes × 100) converted
+# from MoveIt's messages, planned in-process with rrtconnect and the default request, every path
+# checked by benchmarks/clearance.py; MBM_ARGS passes options (e.g. --collision-model capsules,
+# --per-scene 10, --json mbm.json).
+MBM_ARGS ?=
+.PHONY: bench-mbm
+bench-mbm:
+	@test -e $(VENV)/.runtime || test -e $(VENV)/.test || $(MAKE) $(VENV)/.runtime
+	@echo "==> planning the MotionBenchMaker problems and checking every path (benchmarks/mbm.py $(MBM_ARGS))"
+	$(BIN)/python benchmarks/mbm.py $(MBM_ARGS)

@@ -2,9 +2,9 @@
 
 Layers, from the bottom: ``robots`` ← ``goals`` ← ``planners`` ← ``ik`` and ``trajectories``
 ← ``service`` ← ``clients`` ← ``cli``; ``viewer`` and ``figures`` sit above ``planners`` and
-below ``cli``. A package imports only packages of its own layer or below, and third-party
-libraries. Every import counts: module level, inside functions (lazy imports), under
-``TYPE_CHECKING``, and relative imports.
+below ``cli``; ``moveit`` sits above ``planners``. A package imports only packages of its own
+layer or below, and third-party libraries. Every import counts: module level, inside functions
+(lazy imports), under ``TYPE_CHECKING``, and relative imports.
 """
 
 from __future__ import annotations
@@ -25,6 +25,7 @@ ALLOWED: dict[str, frozenset[str]] = {
         {"robots", "goals", "planners", "ik", "trajectories", "rrt", "viewer", "figures"}
     ),
     "trajectories": frozenset({"robots", "goals", "planners", "trajectories"}),
+    "moveit": frozenset({"robots", "goals", "planners", "moveit"}),
     "rrt": frozenset({"robots", "goals", "planners", "ik", "trajectories", "rrt"}),
     "selftest": frozenset({"robots", "goals", "planners", "selftest"}),
     "replay": frozenset(
