@@ -2,7 +2,8 @@
 
 ``planners._native`` runs the planners' step loops and the QP solve scheme; ``robots._scene``
 the per-step work of the whole-body distances; ``trajectories._advance`` the conservative
-advancement that certifies trajectories. Their shared C++ lives in ``include/``.
+advancement that certifies trajectories; ``rrt._sampling`` the collision checks built for
+sampling and the compiled RRT-Connect over them. Their shared C++ lives in ``include/``.
 
 The headers and libraries come from the ``pin`` wheel's ``cmeel.prefix`` (a build requirement
 in ``pyproject.toml``); at run time the same libraries are already loaded by ``import
@@ -99,9 +100,10 @@ scene = _extension("robots._scene", "robots/_scene.cpp", [*LIBRARIES, "dl"], COL
 advance = _extension(
     "trajectories._advance", "trajectories/_advance.cpp", [*LIBRARIES, "dl"], COLLISION
 )
+sampling = _extension("rrt._sampling", "rrt/_sampling.cpp", [*LIBRARIES, "dl"], COLLISION)
 
-# The three extensions compile side by side, one per core.
+# The extensions compile side by side, one per core.
 setup(
-    ext_modules=[native, scene, advance],
+    ext_modules=[native, scene, advance, sampling],
     options={"build_ext": {"parallel": os.cpu_count() or 1}},
 )

@@ -33,9 +33,27 @@ void compute(BodyRows& rows, const bp::object& dist_obj, const bp::object& p1_ob
   rows.compute(dist.f(), p1.f(), p2.f(), normal.f(), gradient.f());
 }
 
+// The collision pairs (first[k], second[k]) added to a pinocchio GeometryModel, in order.
+void add_pairs(const bp::object& model_obj, const bp::object& first_obj,
+               const bp::object& second_obj) {
+  auto& model = armplan_native::extract_ref<pinocchio::GeometryModel>(model_obj, "model");
+  Array first(first_obj, "first", 'i', -1, false);
+  Array second(second_obj, "second", 'i', first.size(), false);
+  const auto n = static_cast<long long>(model.ngeoms);
+  for (Py_ssize_t k = 0; k < first.size(); ++k) {
+    const long long a = first.i()[k], b = second.i()[k];
+    if (a < 0 || b < 0 || a >= n || b >= n || a == b)
+      armplan_native::raise(PyExc_ValueError, "a pair must name two different geometries");
+    model.addCollisionPair(pinocchio::CollisionPair(static_cast<std::size_t>(a),
+                                                     static_cast<std::size_t>(b)));
+  }
+}
+
 }  // namespace
 
 BOOST_PYTHON_MODULE(_scene) {
+  bp::def("add_pairs", &add_pairs, bp::args("model", "first", "second"),
+          "Add the collision pairs (first[k], second[k]) to a GeometryModel, in order.");
   bp::class_<BodyRows, boost::noncopyable>(
       "BodyRows", "Every row of a robots.BodyScene, computed per step.",
       bp::init<bp::object>(bp::args("scene")))

@@ -36,6 +36,7 @@ of :mod:`planners.compiled` run the same code on the same objects.
 from __future__ import annotations
 
 import math
+import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -179,6 +180,64 @@ class SceneRows:
     core_radius: FloatArray
 
 
+@dataclass(frozen=True)
+class _BodyParts:
+    """What every scene of a robot shares: its bodies, as geometry objects and as cores.
+
+    Attributes:
+        names: The collision bodies' names.
+        objects: One Pinocchio geometry object per body, its mesh replaced by its convex hull.
+        body_joint: Each body's joint, (nb,) int64.
+        core_points: Per body, the points whose swept hull encloses it, in its joint's frame.
+        core_radius: Per body, the swept radius of those points, (nb,) [m].
+        pairs: The robot's own self pairs, checked.
+    """
+
+    names: tuple[str, ...]
+    objects: tuple[pin.GeometryObject, ...]
+    body_joint: NDArray[np.int64]
+    core_points: tuple[FloatArray, ...]
+    core_radius: FloatArray
+    pairs: tuple[tuple[int, int], ...]
+
+    @classmethod
+    def of(cls, robot: Robot) -> _BodyParts:
+        """The parts of ``robot``, built once per robot."""
+        parts = _PARTS.get(robot)
+        if parts is None:
+            parts = _PARTS[robot] = cls._build(robot)
+        return parts
+
+    @classmethod
+    def _build(cls, robot: Robot) -> _BodyParts:
+        bodies = list(robot.collision_model.geometryObjects)
+        shapes = robot.convex_geometries()
+        cores = [_farthest_core(s) for s in shapes]
+        core_points = tuple(
+            np.ascontiguousarray(
+                (np.asarray(b.placement.rotation) @ pts.T).T + np.asarray(b.placement.translation)
+            )
+            for b, (pts, _) in zip(bodies, cores, strict=True)
+        )
+        for points in core_points:
+            points.setflags(write=False)
+        return cls(
+            names=tuple(str(g.name) for g in bodies),
+            objects=tuple(
+                pin.GeometryObject(b.name, b.parentJoint, b.placement, shape)
+                for b, shape in zip(bodies, shapes, strict=True)
+            ),
+            body_joint=np.array([int(b.parentJoint) for b in bodies], dtype=np.int64),
+            core_points=core_points,
+            core_radius=np.array([r for _, r in cores], dtype=float),
+            pairs=_checked_pairs(robot.self_pairs, len(bodies)),
+        )
+
+
+_PARTS: weakref.WeakKeyDictionary[Robot, _BodyParts] = weakref.WeakKeyDictionary()
+"""The parts of the robots in use (a robot's bodies never change)."""
+
+
 class BodyScene:
     """A robot's collision bodies, a set of obstacles and self pairs, built once, queried per step.
 
@@ -210,49 +269,43 @@ class BodyScene:
         self_pairs: Sequence[tuple[int, int]] = (),
     ) -> None:
         self.robot = robot
-        bodies = list(robot.collision_model.geometryObjects)
-        shapes = robot.convex_geometries()
-        self.body_names = tuple(str(g.name) for g in bodies)
+        parts = _BodyParts.of(robot)
+        self.body_names = parts.names
         self.obstacle_names = tuple(o.name for o in obstacles) + tuple(e.name for e in enclosures)
-        nb, nf = len(bodies), len(obstacles)
+        nb, nf = len(parts.names), len(obstacles)
         self.n_bodies = nb
-        pairs = _checked_pairs(self_pairs, nb)
+        pairs = parts.pairs if self_pairs is robot.self_pairs else _checked_pairs(self_pairs, nb)
         model = pin.GeometryModel()
-        for body, shape in zip(bodies, shapes, strict=True):
-            model.addGeometryObject(
-                pin.GeometryObject(body.name, body.parentJoint, body.placement, shape)
-            )
+        for body in parts.objects:
+            model.addGeometryObject(body)
         for obs in obstacles:
             model.addGeometryObject(pin.GeometryObject(obs.name, 0, obs.placement, obs.geometry))
-        for j in range(nf):
-            for i in range(nb):
-                model.addCollisionPair(pin.CollisionPair(i, nb + j))
-        for a, b in pairs:
-            model.addCollisionPair(pin.CollisionPair(a, b))
+        body = np.arange(nb, dtype=np.int64)
+        _scene.add_pairs(
+            model,
+            np.concatenate([np.tile(body, nf), np.array([a for a, _ in pairs], dtype=np.int64)]),
+            np.concatenate([np.repeat(nb + np.arange(nf, dtype=np.int64), nb),
+                            np.array([b for _, b in pairs], dtype=np.int64)]),
+        )  # fmt: skip
         self.n_obstacle_pairs = nf * nb
         self._n_filled = nf
         self.n_self_pairs = len(pairs)
         self.self_pairs = pairs
         self.geometry_model = model
+        # The compiled rows (body_rows.hpp) set every distance request: signed distances,
+        # GJK_TOLERANCE, and the same initial guess before every call, so that a
+        # configuration's distances never depend on the configurations before it.
         self.geometry_data = pin.GeometryData(model)
-        for request in self.geometry_data.distanceRequests:
-            request.enable_signed_distance = True
-            request.gjk_tolerance = GJK_TOLERANCE
-            request.epa_tolerance = GJK_TOLERANCE
-            # The compiled rows reset the guess before every call (body_rows.hpp), so that a
-            # configuration's distances never depend on the configurations before it.
-            request.gjk_initial_guess = coal.GJKInitialGuess.CachedGuess
         for e in enclosures:
             if not (math.isfinite(e.radius) and e.radius > 0.0):
                 raise ConfigurationError(
                     f"enclosure {e.name!r}: radius = {e.radius!r}; it must be a finite number > 0",
                     "radius",
                 )
-        body_joint = np.array([int(b.parentJoint) for b in bodies], dtype=np.int64)
+        body_joint = parts.body_joint
         first = np.array([a for a, _ in pairs], dtype=np.int64)
         second = np.array([b for _, b in pairs], dtype=np.int64)
         ne = len(enclosures)
-        cores = [_farthest_core(s) for s in shapes]
         self.rows = SceneRows(
             row_joint=np.concatenate(
                 [np.tile(body_joint, nf), body_joint[first], np.tile(body_joint, ne)]
@@ -262,16 +315,13 @@ class BodyScene:
             ),
             enclosure_center=np.array([e.center for e in enclosures], dtype=float).reshape(-1, 3),
             enclosure_radius=np.array([e.radius for e in enclosures], dtype=float),
-            core_points=tuple(
-                np.ascontiguousarray(
-                    (np.asarray(b.placement.rotation) @ pts.T).T
-                    + np.asarray(b.placement.translation)
-                )
-                for b, (pts, _) in zip(bodies, cores, strict=True)
-            ),
-            core_radius=np.array([r for _, r in cores], dtype=float),
+            core_points=parts.core_points,
+            core_radius=parts.core_radius,
         )
         self._compiled = _scene.BodyRows(self)
+
+    gjk_tolerance = GJK_TOLERANCE
+    """GJK and EPA tolerance of every pair's distance [m] (the compiled rows set it)."""
 
     @property
     def n_pairs(self) -> int:

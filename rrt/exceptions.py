@@ -21,3 +21,13 @@ class InvalidRrtParameterError(RrtError, ValueError):
         self.value = value
         self.allowed = allowed
         super().__init__(f"{field} = {value!r} is not allowed; it must be {allowed}")
+
+
+class UnsupportedProtectionError(RrtError):
+    """The compiled checks cover whole-body protection only."""
+
+    def __init__(self, protect: str) -> None:
+        super().__init__(
+            f"protect = {protect!r}: the compiled sampling checks cover protect = 'body' only"
+        )
+        self.protect = protect

@@ -1,15 +1,22 @@
 """RRT-Connect as a planner of the service: a :class:`planners.PlanResult` for a problem.
 
-The search (:func:`rrt.search.connect`) runs in the box of the joint limits. A configuration is
-valid when :meth:`trajectories.SegmentChecker.clear_at` says so (every obstacle, whole-body and
-self row at least its resolution beyond the margin: the problem's own protection, in compiled
-code), a motion when :meth:`~trajectories.SegmentChecker.check_segment` certifies it by
-conservative advancement (its resolution follows the clearance, it is not a fixed step). The
-goals are the goal configuration, or several inverse-kinematics solutions of a position or
-pose goal (:func:`rrt.targets.find_targets`). The path found is simplified by certified
-shortcuts (:func:`trajectories.simplify`) and sampled every :attr:`RrtParams.step` along its
-straight certified segments; every point is then evaluated like a descent's (tool position,
-potential, clearance).
+The search runs in the box of the joint limits, to the goal configuration or to several
+inverse-kinematics solutions of a position or pose goal (:func:`rrt.targets.find_targets`).
+
+With whole-body protection (spatial arms) everything runs in compiled code
+(:func:`rrt.search.connect_compiled`): a configuration is valid when
+:meth:`rrt.collision.CollisionChecker.valid` says so (every obstacle, whole-body and self row
+beyond ``margin + resolution``), a motion when :meth:`~rrt.collision.CollisionChecker.motion`
+certifies it; the path found is shortened by certified shortcuts in the same compiled code,
+and every point of the returned path gets its tool position, clearance and repulsive potential
+from the same checks.
+
+With tool protection (the planar robots) the search is OMPL's (:func:`rrt.search.connect`)
+over :class:`trajectories.SegmentChecker`'s certified checks, simplified by
+:func:`trajectories.simplify`, every point evaluated like a descent's.
+
+Either way the path is sampled every :attr:`RrtParams.step` along its straight certified
+segments.
 """
 
 from __future__ import annotations
@@ -22,12 +29,14 @@ from dataclasses import replace
 import numpy as np
 from numpy.typing import NDArray
 
-from goals import GoalTolerance, Residual, residual
+from goals import GoalKind, GoalTolerance, Residual, residual
 from planners import CancelFlag, PlanResult, Problem, Status
 from planners.descent import evaluate
+from planners.protection import BodyProtection
+from rrt.collision import CollisionChecker
 from rrt.params import IK_SHARE, RrtParams
-from rrt.search import SearchStatus, connect
-from rrt.targets import TargetStatus, find_targets
+from rrt.search import SearchStatus, connect, connect_compiled
+from rrt.targets import ConfigurationCheck, TargetStatus, find_targets
 from trajectories import SegmentChecker, simplify
 
 FloatArray = NDArray[np.float64]
@@ -65,7 +74,8 @@ class RrtConnectPlanner:
         """A certified path from the problem's start to its goal, or why there is none."""
         params = self.params
         began = time.perf_counter()
-        checker = SegmentChecker(problem)
+        compiled = isinstance(problem.protection, BodyProtection)
+        checker = CollisionChecker.of(problem) if compiled else SegmentChecker(problem)
         start = np.array(problem.start, dtype=float)
         if not checker.clear_at(start):
             return self._stopped(problem, Status.COLLISION, _not_clear(problem, checker, start))
@@ -80,14 +90,21 @@ class RrtConnectPlanner:
             return self._stopped(
                 problem, Status.TIMED_OUT, f"{targets.reason}; no time left for the search"
             )
-        robot = problem.robot
-        search = connect(
-            robot.lower_limits, robot.upper_limits, start, targets.configurations,
-            checker.clear_at,
-            lambda a, b: checker.check_segment(a, b, probe=True).clear,
-            seed=params.seed + 1, time_limit=left, step=params.range,
-            stop=(lambda: cancel.is_set) if cancel is not None else None,
-        )  # fmt: skip
+        if isinstance(checker, CollisionChecker):
+            search = connect_compiled(
+                checker, start, targets.configurations, seed=params.seed + 1, time_limit=left,
+                step=params.range or COMPILED_RANGE,
+                cancel=cancel.array if cancel is not None else None,
+            )  # fmt: skip
+        else:
+            robot = problem.robot
+            search = connect(
+                robot.lower_limits, robot.upper_limits, start, targets.configurations,
+                checker.clear_at,
+                lambda a, b: checker.check_segment(a, b, probe=True).clear,
+                seed=params.seed + 1, time_limit=left, step=params.range,
+                stop=(lambda: cancel.is_set) if cancel is not None else None,
+            )  # fmt: skip
         tried = (
             f"{search.states_checked} states and {search.motions_checked} motions checked in "
             f"{search.seconds:.3g} s (seed {params.seed})"
@@ -101,9 +118,18 @@ class RrtConnectPlanner:
                 f"{'s' if n_goals > 1 else ''} ({targets.reason}); {tried}"
             )
             return self._stopped(problem, status, reason)
-        kept = simplify(checker, search.path)
-        path = _sampled(np.asarray(kept.points), params.step)
-        return self._result(problem, path, len(kept.points), search.goal, n_goals, tried)
+        raw = search.raw_path if search.raw_path is not None else search.path
+        if isinstance(checker, CollisionChecker):
+            path = _sampled(search.path, params.step)
+            evaluated = _evaluated_compiled(problem, checker, path)
+            waypoints = len(search.path)
+        else:
+            kept = simplify(checker, search.path)
+            path = _sampled(np.asarray(kept.points), params.step)
+            evaluated = _evaluated(problem, path)
+            waypoints = len(kept.points)
+        result = self._result(problem, path, waypoints, search.goal, n_goals, tried, evaluated)
+        return replace(result, raw_path_length=_length(raw))
 
     def _result(
         self,
@@ -113,26 +139,17 @@ class RrtConnectPlanner:
         goal: int | None,
         n_goals: int,
         tried: str,
+        evaluated: tuple[FloatArray, FloatArray, FloatArray],
     ) -> PlanResult:
-        """The plan along ``path``, every point evaluated."""
+        """The plan along ``path`` with each point's tool position, potential and clearance."""
         robot = problem.robot
-        potential = problem.total_potential()
-        n, dim = len(path), robot.task_dim
-        tool_path = np.empty((n, dim))
-        values = np.empty(n)
-        clearance = np.empty(n)
-        state = None
-        for k, q in enumerate(path):
-            state = evaluate(problem, potential, q)
-            tool_path[k] = state.tool.position[:dim]
-            values[k] = state.joint_total.value
-            clearance[k] = state.barrier.minimum
-        if state is None:  # pragma: no cover - a path has its start
-            raise RuntimeError("an empty path")
-        res = residual(problem.goal_spec, robot, state.tool)
+        tool_path, values, clearance = evaluated
+        n = len(path)
+        state = robot.kinematics(np.asarray(path[-1], dtype=float))
+        res = residual(problem.goal_spec, robot, state)
         reached = self.tolerance.reached(res)
         final = (
-            float(np.linalg.norm(state.tool.position - problem.goal))
+            float(np.linalg.norm(state.position - problem.goal))
             if math.isnan(res.position_error)
             else res.position_error
         )
@@ -158,9 +175,70 @@ class RrtConnectPlanner:
 
     def _stopped(self, problem: Problem, status: Status, reason: str) -> PlanResult:
         """A plan that stays at the start, with why."""
-        result = self._result(problem, np.array([problem.start], dtype=float), 1, None, 1, "")
+        start = np.array([problem.start], dtype=float)
+        result = self._result(problem, start, 1, None, 1, "", _evaluated(problem, start))
         failed = 0 if status in (Status.COLLISION, Status.TIMED_OUT, Status.CANCELLED) else None
         return replace(result, status=status, reason=reason, goal_reached=False, failed_step=failed)
+
+
+COMPILED_RANGE = 0.5
+"""Longest tree extension of the compiled search when ``RrtParams.range`` is 0 [rad]: on the
+cluttered scenes of the benchmark (``benchmarks/mbm.py``) 0.5 rad solves faster than longer
+steps, whose certified motions cost more and fail more often."""
+
+
+def _evaluated(problem: Problem, path: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Tool positions, potential and clearance of every point, evaluated like a descent's."""
+    potential = problem.total_potential()
+    n, dim = len(path), problem.robot.task_dim
+    tool_path = np.empty((n, dim))
+    values = np.empty(n)
+    clearance = np.empty(n)
+    for k, q in enumerate(path):
+        state = evaluate(problem, potential, q)
+        tool_path[k] = state.tool.position[:dim]
+        values[k] = state.joint_total.value
+        clearance[k] = state.barrier.minimum
+    return tool_path, values, clearance
+
+
+def _evaluated_compiled(
+    problem: Problem, checker: CollisionChecker, path: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Tool positions, potential and clearance of every point, from the compiled checks.
+
+    The same values as :func:`_evaluated`: the attractive potential of the goal's error plus
+    the repulsive weight times the rows' barrier potential.
+    """
+    values = checker.evaluate_path(path, problem.robot.tool_frame_id)
+    potential = _attractive(problem, path, values.tool)
+    potential += problem.potential.repulsive_weight * values.repulsive
+    return values.tool[:, : problem.robot.task_dim], potential, values.clearance
+
+
+def _attractive(problem: Problem, path: FloatArray, tool: FloatArray) -> FloatArray:
+    """The attractive potential ``||e||^p`` of the goal's error at every point.
+
+    A configuration goal's error and a tool position goal's are taken from the path and the tool
+    positions; any other goal's from its residual at each point.
+    """
+    goal = problem.goal_spec
+    power = problem.potential.shape.power
+    if goal.kind is GoalKind.CONFIGURATION:
+        errors = path - np.asarray(goal.configuration, dtype=float)
+    elif goal.kind is GoalKind.POSITION and goal.frame_id == problem.robot.tool_frame_id:
+        errors = tool - np.asarray(goal.position, dtype=float)
+    else:
+        robot = problem.robot
+        errors = np.array([residual(goal, robot, robot.kinematics(q)).vector for q in path])
+    norm = np.sqrt(np.sum(errors * errors, axis=1))
+    out: FloatArray = norm * norm if power == 2 else norm
+    return out
+
+
+def _length(points: FloatArray) -> float:
+    """Joint-space length of the polyline through ``points`` [rad]."""
+    return float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
 
 
 def _sampled(points: FloatArray, step: float) -> FloatArray:
@@ -188,7 +266,7 @@ def _goal_text(res: Residual) -> str:
     return " and ".join(parts) + " from the goal" if parts else "at the goal"
 
 
-def _not_clear(problem: Problem, checker: SegmentChecker, q: FloatArray) -> str:
+def _not_clear(problem: Problem, checker: ConfigurationCheck, q: FloatArray) -> str:
     """Why ``q`` is not a valid configuration."""
     robot = problem.robot
     if not (np.all(robot.lower_limits <= q) and np.all(q <= robot.upper_limits)):

@@ -1,12 +1,18 @@
-"""OMPL's RRT-Connect in a box of joint space, with the caller's state and motion checks.
+"""RRT-Connect in a box of joint space: compiled over the compiled checks, or OMPL's.
 
-One :func:`connect` call builds a fresh OMPL problem (a ``RealVectorStateSpace`` within the
-joint limits, a Python state validity checker, a Python ``MotionValidator``, ``GoalStates``
-with every goal configuration) after seeding OMPL's random number generator, so that the same
-seed gives the same path. OMPL's console output is silenced once, on import (its messages go to
-no terminal; :func:`connect` logs its outcome through Python logging, logger ``rrt``), and every
-OMPL object is local to the call, so that nothing of it is left at interpreter exit (nanobind
-reports objects that outlive the interpreter).
+:func:`connect_compiled` runs the project's own RRT-Connect (``include/armplan/connect.hpp``)
+over a :class:`rrt.collision.CollisionChecker`: sampling, nearest neighbours, extension,
+connection and the certified shortcuts all in compiled code, no Python per state or motion.
+It is what the planner uses for whole-body protection, where the compiled checks apply.
+
+:func:`connect` runs OMPL's RRT-Connect with any Python state and motion checks (the planar
+robots' tool protection). One :func:`connect` call builds a fresh OMPL problem (a
+``RealVectorStateSpace`` within the joint limits, a Python state validity checker, a Python
+``MotionValidator``, ``GoalStates`` with every goal configuration) after seeding OMPL's random
+number generator, so that the same seed gives the same path. OMPL's console output is silenced
+once, on import (its messages go to no terminal; :func:`connect` logs its outcome through
+Python logging, logger ``rrt``), and every OMPL object is local to the call, so that nothing of
+it is left at interpreter exit (nanobind reports objects that outlive the interpreter).
 """
 
 from __future__ import annotations
@@ -22,6 +28,9 @@ from numpy.typing import ArrayLike, NDArray
 from ompl import base as ob
 from ompl import geometric as og
 from ompl import util as ou
+
+from rrt import _sampling  # type: ignore[attr-defined]
+from rrt.collision import CollisionChecker
 
 FloatArray = NDArray[np.float64]
 StateCheck = Callable[[FloatArray], bool]
@@ -50,15 +59,19 @@ class SearchStatus(StrEnum):
 
 @dataclass(frozen=True)
 class Search:
-    """The outcome of :func:`connect`.
+    """The outcome of :func:`connect` or :func:`connect_compiled`.
 
     Attributes:
         status: How it ended.
-        path: Configurations from the start to a goal, (k, n) (``None`` unless connected).
+        path: Configurations from the start to a goal, (k, n) (``None`` unless connected);
+            shortened if asked.
         goal: Index of the goal reached (``None`` unless connected).
         states_checked: Calls of the state check.
         motions_checked: Calls of the motion check.
-        seconds: Wall time of the search [s].
+        seconds: Wall time of the search [s] (shortcuts included).
+        raw_path: The path as the trees joined it, before shortcuts (``None`` unless
+            connected).
+        iterations: Samples drawn.
     """
 
     status: SearchStatus
@@ -67,6 +80,71 @@ class Search:
     states_checked: int
     motions_checked: int
     seconds: float
+    raw_path: FloatArray | None = None
+    iterations: int = 0
+
+
+SHORTCUT_ATTEMPTS = 20
+"""Random certified shortcuts tried after the greedy ones, at most [-]."""
+SHORTCUT_PATIENCE = 5
+"""Random shortcuts that may fail in a row before the shortening stops [-]."""
+
+
+def connect_compiled(
+    checker: CollisionChecker,
+    start: ArrayLike,
+    goals: Sequence[ArrayLike],
+    *,
+    seed: int,
+    time_limit: float,
+    step: float,
+    cancel: NDArray[np.int64] | None = None,
+    shorten: bool = True,
+) -> Search:
+    """The compiled RRT-Connect from ``start`` to any of ``goals`` in the checker's scene.
+
+    Each goal is first tried by one straight certified motion from the start; then the two
+    trees grow toward uniform samples of the joint-limit box (a xoshiro256** generator seeded
+    from ``seed``: the same seed gives the same path unless the budget or a cancel ends the
+    search), each step at most ``step`` long, every state and motion checked by the compiled
+    checks. The path found is shortened by certified shortcuts: greedy (from each point the
+    farthest reachable later point), then :data:`SHORTCUT_ATTEMPTS` random ones (seed
+    ``seed + 1``) until :data:`SHORTCUT_PATIENCE` fail in a row.
+
+    Args:
+        checker: The problem's compiled checks.
+        start: Start configuration, (n,).
+        goals: Goal configurations, each (n,); at least one.
+        seed: Seed of the search, ≥ 0.
+        time_limit: Wall-time budget of the search [s], > 0.
+        step: Longest extension of a tree [rad], > 0.
+        cancel: A :class:`planners.CancelFlag`'s array, read once per sample.
+        shorten: Shorten the path found.
+
+    Raises:
+        ValueError: A seed below 0, a budget or step ≤ 0, no goal, or sizes that differ.
+    """
+    q0 = np.ascontiguousarray(start, dtype=np.float64)
+    targets = np.ascontiguousarray(np.atleast_2d(np.asarray(goals, dtype=float)))
+    checker.reset_counters()
+    began = time.perf_counter()
+    end, path, goal, iterations, _, _, raw = _sampling.connect(
+        checker.compiled, q0, targets, float(step), int(seed), float(time_limit), cancel,
+        bool(shorten), SHORTCUT_ATTEMPTS, SHORTCUT_PATIENCE,
+    )  # fmt: skip
+    seconds = time.perf_counter() - began
+    counted = checker.counters
+    status = SearchStatus(end)
+    found = status is SearchStatus.CONNECTED
+    shortened = np.array(path, dtype=float) if found else None
+    LOG.debug(
+        "compiled RRT-Connect %s in %.3f s: %d states, %d motions checked",
+        status, seconds, counted.states, counted.motions,
+    )  # fmt: skip
+    return Search(
+        status, shortened, int(goal) if found else None, counted.states, counted.motions,
+        seconds, np.array(raw, dtype=float) if found else None, int(iterations),
+    )  # fmt: skip
 
 
 class _Motions(ob.MotionValidator):  # type: ignore[misc]

@@ -5,14 +5,14 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 from enum import StrEnum
+from typing import Protocol
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from goals import GoalTolerance
 from ik import IkParams, IkResult, IkStatus, solve_ik
 from planners import CancelFlag, Problem
-from trajectories import SegmentChecker
 
 FloatArray = NDArray[np.float64]
 
@@ -20,6 +20,19 @@ DISTINCT = 1e-2
 """Largest joint difference below which two IK solutions count as one [rad]."""
 EXTRA_SHARE = 2
 """The further solutions may take this many times the first one's IK attempts, together [-]."""
+
+
+class ConfigurationCheck(Protocol):
+    """What the goal search needs of a checker.
+
+    :class:`trajectories.SegmentChecker` and :class:`rrt.collision.CollisionChecker` both are.
+    """
+
+    def clear_at(self, q: ArrayLike) -> bool:
+        """Whether ``q`` is inside the joint limits and clear by the margin."""
+
+    def h(self, q: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Barrier values ``d − margin`` and distances of every row at ``q`` [m]."""
 
 
 class TargetStatus(StrEnum):
@@ -54,7 +67,7 @@ class Targets:
 
 def find_targets(
     problem: Problem,
-    checker: SegmentChecker,
+    checker: ConfigurationCheck,
     tolerance: GoalTolerance,
     *,
     count: int,

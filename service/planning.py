@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import re
@@ -18,8 +19,10 @@ import goals
 import planners
 import robots
 from ik import IkParams, IkResult, IkStatus, solve_ik
+from planners.protection import BodyProtection
 from planners.sweep import sweep, sweep_pairs
 from rrt import RrtConnectPlanner, RrtParams
+from rrt.collision import CollisionChecker
 from rrt.params import TIME_LIMIT as RRT_TIME_LIMIT
 from selftest import run_selftest
 from service.errors import (
@@ -37,11 +40,11 @@ from service.protocol import (
     IkAttemptReply,
     IkRequest,
     IkResponse,
-    JointInfo,
     LocalAttempt,
     PlanRequest,
     PlanResponse,
     RobotInfo,
+    RobotRequest,
     RobotsReply,
     SelfTestReply,
     SweepRequest,
@@ -246,6 +249,13 @@ def start_collision(problem: planners.Problem) -> StartInCollisionError | None:
     Returns:
         The error naming the nearest row and its distance [m], or ``None``.
     """
+    if isinstance(problem.protection, BodyProtection):  # the compiled branch and bound
+        near = CollisionChecker.of(problem).nearest(problem.start)
+        if near.row is None or near.distance - problem.margin > 0.0:
+            return None
+        return StartInCollisionError(
+            problem.protection.label(near.row), near.distance, problem.margin
+        )
     barrier = problem.protection.barrier(problem.robot.kinematics(problem.start))
     if barrier.distance.size == 0:
         return None
@@ -280,6 +290,10 @@ def _configuration_warnings(
 
     One sentence naming the closest row (obstacle or self-collision pair) and how many more.
     """
+    if isinstance(problem.protection, BodyProtection):  # clear: no row needs computing
+        near = CollisionChecker.of(problem).nearest(configuration)
+        if near.row is None or near.distance - problem.margin > 0.0:
+            return []
     barrier = problem.protection.barrier(problem.robot.kinematics(configuration))
     rows = np.flatnonzero(barrier.h <= 0.0)
     if rows.size == 0:
@@ -388,6 +402,39 @@ def _falls_back(result: planners.PlanResult) -> bool:
     return result.status in FALLBACK_STATUSES and not result.goal_reached
 
 
+def _certified(problem: planners.Problem, result: planners.PlanResult) -> planners.PlanResult:
+    """A local plan that reached its goal, checked between its points.
+
+    The descent planners keep each point clear by the margin; with whole-body protection the
+    straight motion between each two points is then certified by the compiled checks
+    (:meth:`rrt.collision.CollisionChecker.motion`). A plan with a segment that is not
+    certified comes back ``collision`` at that segment's first point, its reason saying why
+    (so that the fallback plans again); any other plan as it is.
+    """
+    if not isinstance(problem.protection, BodyProtection) or len(result.path) < 2:
+        return result
+    checker = CollisionChecker.of(problem)
+    for k in range(len(result.path) - 1):
+        motion = checker.motion(result.path[k], result.path[k + 1])
+        if motion.clear:
+            continue
+        if motion.row is None:
+            why = "could not be certified within its evaluation limit"
+        else:
+            why = (
+                f"passes {checker.label(motion.row)} at d = {motion.distance:.4g} m "
+                f"(margin {problem.margin:g} m)"
+            )
+        return dataclasses.replace(
+            result,
+            status=planners.Status.COLLISION,
+            reason=f"{result.reason}; but its motion from point {k} to point {k + 1} {why}",
+            goal_reached=False,
+            failed_step=k,
+        )
+    return result
+
+
 def _plan_rrt(
     request: PlanRequest,
     problem: planners.Problem,
@@ -443,6 +490,9 @@ def _unreachable(problem: planners.Problem, answer: IkResult) -> planners.PlanRe
 PREPARED_CACHE_SIZE: Final = 32
 """How many plan payloads a worker keeps prepared (the validated request, its problem and the
 checks of its start and goal), last used first."""
+VARIANT_CACHE_SIZE: Final = 4
+"""How many variants of registered robots (another collision model, other fixed joint values)
+a worker keeps loaded, last used first."""
 
 
 class _Prepared:
@@ -472,7 +522,9 @@ class PlanExecutor:
     """Plans requests for one worker; owns the worker's robots and shipped worlds.
 
     Every registered robot is loaded once; one whose files are missing is left out (and
-    reported as unknown). Not thread-safe: a robot's Pinocchio data is updated in place, so
+    reported as unknown). A request's other variants of it (``collision_model``,
+    ``fixed_joints``) are loaded on first use and the last :data:`VARIANT_CACHE_SIZE` are kept
+    loaded. Not thread-safe: a robot's Pinocchio data is updated in place, so
     one thread plans. Requests with ``visualize`` are drawn by ``view``, each on a page of its
     own; :meth:`close` stops its meshcat server and its pages. URDF robots of requests are
     loaded from the folders of ``urdf`` only, and the last
@@ -498,6 +550,7 @@ class PlanExecutor:
         self.view = view if view is not None else WorkerView()
         self.urdf_robots = UrdfRobots(urdf if urdf is not None else UrdfAccess())
         self._robots: dict[str, robots.Robot] = {}
+        self._variants: OrderedDict[tuple[str, robots.RobotVariant], robots.Robot] = OrderedDict()
         for name in robots.names():
             try:
                 self._robots[name] = robots.load(name)
@@ -511,49 +564,63 @@ class PlanExecutor:
         self._prepared: OrderedDict[bytes, _Prepared] = OrderedDict()
         self.shared_worlds = worlds if worlds is not None else WorldStore.create()
         self.robots_reply = RobotsReply(
-            robots=[self._robot_info(r) for r in self._robots.values()],
+            robots=[RobotInfo.of(r) for r in self._robots.values()],
             worlds=sorted(self._worlds),
         )
 
-    @staticmethod
-    def _robot_info(robot: robots.Robot) -> RobotInfo:
-        info = robot.info()
-        return RobotInfo(
-            name=info.name,
-            description=info.description,
-            nq=robot.nq,
-            task_dim=info.task_dim,
-            tool_frame=info.tool_frame,
-            default_protect="body" if info.default_protect == "body" else "tool",
-            joints=[
-                JointInfo(name=n, lower=lo, upper=hi, velocity=v)
-                for n, lo, hi, v in zip(
-                    info.joint_names,
-                    info.lower_limits,
-                    info.upper_limits,
-                    info.velocity_limits,
-                    strict=True,
-                )
-            ],
-            collision_bodies=list(info.collision_bodies),
-        )
-
-    def robot(self, spec: str | UrdfRobotSpec) -> robots.Robot:
+    def robot(
+        self,
+        spec: str | UrdfRobotSpec,
+        collision_model: str | None = None,
+        fixed_joints: Mapping[str, float] | None = None,
+    ) -> robots.Robot:
         """The robot of a request: a registered one by name, or a URDF robot.
+
+        A registered robot asked for as it was loaded at start (no option, or options that
+        name its default variant) is that robot; another variant is loaded on first use and
+        kept among the last :data:`VARIANT_CACHE_SIZE` used.
+
+        Args:
+            spec: The request's ``robot``.
+            collision_model: The request's ``collision_model``; the robot's default if ``None``.
+            fixed_joints: The request's ``fixed_joints`` [rad] or [m]; neutral if ``None``.
 
         Raises:
             robots.UnknownRobotError: No robot has that name.
+            robots.UnknownCollisionModelError: The robot has no such collision model.
+            robots.FixedJointError: A joint that is not locked, or a value out of its limits.
             service.errors.ForbiddenError: URDF robots are not allowed, or not from there.
             service.errors.InvalidUrdfError: The URDF file or a package folder is missing.
             robots.RobotDataError: The URDF cannot be loaded.
-            robots.UnknownFrameError: The tool frame is not in the URDF.
+            robots.UnknownFrameError: The tool frame or a locked joint is not in the URDF.
         """
         if not isinstance(spec, str):
-            return self.urdf_robots.get(spec)
+            return self.urdf_robots.get(spec, collision_model, fixed_joints)
         robot = self._robots.get(spec)
         if robot is None:
             raise robots.UnknownRobotError(spec, sorted(self._robots))
-        return robot
+        if collision_model is None and not fixed_joints:
+            return robot
+        variant = robot.variant_for(collision_model, fixed_joints)
+        if variant == robot.variant:
+            return robot
+        key = (spec, variant)
+        kept = self._variants.get(key)
+        if kept is not None:
+            self._variants.move_to_end(key)
+            return kept
+        kept = self._variants[key] = robots.load(
+            spec,
+            collision_model=variant.collision_model,
+            fixed_joints=dict(variant.fixed_joints),
+        )
+        while len(self._variants) > VARIANT_CACHE_SIZE:
+            self._variants.popitem(last=False)
+        return kept
+
+    def robot_of(self, request: RobotRequest) -> robots.Robot:
+        """The robot of ``request``, with its collision model and fixed joints (:meth:`robot`)."""
+        return self.robot(request.robot, request.collision_model, request.fixed_joints)
 
     def world(self, spec: str | WorldSpec) -> planners.World:
         """The world of a request: a shipped or shared one by name, or an inline one.
@@ -633,7 +700,7 @@ class PlanExecutor:
             goals.GoalError: A goal the robot cannot take (unknown frame, ...).
             planners.PlannerError: Unknown world or invalid parameter.
         """
-        robot = self.robot(request.robot)
+        robot = self.robot_of(request)
         world = self.world(request.world)
         problem = planners.Problem.create(
             robot,
@@ -663,7 +730,7 @@ class PlanExecutor:
         if kept is not None:
             request, problem = kept.request, kept.problem
             if (
-                self.robot(request.robot) is problem.robot
+                self.robot_of(request) is problem.robot
                 and self.world(request.world) is problem.world
             ):
                 self._prepared.move_to_end(payload)
@@ -742,7 +809,10 @@ class PlanExecutor:
                 result = planner.plan(problem, cancel)
             if request.trace:
                 traced = TraceReply.from_trace(planner.trace(problem, result))
-            if request.fallback_for(problem.robot) and _falls_back(result):
+            fallback = request.fallback_for(problem.robot)
+            if fallback and not _falls_back(result):
+                result = _certified(problem, result)
+            if fallback and _falls_back(result):
                 local = LocalAttempt.of(name, result, time.perf_counter() - began)
                 result = _plan_rrt(request, problem, cancel, began)
                 traced = None  # the trace is of the local plan, not of the one answered
@@ -849,7 +919,7 @@ class PlanExecutor:
             Exception: Any failure; :func:`service.errors.error_detail` gives its code.
         """
         request = parse_message(payload, IkRequest)
-        robot = self.robot(request.robot)
+        robot = self.robot_of(request)
         world = self.world(request.world)
         target = request.target(robot)
         initial = (
@@ -942,7 +1012,7 @@ class PlanExecutor:
             Exception: Any other failure; :func:`service.errors.error_detail` gives its code.
         """
         request = parse_message(payload, SweepRequest)
-        robot = self.robot(request.robot)
+        robot = self.robot_of(request)
         world = self.world(request.world)
         grid = request.grid()
         starts, goals = sweep_pairs(robot, world, request.starts, request.goals)

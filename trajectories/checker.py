@@ -178,15 +178,7 @@ class MotionBound:
         protection = problem.protection
         if isinstance(protection, BodyProtection):
             scene = protection.scene
-            bodies = list(robot.collision_model.geometryObjects)
-            kinds = _joint_kinds(robot)
-            per_body = []
-            for b, (pts, rad) in enumerate(
-                zip(scene.rows.core_points, scene.rows.core_radius, strict=True)
-            ):
-                extent = float(np.linalg.norm(pts, axis=1).max()) + float(rad)
-                per_body.append(_weights(robot, int(bodies[b].parentJoint), extent, kinds))
-            wb = np.array(per_body).reshape(len(bodies), robot.nv)
+            wb = _body_weights(robot, scene)
             nb, nf, ns = scene.n_bodies, scene.n_obstacle_pairs, scene.n_self_pairs
             first = np.array([a for a, _ in scene.self_pairs], dtype=np.int64)
             second = np.array([b for _, b in scene.self_pairs], dtype=np.int64)
@@ -211,6 +203,33 @@ class MotionBound:
 
 _BOUNDS: weakref.WeakKeyDictionary[BodyScene, MotionBound] = weakref.WeakKeyDictionary()
 """The bounds of the whole-body scenes in use (a scene's bodies, obstacles and pairs are fixed)."""
+
+
+def _body_weights(robot: Robot, scene: BodyScene) -> FloatArray:
+    """``r_j`` of every collision body of ``robot``, (nb, nv), kept per robot.
+
+    A body's points lie within its extent about its joint: the farthest of its core points
+    (in the joint's frame) plus their swept radius, the same for every scene of the robot.
+    """
+    known = _BODY_WEIGHTS.get(robot)
+    if known is not None:
+        return known
+    bodies = list(robot.collision_model.geometryObjects)
+    kinds = _joint_kinds(robot)
+    per_body = []
+    for b, (pts, rad) in enumerate(
+        zip(scene.rows.core_points, scene.rows.core_radius, strict=True)
+    ):
+        extent = float(np.linalg.norm(pts, axis=1).max()) + float(rad)
+        per_body.append(_weights(robot, int(bodies[b].parentJoint), extent, kinds))
+    weights = np.array(per_body).reshape(len(bodies), robot.nv)
+    weights.setflags(write=False)
+    _BODY_WEIGHTS[robot] = weights
+    return weights
+
+
+_BODY_WEIGHTS: weakref.WeakKeyDictionary[Robot, FloatArray] = weakref.WeakKeyDictionary()
+"""The per-body bounds of the robots in use."""
 
 
 @dataclass(frozen=True)

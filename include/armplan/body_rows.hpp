@@ -50,8 +50,17 @@ class BodyRows {
         if (j < 0 || j >= model_.njoints)
           raise(PyExc_ValueError, "joint " + std::to_string(j) + " is not a joint of the model");
     n_filled_ = geometry_model_.collisionPairs.size();
-    if (geometry_data_.distanceResults.size() != n_filled_)
+    if (geometry_data_.distanceResults.size() != n_filled_ ||
+        geometry_data_.distanceRequests.size() != n_filled_)
       raise(PyExc_ValueError, "geometry_data does not belong to geometry_model");
+    // Signed distances within the scene's tolerance; compute() resets the guess every call.
+    const double tolerance = bp::extract<double>(scene.attr("gjk_tolerance"))();
+    for (coal::DistanceRequest& request : geometry_data_.distanceRequests) {
+      request.enable_signed_distance = true;
+      request.gjk_tolerance = tolerance;
+      request.epa_tolerance = tolerance;
+      request.gjk_initial_guess = coal::GJKInitialGuess::CachedGuess;
+    }
     n_bodies_ = bp::extract<std::size_t>(scene.attr("n_bodies"))();
     Array radius(rows.attr("enclosure_radius"), "rows.enclosure_radius", 'd', -1, false);
     Array center(rows.attr("enclosure_center"), "rows.enclosure_center", 'd', 3 * radius.size(),
