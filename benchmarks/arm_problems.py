@@ -128,10 +128,15 @@ class Summary:
     notes: tuple[str, ...] = field(default=())
 
 
+COLLISION_MODEL = "capsules"
+"""The collision model of every planner here: example-robot-data's capsules and spheres
+(``panda_collision.urdf``), the one the peers load."""
+
+
 @cache
 def robot_files() -> clearance.RobotFiles:
-    """example-robot-data's Panda, fingers locked, as installed in this environment."""
-    return clearance.panda_files()
+    """example-robot-data's Panda of :data:`COLLISION_MODEL`, fingers locked at 0."""
+    return clearance.panda_files(COLLISION_MODEL)
 
 
 @cache
@@ -349,6 +354,7 @@ def request(problem: ArmProblem, influence: float = 0.1, **options: Any) -> dict
     }
     return {
         "robot": "panda",
+        "collision_model": COLLISION_MODEL,
         "planner": "clfcbf",
         "trajectory": False,
         "start": list(problem.start),

@@ -64,7 +64,9 @@ def test_panda_is_the_reduced_seven_joint_arm() -> None:
     assert info.tool_frame == "panda_hand_tcp"
     assert info.upper_limits[3] == pytest.approx(-0.0698)
     assert info.default_protect == "body"
-    assert len(info.collision_bodies) == 39  # the capsule/sphere model, fingers included
+    # The default collision model: the hulls of links 0-7 and the hand, four boxes per finger.
+    assert len(info.collision_bodies) == 17
+    assert info.collision_model == "meshes"
     assert all(g.parentJoint <= 7 for g in PANDA.collision_model.geometryObjects)
     # Fingers fixed: the tool sits 0.1034 m past the flange (the zero pose has the tool at z).
     np.testing.assert_allclose(PANDA.tool_position(np.zeros(7)), [0.088, 0.0, 0.8226], atol=1e-9)

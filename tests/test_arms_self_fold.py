@@ -19,7 +19,9 @@ from planners.qp import BARRIER_SLOTS, BarrierRows, build_qp, enforced_rows
 from service.planning import PlanExecutor
 from service.protocol import PlanResponse
 
-PANDA = robots.load("panda")
+MODEL = "capsules"
+"""The collision model of the fold: its fingers reach link 5 (the meshes' stop 2 cm short)."""
+PANDA = robots.load("panda", collision_model=MODEL)
 START = [0.0, -0.6, 0.0, -2.2, 0.0, 1.6, 0.8]
 FOLD = [0.0, -0.6, 0.0, -2.2, 0.0, float(PANDA.lower_limits[5]), 0.8]
 """The start with joint 6 at its lower limit: the hand folds onto link 5."""
@@ -31,7 +33,7 @@ PAIR = re.compile(r"panda_link5_\d / panda_(left|right)finger_\d")
 def checker() -> Any:
     """The independent checker of the Panda, without obstacles."""
     clearance = load_benchmark("clearance")
-    return clearance.ClearanceChecker(clearance.panda_files(), [])
+    return clearance.ClearanceChecker(clearance.panda_files(MODEL), [])
 
 
 @pytest.fixture(scope="module")
@@ -43,6 +45,7 @@ def plan(executor: PlanExecutor, planner: str, **options: Any) -> PlanResponse:
     """A configuration-goal plan from START to FOLD in an empty world."""
     request = {
         "robot": "panda",
+        "collision_model": MODEL,
         "planner": planner,
         "start": START,
         "goal": {"configuration": FOLD},

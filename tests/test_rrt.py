@@ -45,7 +45,7 @@ WALL = {
     ],
 }
 """A wall between the Panda's tool and its goal behind it."""
-WALL_GOAL = [0.62, 0.0, 0.35]
+WALL_GOAL = [0.62, 0.0, 0.40]
 """The goal behind the wall [m]."""
 SLACK_TIME_LIMIT = 30.0
 """Compute deadline of the plans that must succeed [s]: far above their time on an idle machine

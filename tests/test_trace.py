@@ -29,7 +29,7 @@ def plan(request: dict[str, Any]) -> PlanResponse:
 
 def independent_distance(body: str, sphere: Any, q: np.ndarray) -> float:
     """coal's distance from ``body`` of example-robot-data's Panda to ``sphere`` at ``q``."""
-    check = CL.ClearanceChecker(CL.panda_files(), [])
+    check = CL.ClearanceChecker(AP.robot_files(), [])  # the problems' collision model
     pin.forwardKinematics(check.model, check.data, q)
     pin.updateGeometryPlacements(check.model, check.data, check.geom, check.geom_data)
     index = check.names.index(body)

@@ -238,7 +238,7 @@ def test_simplification_keeps_the_detour_around_a_placed_obstacle() -> None:
     sphere = (tuple(float(v) for v in tool_mid), 0.04)
     problem = problem_of(sphere_request("panda", QA.tolist(), [0.3, 0.3, 0.5], [sphere]))
     path = np.concatenate([np.linspace(QA, detour, 20), np.linspace(detour, QB, 20)[1:]])
-    independent = CL.ClearanceChecker(AP.robot_files(), [CL.Sphere(*sphere)])
+    independent = CL.ClearanceChecker(CL.panda_files(), [CL.Sphere(*sphere)])
     assert independent.check(path).obstacle > problem.margin  # the detour is clear
     assert independent.check(np.array([QA, QB])).obstacle < 0.0  # the naive shortcut collides
     checker = SegmentChecker(problem)
@@ -264,14 +264,14 @@ def test_certified_check_agrees_with_the_dense_check_on_a_grazing_segment(
     center = tuple(
         float(v) for v in robot.tool_position((QA + QB) / 2) + np.array([0.0, 0.0, -0.2])
     )
-    probe = CL.ClearanceChecker(AP.robot_files(), [CL.Sphere(center, 0.01)])
+    probe = CL.ClearanceChecker(CL.panda_files(), [CL.Sphere(center, 0.01)])
     d0 = probe.check(np.array([QA, QB]), max_step=0.001).obstacle
     margin = 0.01
     radius = 0.01 + d0 - margin - offset  # the segment's closest approach: margin + offset
     request = sphere_request("panda", QA.tolist(), [0.3, 0.3, 0.5], [(center, radius)])
     request["margin"] = margin
     problem = problem_of(request)
-    dense = CL.ClearanceChecker(AP.robot_files(), [CL.Sphere(center, radius)])
+    dense = CL.ClearanceChecker(CL.panda_files(), [CL.Sphere(center, radius)])
     truth = dense.check(np.array([QA, QB]), max_step=0.0005).obstacle
     assert truth == pytest.approx(margin + offset, abs=2e-4)
     result = SegmentChecker(problem, share=share).check_segment(QA, QB)  # long steps too
@@ -347,7 +347,7 @@ def test_a_kept_segment_of_the_path_that_is_not_clear_times_only_the_certified_p
     robot = robots.load("panda")
     sphere = (tuple(float(v) for v in robot.tool_position((QA + QB) / 2)), 0.04)
     problem = problem_of(sphere_request("panda", QA.tolist(), [0.3, 0.3, 0.5], [sphere]))
-    independent = CL.ClearanceChecker(AP.robot_files(), [CL.Sphere(*sphere)])
+    independent = CL.ClearanceChecker(CL.panda_files(), [CL.Sphere(*sphere)])
     path = np.array([QA, QB])
     assert independent.check(path).obstacle < 0.0
     traj = time_path(problem, path, JointLimits.for_robot(robot))
