@@ -349,6 +349,9 @@ class BodyField : public Field {
     const auto n = static_cast<Py_ssize_t>(rows_.n_rows());
     Array eta(spec.attr("influence"), "influence", 'd', n, false);
     influence_.assign(eta.f(), eta.f() + n);
+    // A row beyond its influence by the margin is inactive whatever its distance: its pair
+    // is not given to coal when its bounding volumes are that far apart (BodyRows::compute).
+    for (const double eta_i : influence_) cutoff_.push_back(eta_i + margin_);
     p1_.resize(3 * n);
     p2_.resize(3 * n);
     normal_.resize(3 * n);
@@ -360,7 +363,8 @@ class BodyField : public Field {
   bool evaluate(const Eigen::Ref<const Eigen::VectorXd>& q, Point& pt) override {
     if (!kinematics_.compute(q, pt)) return false;
     const std::size_t n = rows_.n_rows();
-    rows_.compute(pt.distance.data(), p1_.data(), p2_.data(), normal_.data(), pt.barrier.data());
+    rows_.compute(pt.distance.data(), p1_.data(), p2_.data(), normal_.data(), pt.barrier.data(),
+                  cutoff_.data());
     pt.minimum = kInf;
     for (std::size_t i = 0; i < n; ++i) {
       const double d = pt.distance[static_cast<Py_ssize_t>(i)];
@@ -388,7 +392,7 @@ class BodyField : public Field {
 
  private:
   BodyRows rows_;
-  std::vector<double> influence_, p1_, p2_, normal_;
+  std::vector<double> influence_, cutoff_, p1_, p2_, normal_;
   Eigen::VectorXd repulsion_;
 };
 

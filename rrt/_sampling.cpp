@@ -178,6 +178,31 @@ class PyScene {
                           out.evaluations);
   }
 
+  // The straight motions between consecutive points (n, nq), in order, until one is not
+  // certified: (index of that motion's first point or -1, then motion()'s outcome of it).
+  bp::tuple path(const bp::object& points) {
+    const long n_q = nq();
+    Array p(points, "points", 'd', -1, false, n_q);
+    const Py_ssize_t n = p.size() / n_q;
+    long failed = -1;
+    MotionOutcome out;
+    {
+      NoGil unlocked;
+      Eigen::VectorXd qa(n_q), qb(n_q);
+      for (Py_ssize_t i = 0; i + 1 < n; ++i) {
+        qa = Eigen::Map<const Eigen::VectorXd>(p.f() + i * n_q, n_q);
+        qb = Eigen::Map<const Eigen::VectorXd>(p.f() + (i + 1) * n_q, n_q);
+        out = scene_->motion(qa, qb);
+        if (!out.clear) {
+          failed = static_cast<long>(i);
+          break;
+        }
+      }
+    }
+    return bp::make_tuple(failed, out.clear, out.capped, out.parameter, out.row, out.distance,
+                          out.evaluations);
+  }
+
   bp::tuple nearest(const bp::object& q) {
     const Eigen::VectorXd x = vector(q, "q", nq());
     const Nearest out = scene_->nearest(x);
@@ -376,6 +401,8 @@ BOOST_PYTHON_MODULE(_sampling) {
       .def("motion", &PyScene::motion, bp::args("self", "qa", "qb"),
            "(clear, capped, parameter, row, distance, evaluations) of the motion qa -> qb.")
       .def("nearest", &PyScene::nearest, bp::args("self", "q"), "(distance, row) at q.")
+      .def("path", &PyScene::path, bp::args("self", "points"),
+           "(first motion not certified or -1, and its outcome) along a polyline.")
       .def("distances", &PyScene::distances, bp::args("self", "q", "out"),
            "Every row's signed distance at q into out.")
       .def("time_states", &PyScene::time_states, bp::args("self", "points", "out", "valid"),

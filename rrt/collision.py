@@ -68,6 +68,25 @@ class MotionCheck:
 
 
 @dataclass(frozen=True)
+class PathCheck:
+    """The certified checks of a polyline's motions.
+
+    Attributes:
+        failed: The index of the first point of the first motion not certified (``None`` when
+            every motion is).
+        motion: That motion's check (the last motion's when all are certified).
+    """
+
+    failed: int | None
+    motion: MotionCheck
+
+    @property
+    def clear(self) -> bool:
+        """Whether every motion is certified clear."""
+        return self.failed is None
+
+
+@dataclass(frozen=True)
 class Nearest:
     """The nearest row at a configuration.
 
@@ -215,6 +234,21 @@ class CollisionChecker:
             bool(clear), bool(capped), float(s), None if row < 0 else int(row), float(d),
             int(evals),
         )  # fmt: skip
+
+    def path(self, points: ArrayLike) -> PathCheck:
+        """The certified checks of the straight motions between consecutive ``points``.
+
+        Args:
+            points: Configurations, (n, nq); the motions are checked in order, up to the first
+                that is not certified.
+        """
+        pts = np.ascontiguousarray(np.atleast_2d(points), dtype=np.float64)
+        failed, clear, capped, s, row, d, evals = self._compiled.path(pts)
+        motion = MotionCheck(
+            bool(clear), bool(capped), float(s), None if row < 0 else int(row), float(d),
+            int(evals),
+        )  # fmt: skip
+        return PathCheck(None if failed < 0 else int(failed), motion)
 
     def nearest(self, q: ArrayLike) -> Nearest:
         """The smallest signed distance at ``q`` and its row."""

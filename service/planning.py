@@ -414,25 +414,24 @@ def _certified(problem: planners.Problem, result: planners.PlanResult) -> planne
     if not isinstance(problem.protection, BodyProtection) or len(result.path) < 2:
         return result
     checker = CollisionChecker.of(problem)
-    for k in range(len(result.path) - 1):
-        motion = checker.motion(result.path[k], result.path[k + 1])
-        if motion.clear:
-            continue
-        if motion.row is None:
-            why = "could not be certified within its evaluation limit"
-        else:
-            why = (
-                f"passes {checker.label(motion.row)} at d = {motion.distance:.4g} m "
-                f"(margin {problem.margin:g} m)"
-            )
-        return dataclasses.replace(
-            result,
-            status=planners.Status.COLLISION,
-            reason=f"{result.reason}; but its motion from point {k} to point {k + 1} {why}",
-            goal_reached=False,
-            failed_step=k,
+    check = checker.path(result.path)
+    k, motion = check.failed, check.motion
+    if k is None:
+        return result
+    if motion.row is None:
+        why = "could not be certified within its evaluation limit"
+    else:
+        why = (
+            f"passes {checker.label(motion.row)} at d = {motion.distance:.4g} m "
+            f"(margin {problem.margin:g} m)"
         )
-    return result
+    return dataclasses.replace(
+        result,
+        status=planners.Status.COLLISION,
+        reason=f"{result.reason}; but its motion from point {k} to point {k + 1} {why}",
+        goal_reached=False,
+        failed_step=k,
+    )
 
 
 def _plan_rrt(

@@ -13,7 +13,9 @@
 #include <boost/python.hpp>
 
 #include <algorithm>
+#include <limits>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <pinocchio/algorithm/geometry.hpp>
@@ -89,6 +91,7 @@ class BodyRows {
     if (!enclosure_radius_.empty())
       body_joint_.assign(row_joint_.begin() + static_cast<std::ptrdiff_t>(n_filled_),
                          row_joint_.begin() + static_cast<std::ptrdiff_t>(n_filled_ + n_bodies_));
+    bounds();
   }
 
   std::size_t n_rows() const { return row_joint_.size(); }
@@ -99,9 +102,38 @@ class BodyRows {
   // Every row at the configuration of the data: distance (n,), body point p1, obstacle (or
   // second body) point p2 and normal (n, 3, row-major) and gradient (n, nv, row-major; left
   // out when null: then only the joint placements of the data need to be current).
-  void compute(double* dist, double* p1, double* p2, double* normal, double* gradient) {
+  //
+  // With `cutoff` (n,), a pair whose bounding volumes (the body's bounding sphere against the
+  // obstacle's world AABB, or two bodies' spheres) are at least cutoff[r] apart is not given
+  // to coal: its distance is that bound (at most its true distance), its points, normal and
+  // gradient zero. The smallest distance stays exact: a pair left out whose bound is below the
+  // smallest distance computed is computed too.
+  void compute(double* dist, double* p1, double* p2, double* normal, double* gradient,
+               const double* cutoff = nullptr) {
     using Row3 = Eigen::Map<Eigen::Vector3d>;
-    if (n_filled_) {
+    if (n_filled_ && cutoff != nullptr) {
+      pinocchio::updateGeometryPlacements(model_, data_, geometry_model_, geometry_data_);
+      double best = std::numeric_limits<double>::infinity();
+      culled_.clear();
+      for (std::size_t k = 0; k < n_filled_; ++k) {
+        const double bound = pair_bound(k);
+        if (bound >= cutoff[k]) {
+          culled_.emplace_back(bound, k);
+          continue;
+        }
+        best = std::min(best, pair_distance(k, dist, p1, p2, normal));
+      }
+      for (const auto& [bound, k] : culled_) {
+        if (bound < best) {
+          best = std::min(best, pair_distance(k, dist, p1, p2, normal));
+          continue;
+        }
+        dist[k] = bound;
+        Row3(p1 + 3 * k).setZero();
+        Row3(p2 + 3 * k).setZero();
+        Row3(normal + 3 * k).setZero();
+      }
+    } else if (n_filled_) {
       pinocchio::updateGeometryPlacements(model_, data_, geometry_model_, geometry_data_);
       // Every GJK starts from the same guess (the default direction and support vertices):
       // the solve writes its result's guess back into the request, and a configuration's
@@ -125,6 +157,67 @@ class BodyRows {
   }
 
  private:
+  // The bounding volumes: each body's sphere in its joint's frame (around its core points),
+  // each obstacle's world AABB (obstacles are fixed to the universe), each pair's two
+  // geometries.
+  void bounds() {
+    for (std::size_t b = 0; b < n_bodies_; ++b) {
+      Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
+      Eigen::Vector3d hi = -lo;
+      for (const Eigen::Vector3d& x : core_local_[b]) lo = lo.cwiseMin(x), hi = hi.cwiseMax(x);
+      const Eigen::Vector3d center = core_local_[b].empty() ? Eigen::Vector3d::Zero()
+                                                            : Eigen::Vector3d(0.5 * (lo + hi));
+      double far = 0.0;
+      for (const Eigen::Vector3d& x : core_local_[b]) far = std::max(far, (x - center).norm());
+      sphere_center_.push_back(center);
+      sphere_radius_.push_back(far + core_radius_[b]);
+      sphere_joint_.push_back(geometry_model_.geometryObjects[b].parentJoint);
+    }
+    for (std::size_t g = n_bodies_; g < geometry_model_.geometryObjects.size(); ++g) {
+      const pinocchio::GeometryObject& object = geometry_model_.geometryObjects[g];
+      object.geometry->computeLocalAABB();
+      const coal::AABB& box = object.geometry->aabb_local;
+      const Eigen::Vector3d center = object.placement.act(Eigen::Vector3d(0.5 * (box.min_ + box.max_)));
+      const Eigen::Vector3d half =
+          object.placement.rotation().cwiseAbs() * Eigen::Vector3d(0.5 * (box.max_ - box.min_));
+      obstacle_lo_.push_back(center - half);
+      obstacle_hi_.push_back(center + half);
+    }
+  }
+
+  // A lower bound on pair k's distance (when positive) at the data's joint placements.
+  double pair_bound(std::size_t k) const {
+    const pinocchio::CollisionPair& pair = geometry_model_.collisionPairs[k];
+    const auto sphere = [&](std::size_t b) {
+      return data_.oMi[sphere_joint_[b]].act(sphere_center_[b]);
+    };
+    const Eigen::Vector3d c = sphere(pair.first);
+    if (pair.second >= n_bodies_) {
+      const std::size_t o = pair.second - n_bodies_;
+      const Eigen::Vector3d out =
+          (obstacle_lo_[o] - c).cwiseMax(c - obstacle_hi_[o]).cwiseMax(0.0);
+      return out.norm() - sphere_radius_[pair.first];
+    }
+    return (c - sphere(pair.second)).norm() - sphere_radius_[pair.first] -
+           sphere_radius_[pair.second];
+  }
+
+  // Pair k's signed distance by coal (from the same initial guess every time), written into
+  // row k; returns it.
+  double pair_distance(std::size_t k, double* dist, double* p1, double* p2, double* normal) {
+    using Row3 = Eigen::Map<Eigen::Vector3d>;
+    coal::DistanceRequest& request = geometry_data_.distanceRequests[k];
+    request.gjk_initial_guess = coal::GJKInitialGuess::CachedGuess;
+    request.cached_gjk_guess = coal::Vec3s(1, 0, 0);
+    request.cached_support_func_guess.setZero();
+    const coal::DistanceResult& res = pinocchio::computeDistance(geometry_model_, geometry_data_, k);
+    dist[k] = res.min_distance;
+    Row3(p1 + 3 * k) = res.nearest_points[0];
+    Row3(p2 + 3 * k) = res.nearest_points[1];
+    Row3(normal + 3 * k) = res.normal;
+    return dist[k];
+  }
+
   // The clearance of each body's farthest point from each enclosure's center.
   void enclosures(double* dist, double* p1, double* p2, double* normal) {
     using Row3 = Eigen::Map<Eigen::Vector3d>;
@@ -212,6 +305,10 @@ class BodyRows {
   std::vector<std::vector<Eigen::Vector3d>> core_local_, world_;
   std::vector<pinocchio::Data::Matrix6x> jacobians_;  // per joint, valid where have_jacobian_
   std::vector<char> have_jacobian_;
+  std::vector<Eigen::Vector3d> sphere_center_, obstacle_lo_, obstacle_hi_;
+  std::vector<double> sphere_radius_;
+  std::vector<pinocchio::JointIndex> sphere_joint_;
+  std::vector<std::pair<double, std::size_t>> culled_;
 };
 
 }  // namespace armplan_native

@@ -17,6 +17,7 @@
 #include <cmath>
 #include <cstdint>
 #include <limits>
+#include <numeric>
 #include <vector>
 
 #include <Eigen/Core>
@@ -80,8 +81,13 @@ struct Stop {
   bool late() const { return std::chrono::steady_clock::now() >= deadline; }
 };
 
+// A tree's nodes, with a k-d tree over all but its newest nodes for the nearest-node queries:
+// the k-d tree is rebuilt when the nodes added since exceed a quarter of those it holds (and
+// kRebuild), and the newest are scanned one by one. The answer is the nearest node (ties: the
+// first found), as a scan of every node would give it.
 class Tree {
  public:
+  static constexpr long kRebuild = 64;  // nodes scanned one by one before any k-d tree
   explicit Tree(long nq) : nq_(nq) {}
   long size() const { return static_cast<long>(parent_.size()); }
   Eigen::Map<const Eigen::VectorXd> at(long k) const {
@@ -95,22 +101,16 @@ class Tree {
   long add(const Eigen::VectorXd& q, long parent) {
     q_.insert(q_.end(), q.data(), q.data() + nq_);
     parent_.push_back(parent);
+    const long tail = size() - indexed_;
+    if (tail > std::max(kRebuild, indexed_ / 4)) rebuild();
     return size() - 1;
   }
-  // The nearest node (Euclidean), the first of equals.
+  // The nearest node (Euclidean).
   long nearest(const Eigen::VectorXd& q) const {
-    long best = 0;
-    double best_d = std::numeric_limits<double>::infinity();
-    const double* x = q_.data();
-    for (long k = 0; k < size(); ++k, x += nq_) {
-      double d = 0.0;
-      for (long j = 0; j < nq_; ++j) {
-        const double e = x[j] - q[j];
-        d += e * e;
-      }
-      if (d < best_d) best_d = d, best = k;
-    }
-    return best;
+    Best best;
+    if (indexed_ > 0) search(0, q.data(), best);
+    for (long k = indexed_; k < size(); ++k) visit(k, q.data(), best);
+    return best.node;
   }
   // The nodes from the root to k.
   std::vector<Eigen::VectorXd> branch(long k) const {
@@ -120,9 +120,85 @@ class Tree {
   }
 
  private:
+  struct Best {
+    long node = 0;
+    double distance = std::numeric_limits<double>::infinity();  // squared
+  };
+  struct Split {  // a k-d tree node over order_[first, last): split at order_[mid]'s value
+    long first, last, mid;
+    int axis;
+    double value;
+    long low = -1, high = -1;  // children (indices into splits_), -1 for a leaf
+  };
+  static constexpr long kLeaf = 8;
+
+  void visit(long k, const double* q, Best& best) const {
+    const double* x = q_.data() + k * nq_;
+    double d = 0.0;
+    for (long j = 0; j < nq_; ++j) {
+      const double e = x[j] - q[j];
+      d += e * e;
+    }
+    if (d < best.distance || (d == best.distance && k < best.node)) best = {k, d};
+  }
+
+  void rebuild() {
+    indexed_ = size();
+    order_.resize(static_cast<std::size_t>(indexed_));
+    std::iota(order_.begin(), order_.end(), 0L);
+    splits_.clear();
+    build(0, indexed_);
+  }
+
+  long build(long first, long last) {
+    const long self = static_cast<long>(splits_.size());
+    splits_.push_back({first, last, first, 0, 0.0});
+    if (last - first <= kLeaf) return self;
+    // Split on the widest axis at the median.
+    int axis = 0;
+    double widest = -1.0;
+    for (int j = 0; j < nq_; ++j) {
+      double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+      for (long i = first; i < last; ++i) {
+        const double v = q_[static_cast<std::size_t>(order_[i] * nq_ + j)];
+        lo = std::min(lo, v), hi = std::max(hi, v);
+      }
+      if (hi - lo > widest) widest = hi - lo, axis = j;
+    }
+    const long mid = first + (last - first) / 2;
+    std::nth_element(order_.begin() + first, order_.begin() + mid, order_.begin() + last,
+                     [&](long a, long b) {
+                       const double va = q_[static_cast<std::size_t>(a * nq_ + axis)];
+                       const double vb = q_[static_cast<std::size_t>(b * nq_ + axis)];
+                       return va < vb || (va == vb && a < b);
+                     });
+    const double value = q_[static_cast<std::size_t>(order_[mid] * nq_ + axis)];
+    const long low = build(first, mid);
+    const long high = build(mid, last);
+    Split& split = splits_[static_cast<std::size_t>(self)];
+    split.mid = mid, split.axis = axis, split.value = value, split.low = low, split.high = high;
+    return self;
+  }
+
+  void search(long node, const double* q, Best& best) const {
+    const Split& split = splits_[static_cast<std::size_t>(node)];
+    if (split.low < 0) {
+      for (long i = split.first; i < split.last; ++i) visit(order_[i], q, best);
+      return;
+    }
+    const double gap = q[split.axis] - split.value;
+    const long near = gap < 0.0 ? split.low : split.high;
+    const long far = gap < 0.0 ? split.high : split.low;
+    search(near, q, best);
+    if (gap * gap <= best.distance) search(far, q, best);
+  }
+
   long nq_;
   std::vector<double> q_;
   std::vector<long> parent_;
+  long indexed_ = 0;         // nodes the k-d tree holds (the first ones)
+  std::vector<long> order_;  // those nodes, ordered by the k-d tree
+  std::vector<Split> splits_;
 };
 
 class RrtConnect {

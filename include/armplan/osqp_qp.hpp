@@ -1,7 +1,11 @@
 // The CLF-CBF QP's one OSQP solve scheme (described by planners/osqp_backend.py: SolveScheme
 // and QpPattern), used by the Python loop (planners._native.OsqpQp) and the compiled loops.
 //
-// A problem is set up once per plan and updated at every step. Each step is solved loosely
+// A problem is set up once per plan and updated at every step. Rows without a finite bound
+// (barrier rows outside their influence) are left out of what OSQP sees: it solves the same
+// problem on the rows that constrain it, a far smaller system in a cluttered scene; when the
+// set of such rows changes, the problem is set up again, warm started from the last solution.
+// A step whose rows all constrain it is solved as it always was. Each step is solved loosely
 // (scheme.fast_eps) and polished; the polished point is kept only when OSQP reports the polish
 // successful with primal and dual residuals <= scheme.exact_residual. Otherwise the step is
 // solved again, warm started, with each of scheme.retry_eps, and if none is exact by a fresh
@@ -38,6 +42,7 @@ struct OsqpApi {
   using Defaults = void (*)(OSQPSettings*);
   using UpdateSettings = OSQPInt (*)(OSQPSolver*, const OSQPSettings*);
   using Version = const char* (*)();
+  using WarmStart = OSQPInt (*)(OSQPSolver*, const OSQPFloat*, const OSQPFloat*);
 
   explicit OsqpApi(const std::string& library) {
     void* handle = dlopen(library.c_str(), RTLD_NOW | RTLD_NOLOAD);
@@ -50,6 +55,7 @@ struct OsqpApi {
     update_mat = symbol<UpdateMat>(handle, "osqp_update_data_mat");
     defaults = symbol<Defaults>(handle, "osqp_set_default_settings");
     update_settings = symbol<UpdateSettings>(handle, "osqp_update_settings");
+    warm_start = symbol<WarmStart>(handle, "osqp_warm_start");
     const std::string version = symbol<Version>(handle, "osqp_version")();
     dlclose(handle);  // the osqp package keeps the library loaded
     if (version.rfind("1.", 0) != 0)
@@ -78,6 +84,7 @@ struct OsqpApi {
   UpdateMat update_mat;
   Defaults defaults;
   UpdateSettings update_settings;
+  WarmStart warm_start;
 };
 
 // How one solve ended.
@@ -116,6 +123,7 @@ class OsqpQp {
       if (i < 0 || i >= rows_) raise(PyExc_ValueError, "pattern.indices has a row out of range");
     lower_.assign(rows_, 0.0);
     upper_.assign(rows_, 0.0);
+    dual_.assign(rows_, 0.0);
     const int max_iter = bp::extract<int>(scheme.attr("max_iter"))();
     const int check = bp::extract<int>(scheme.attr("check_termination"))();
     const int scaling = bp::extract<int>(scheme.attr("scaling"))();
@@ -171,11 +179,18 @@ class OsqpQp {
       out.status = "invalid data";
       return out;
     }
-    if (solver_ == nullptr) {
-      if (!fresh(a, fast_)) return failed(out, "OSQP error: setup failed");
-    } else if (api_.update_vec(solver_, nullptr, lower_.data(), upper_.data()) != 0 ||
-               api_.update_mat(solver_, nullptr, nullptr, 0, a, nullptr,
-                               static_cast<OSQPInt>(a_indices_.size())) != 0) {
+    const bool changed = compact(a);
+    const double* values = values_.data();
+    if (solver_ == nullptr || changed) {
+      if (!fresh(values, fast_)) return failed(out, "OSQP error: setup failed");
+      if (changed && !x_.empty()) {  // the last solution, its duals on the rows kept
+        std::vector<OSQPFloat> y(rows_kept_.size());
+        for (std::size_t i = 0; i < rows_kept_.size(); ++i) y[i] = dual_[rows_kept_[i]];
+        api_.warm_start(solver_, x_.data(), y.data());
+      }
+    } else if (api_.update_vec(solver_, nullptr, kept_lower_.data(), kept_upper_.data()) != 0 ||
+               api_.update_mat(solver_, nullptr, nullptr, 0, values, nullptr,
+                               static_cast<OSQPInt>(values_.size())) != 0) {
       reset();
       return failed(out, "OSQP error: OSQP rejected the updated data");
     }
@@ -197,7 +212,7 @@ class OsqpQp {
       }
       if (!found) {
         // a cold solve of a fresh problem, which also replaces the warm-start state
-        if (!fresh(a, tight_)) return failed(out, "OSQP error: setup failed");
+        if (!fresh(values, tight_)) return failed(out, "OSQP error: setup failed");
         run();
         out.iterations += solver_->info->iter;
       }
@@ -207,6 +222,9 @@ class OsqpQp {
     out.found = solver_->info->status_val == OSQP_SOLVED;
     if (out.found) {
       keep(x_);
+      std::fill(dual_.begin(), dual_.end(), 0.0);
+      for (std::size_t i = 0; i < rows_kept_.size(); ++i)
+        dual_[rows_kept_[i]] = solver_->solution->y[i];
     } else if (kept) {
       // the tight solve failed (e.g. its iteration cap on a degenerate active set, rows
       // of near-equal gradients): the last solved retry's point, within its tolerance
@@ -275,13 +293,50 @@ class OsqpQp {
            info->prim_res <= exact_residual_ && info->dual_res <= exact_residual_;
   }
 
+  // The rows with a finite bound of this step, their entries (values_) and bounds; whether
+  // the rows differ from the last step's (then the compact pattern is rebuilt).
+  bool compact(const double* a) {
+    rows_now_.clear();
+    for (OSQPInt i = 0; i < rows_; ++i)
+      if (lower_[i] > -infinity_ || upper_[i] < infinity_) rows_now_.push_back(i);
+    if (rows_now_.empty()) rows_now_.push_back(0);  // OSQP needs a row
+    const bool changed = rows_now_ != rows_kept_;
+    if (changed) {
+      rows_kept_ = rows_now_;
+      std::vector<OSQPInt> index(static_cast<std::size_t>(rows_), -1);
+      for (std::size_t i = 0; i < rows_kept_.size(); ++i) index[rows_kept_[i]] = static_cast<OSQPInt>(i);
+      kept_indices_.clear();
+      kept_pointers_.assign(1, 0);
+      entries_.clear();
+      for (OSQPInt j = 0; j < cols_; ++j) {
+        for (OSQPInt k = a_pointers_[j]; k < a_pointers_[j + 1]; ++k) {
+          const OSQPInt row = index[a_indices_[k]];
+          if (row < 0) continue;
+          kept_indices_.push_back(row);
+          entries_.push_back(k);
+        }
+        kept_pointers_.push_back(static_cast<OSQPInt>(kept_indices_.size()));
+      }
+    }
+    values_.resize(entries_.size());
+    for (std::size_t k = 0; k < entries_.size(); ++k) values_[k] = a[entries_[k]];
+    kept_lower_.resize(rows_kept_.size());
+    kept_upper_.resize(rows_kept_.size());
+    for (std::size_t i = 0; i < rows_kept_.size(); ++i) {
+      kept_lower_[i] = lower_[rows_kept_[i]];
+      kept_upper_[i] = upper_[rows_kept_[i]];
+    }
+    return changed;
+  }
+
   bool fresh(const double* a, const OSQPSettings& settings) {
     reset();
+    const auto m = static_cast<OSQPInt>(rows_kept_.size());
     OSQPCscMatrix p{cols_, cols_, p_pointers_.data(), p_indices_.data(), cost_.data(),
                     cols_, -1, 0};
-    OSQPCscMatrix am{rows_, cols_, a_pointers_.data(), a_indices_.data(),
-                     const_cast<double*>(a), static_cast<OSQPInt>(a_indices_.size()), -1, 0};
-    if (api_.setup(&solver_, &p, linear_.data(), &am, lower_.data(), upper_.data(), rows_,
+    OSQPCscMatrix am{m, cols_, kept_pointers_.data(), kept_indices_.data(),
+                     const_cast<double*>(a), static_cast<OSQPInt>(kept_indices_.size()), -1, 0};
+    if (api_.setup(&solver_, &p, linear_.data(), &am, kept_lower_.data(), kept_upper_.data(), m,
                    cols_, &settings) != 0) {
       reset();
       return false;
@@ -299,6 +354,10 @@ class OsqpQp {
   OSQPInt rows_ = 0, cols_ = 0;
   std::vector<OSQPFloat> cost_, linear_, lower_, upper_;
   std::vector<OSQPInt> p_pointers_, p_indices_, a_pointers_, a_indices_;
+  // The rows OSQP sees (those with a finite bound), their pattern, the entry of the full
+  // pattern behind each of theirs, this step's values and bounds, and every row's dual.
+  std::vector<OSQPInt> rows_kept_, rows_now_, kept_pointers_, kept_indices_, entries_;
+  std::vector<OSQPFloat> values_, kept_lower_, kept_upper_, dual_;
   OSQPSettings fast_{}, tight_{};
   std::vector<OSQPSettings> retries_;
   OSQPSolver* solver_ = nullptr;

@@ -507,6 +507,8 @@ class SampleScene {
       }
       const int r = item.row;
       double rate = rates_[r];
+      // The static bound first: a far row is cleared by its cheapest bounding volume.
+      if (cheap_bound(r) > floor + rate * half) continue;
       if (half > 0.0) rate = std::min(rate, travel(r, delta, half) / half);
       double d = 0.0;
       if (!within(r, floor + rate * half, d)) continue;
