@@ -88,3 +88,5 @@ bench-mbm:
 	@test -e $(VENV)/.runtime || test -e $(VENV)/.test || $(MAKE) $(VENV)/.runtime
 	@echo "==> planning the MotionBenchMaker problems and checking every path (benchmarks/mbm.py $(MBM_ARGS))"
 	$(BIN)/python benchmarks/mbm.py $(MBM_ARGS)
+	@echo "==> timing the compiled checks and the two RRT-Connect engines (benchmarks/sampling.py)"
+	$(BIN)/python benchmarks/sampling.py

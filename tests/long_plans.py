@@ -20,10 +20,12 @@ def long_plan(nb_steps: int, **options: Any) -> dict[str, Any]:
     """A Panda whole-body CLF-CBF plan among :data:`BOXES` toward a goal beyond its reach.
 
     It never meets its tolerance and its no-progress rule is off, so it takes all ``nb_steps``
-    steps (~1 ms each).
+    steps (~0.17 ms each: the capsule model, whose 39 bodies give 2,496 rows inside their
+    influence).
     """
     return {
         "robot": "panda",
+        "collision_model": "capsules",
         "planner": "clfcbf",
         "start": [0.0, 0.0, 0.0, -1.5, 0.0, 1.5, 0.8],
         "goal": [1.5, 0.0, 0.5],

@@ -81,3 +81,19 @@ def test_the_fingers_are_held_at_the_value_the_check_is_given() -> None:
         q, "panda_leftfinger"
     )
     assert abs(float(np.linalg.norm(gap)) - 0.04) < 1e-12
+
+
+def test_the_timing_rows_and_both_engines_run_on_a_shipped_problem() -> None:
+    sampling = load("sampling")
+    rows = sampling.check_rows("meshes", states=400, motions=40)
+    assert [r.what for r in rows] == ["state check (meshes)", "motion check of 0.5 rad (meshes)"]
+    assert rows[0].count == 400 and 0.0 < rows[0].share < 1.0  # the boxes block some states
+    assert 0 < rows[1].count <= 40 and 0.0 < rows[1].share <= 1.0
+    assert all(r.median_us > 0.0 and r.p95_us >= r.median_us for r in rows)
+    robot = MBM.robots.load("panda", fixed_joints=sampling.OPEN)
+    (problem,) = MBM.read_problems(scenes=["box"], per_scene=1)
+    planned = MBM.armplan_problem(problem, robot, "meshes")
+    assert planned is not None
+    runs = sampling.engine_runs(planned, 0, 30.0)
+    assert [r.engine for r in runs] == ["ompl", "compiled"]
+    assert all(r.connected and r.states > 0 and r.motions > 0 for r in runs), runs

@@ -16,9 +16,9 @@ from clients import PlanClient
 from service.planning import PlanExecutor
 from service.protocol import PROGRESS_RATE_HZ, ProgressReply
 
-LONG: dict[str, Any] = long_plan(1500, fallback="none", trajectory=False)
-"""A Panda whole-body CLF-CBF plan among 64 boxes toward a goal beyond its reach: ~1 ms a step,
-all 1,500 steps (about 1.5–2 s), ending max_steps."""
+LONG: dict[str, Any] = long_plan(12000, fallback="none", trajectory=False)
+"""A Panda whole-body CLF-CBF plan among 64 boxes toward a goal beyond its reach: ~0.17 ms a
+step, all 12,000 steps (about 2 s), ending max_steps."""
 
 
 def check_progress(replies: list[ProgressReply], final_steps: int, seconds: float) -> None:
