@@ -23,6 +23,7 @@
 #include <pinocchio/collision/distance.hpp>
 #include <pinocchio/geometry.hpp>
 
+#include "armplan/bounds.hpp"
 #include "armplan/support.hpp"
 
 namespace armplan_native {
@@ -116,7 +117,7 @@ class BodyRows {
       double best = std::numeric_limits<double>::infinity();
       culled_.clear();
       for (std::size_t k = 0; k < n_filled_; ++k) {
-        const double bound = pair_bound(k);
+        const double bound = pair_bound(k, cutoff[k]);
         if (bound >= cutoff[k]) {
           culled_.emplace_back(bound, k);
           continue;
@@ -158,9 +159,15 @@ class BodyRows {
 
  private:
   // The bounding volumes: each body's sphere in its joint's frame (around its core points),
-  // each obstacle's world AABB (obstacles are fixed to the universe), each pair's two
-  // geometries.
+  // each obstacle's world AABB (obstacles are fixed to the universe), and each geometry's
+  // local AABB (its box, placed at the geometry's placement).
   void bounds() {
+    for (const pinocchio::GeometryObject& object : geometry_model_.geometryObjects) {
+      object.geometry->computeLocalAABB();
+      const coal::AABB& box = object.geometry->aabb_local;
+      box_center_.emplace_back(0.5 * (box.min_ + box.max_));
+      box_half_.emplace_back(0.5 * (box.max_ - box.min_));
+    }
     for (std::size_t b = 0; b < n_bodies_; ++b) {
       Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
       Eigen::Vector3d hi = -lo;
@@ -185,21 +192,31 @@ class BodyRows {
     }
   }
 
-  // A lower bound on pair k's distance (when positive) at the data's joint placements.
-  double pair_bound(std::size_t k) const {
+  // A lower bound on pair k's distance (when positive) at the data's joint and geometry
+  // placements: the bounding spheres' (or the sphere's and the obstacle's AABB), then, if that
+  // is below `enough`, the larger of it and the gap between the two geometries' boxes.
+  double pair_bound(std::size_t k, double enough) const {
     const pinocchio::CollisionPair& pair = geometry_model_.collisionPairs[k];
     const auto sphere = [&](std::size_t b) {
       return data_.oMi[sphere_joint_[b]].act(sphere_center_[b]);
     };
     const Eigen::Vector3d c = sphere(pair.first);
+    double bound;
     if (pair.second >= n_bodies_) {
       const std::size_t o = pair.second - n_bodies_;
       const Eigen::Vector3d out =
           (obstacle_lo_[o] - c).cwiseMax(c - obstacle_hi_[o]).cwiseMax(0.0);
-      return out.norm() - sphere_radius_[pair.first];
+      bound = out.norm() - sphere_radius_[pair.first];
+    } else {
+      bound = (c - sphere(pair.second)).norm() - sphere_radius_[pair.first] -
+              sphere_radius_[pair.second];
     }
-    return (c - sphere(pair.second)).norm() - sphere_radius_[pair.first] -
-           sphere_radius_[pair.second];
+    if (bound >= enough) return bound;
+    const auto box = [&](std::size_t g) {
+      const pinocchio::SE3& placed = geometry_data_.oMg[g];
+      return OrientedBox{placed.act(box_center_[g]), placed.rotation(), box_half_[g]};
+    };
+    return std::max(bound, box_gap(box(pair.first), box(pair.second)));
   }
 
   // Pair k's signed distance by coal (from the same initial guess every time), written into
@@ -305,7 +322,7 @@ class BodyRows {
   std::vector<std::vector<Eigen::Vector3d>> core_local_, world_;
   std::vector<pinocchio::Data::Matrix6x> jacobians_;  // per joint, valid where have_jacobian_
   std::vector<char> have_jacobian_;
-  std::vector<Eigen::Vector3d> sphere_center_, obstacle_lo_, obstacle_hi_;
+  std::vector<Eigen::Vector3d> sphere_center_, obstacle_lo_, obstacle_hi_, box_center_, box_half_;
   std::vector<double> sphere_radius_;
   std::vector<pinocchio::JointIndex> sphere_joint_;
   std::vector<std::pair<double, std::size_t>> culled_;

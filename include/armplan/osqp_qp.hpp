@@ -182,7 +182,11 @@ class OsqpQp {
     const bool changed = compact(a);
     const double* values = values_.data();
     if (solver_ == nullptr || changed) {
-      if (!fresh(values, fast_)) return failed(out, "OSQP error: setup failed");
+      // A problem set up again because its rows changed starts from the last one's step
+      // size rho (as adapted) and its solution.
+      OSQPSettings first = fast_;
+      if (solver_ != nullptr) first.rho = solver_->settings->rho;
+      if (!fresh(values, first)) return failed(out, "OSQP error: setup failed");
       if (changed && !x_.empty()) {  // the last solution, its duals on the rows kept
         std::vector<OSQPFloat> y(rows_kept_.size());
         for (std::size_t i = 0; i < rows_kept_.size(); ++i) y[i] = dual_[rows_kept_[i]];
