@@ -19,7 +19,7 @@ import statistics
 import sys
 import time
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
 from typing import Any
@@ -30,6 +30,7 @@ from numpy.typing import ArrayLike
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import clearance
+import records
 
 TOOL_FRAME = "panda_hand_tcp"
 """Frame whose origin is the tool point."""
@@ -252,24 +253,7 @@ def summarize(outcomes: Sequence[Outcome]) -> list[Summary]:
 
 def to_json(outcomes: Sequence[Outcome], **extra: Any) -> dict[str, Any]:
     """Outcomes and their summaries as JSON-ready data (non-finite numbers as null)."""
-
-    def clean(value: Any) -> Any:
-        if isinstance(value, float) and not np.isfinite(value):
-            return None
-        if isinstance(value, dict):
-            return {k: clean(v) for k, v in value.items()}
-        if isinstance(value, list | tuple):
-            return [clean(v) for v in value]
-        return value
-
-    data: dict[str, Any] = clean(
-        {
-            **extra,
-            "summary": [asdict(s) for s in summarize(outcomes)],
-            "runs": [asdict(o) for o in outcomes],
-        }
-    )
-    return data
+    return records.results(outcomes, summarize(outcomes), **extra)
 
 
 def summaries_from_json(data: dict[str, Any]) -> list[Summary]:

@@ -43,6 +43,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import clearance
+import records
 
 import moveit
 import robots
@@ -461,24 +462,7 @@ def validity_table(problems: Sequence[MbmProblem], robot: robots.Robot) -> Table
 
 def to_json(outcomes: Sequence[Outcome], **extra: Any) -> dict[str, Any]:
     """Outcomes and their summaries as JSON-ready data (nan as null)."""
-
-    def clean(value: Any) -> Any:
-        if isinstance(value, float) and not math.isfinite(value):
-            return None
-        if isinstance(value, dict):
-            return {k: clean(v) for k, v in value.items()}
-        if isinstance(value, list | tuple):
-            return [clean(v) for v in value]
-        return value
-
-    data: dict[str, Any] = clean(
-        {
-            **extra,
-            "summary": [dataclasses.asdict(s) for s in summaries(outcomes)],
-            "runs": [dataclasses.asdict(o) for o in outcomes],
-        }
-    )
-    return data
+    return records.results(outcomes, summaries(outcomes), **extra)
 
 
 def run(

@@ -57,23 +57,13 @@ using armplan_native::GoalTerm;
 using armplan_native::Model;
 using armplan_native::OsqpQp;
 using armplan_native::QpOutcome;
+using armplan_native::NoGil;
 using armplan_native::raise;
 using Clock = std::chrono::steady_clock;
 using RowMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr double kInf = std::numeric_limits<double>::infinity();
-
-class NoGil {
- public:
-  NoGil() : state_(PyEval_SaveThread()) {}
-  NoGil(const NoGil&) = delete;
-  NoGil& operator=(const NoGil&) = delete;
-  ~NoGil() { PyEval_RestoreThread(state_); }
-
- private:
-  PyThreadState* state_;
-};
 
 // cancel: None, or a planners.cancel.CancelFlag's one-value int64 array, set (non-zero) from
 // another thread to stop the plan; the loops read it once per step, as they read the clock.

@@ -30,6 +30,7 @@ using armplan_native::extract_ref;
 using armplan_native::GeometryPtr;
 using armplan_native::MotionOutcome;
 using armplan_native::Nearest;
+using armplan_native::NoGil;
 using armplan_native::raise;
 using armplan_native::Random;
 using armplan_native::RrtConnect;
@@ -40,17 +41,6 @@ using armplan_native::SampleScene;
 using armplan_native::SearchEnd;
 using armplan_native::SearchOutcome;
 using armplan_native::Stop;
-
-class NoGil {
- public:
-  NoGil() : state_(PyEval_SaveThread()) {}
-  NoGil(const NoGil&) = delete;
-  NoGil& operator=(const NoGil&) = delete;
-  ~NoGil() { PyEval_RestoreThread(state_); }
-
- private:
-  PyThreadState* state_;
-};
 
 // The local AABB of a shape: its center and half extents in the shape's frame.
 std::pair<Eigen::Vector3d, Eigen::Vector3d> local_box(const GeometryPtr& geometry) {

@@ -28,21 +28,9 @@ using armplan_native::AdvanceRules;
 using armplan_native::Array;
 using armplan_native::BodyRows;
 using armplan_native::Curve;
+using armplan_native::NoGil;
 using armplan_native::raise;
 using armplan_native::RowEvaluator;
-
-class NoGil {
- public:
-  explicit NoGil(bool release) : state_(release ? PyEval_SaveThread() : nullptr) {}
-  NoGil(const NoGil&) = delete;
-  NoGil& operator=(const NoGil&) = delete;
-  ~NoGil() {
-    if (state_ != nullptr) PyEval_RestoreThread(state_);
-  }
-
- private:
-  PyThreadState* state_;
-};
 
 // Rows `rows` of a robots.BodyScene with the margin taken off.
 class SceneRows : public RowEvaluator {

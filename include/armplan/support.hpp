@@ -67,6 +67,20 @@ class Array {
   Py_buffer view_{};
 };
 
+// The GIL released for this object's lifetime (when `release`), taken back when it ends.
+class NoGil {
+ public:
+  explicit NoGil(bool release = true) : state_(release ? PyEval_SaveThread() : nullptr) {}
+  NoGil(const NoGil&) = delete;
+  NoGil& operator=(const NoGil&) = delete;
+  ~NoGil() {
+    if (state_ != nullptr) PyEval_RestoreThread(state_);
+  }
+
+ private:
+  PyThreadState* state_;
+};
+
 template <class T>
 T& extract_ref(const bp::object& obj, const char* name) {
   bp::extract<T&> got(obj);
