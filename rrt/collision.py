@@ -7,13 +7,15 @@ Pinocchio data (the robot's is left alone). It answers:
 
 - :meth:`~CollisionChecker.valid`: whether a configuration is inside the joint limits with every
   row's distance above ``margin + resolution``; it stops at the first contact, and a row whose
-  bounding volumes (a sphere per body against the obstacle's box, then the separating axes of the
-  two boxes) clear the threshold costs no coal query;
+  bounding volumes (a sphere per body against the obstacle's box, the balls that hold the body,
+  then the separating axes of the two boxes) clear the threshold costs no coal query;
 - :meth:`~CollisionChecker.motion`: whether the straight motion between two configurations is
-  certified clear: bisected coarse to fine, each row certified over a span when its distance at
-  the span's midpoint exceeds the most it can change over half the span
-  (:class:`trajectories.checker.MotionBound`, the same bound as the trajectories' checks), coal
-  queried only for the rows the bounds cannot clear;
+  certified clear: state checks at the midpoints of ever finer halvings first
+  (:data:`PROBE_STEP`), then each row on its own, evaluated at the middle of what is left of it
+  and certified as far on either side as its distance there exceeds the most it can change (the
+  smaller of :class:`trajectories.checker.MotionBound`'s bound, the trajectories' checks' own, and
+  the travel of the body about each joint's axis at that configuration), coal queried only for
+  the rows the bounds cannot clear;
 - :meth:`~CollisionChecker.nearest`: the smallest signed distance and its row, by branch and
   bound over the same bounds (the same value as :meth:`robots.BodyScene.distances`' minimum).
 

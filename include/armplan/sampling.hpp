@@ -11,18 +11,24 @@
 // body.
 //
 // Broad phase: a row's distance is at least the gap between the body's bounding sphere and the
-// obstacle's world AABB (or the other body's sphere), and at least the largest gap along the 15
-// separating axes of the two boxes; a row whose bound clears the threshold asked costs no coal
-// query. Narrow phase: coal's collide with a security margin (GJK stops as soon as it proves the
-// distance above it, no penetration search) answers yes/no questions; coal's signed distance
-// answers the smallest-distance query.
+// obstacle's world AABB (or the other body's sphere), at least the gap between the obstacle and
+// the nearest of the balls whose union holds the body (its shape cut into slabs), and at least
+// the largest gap along the 15 separating axes of the two boxes; a row whose bound clears the
+// threshold asked costs no coal query. Narrow phase: coal's collide with a security margin (GJK
+// stops as soon as it proves the distance above it, no penetration search; it starts from the
+// row's last direction) answers yes/no questions; coal's signed distance answers the
+// smallest-distance query.
 //
-// A motion qa -> qb is certified by bisection, coarse to fine (breadth first, so that a contact
-// is found early): over a span [s0, s1] with midpoint m, a row of motion bound w (its weights
-// times |qb - qa|) moves at most w (s1 - s0) / 2 from its value at q(m); the row is certified
-// over the span when its distance at q(m) is above margin + resolution + w (s1 - s0) / 2. Rows
-// that are not are passed to both halves; a row below margin + resolution at a midpoint is a
-// contact, and a check that needs more than its evaluation cap is not certified.
+// A motion qa -> qb is certified in two stages, each coarse to fine so that a contact is found
+// early. Probes: whole state checks at the midpoints of ever finer halvings, down to a spacing of
+// probe_step in the largest joint change. Then row by row: a stretch [a, b] of a row is evaluated
+// at its middle m; over the stretch the row's distance changes by at most its motion bound from
+// m (the smaller of the static one, weights times |qb - qa|, and the travel of the body's balls
+// about each joint's axis at q(m), see body_travel); the row is certified over the stretch when
+// its distance at q(m) is above margin + resolution + that bound, else certified as far on either
+// side of m as its distance allows, the rest of the stretch going on, first in first out. A row
+// below margin + resolution at a midpoint is a contact, and a check that needs more than its
+// evaluation cap is not certified.
 #pragma once
 
 #include <algorithm>
