@@ -42,13 +42,6 @@ using armplan_native::SearchEnd;
 using armplan_native::SearchOutcome;
 using armplan_native::Stop;
 
-// The local AABB of a shape: its center and half extents in the shape's frame.
-std::pair<Eigen::Vector3d, Eigen::Vector3d> local_box(const GeometryPtr& geometry) {
-  geometry->computeLocalAABB();
-  const coal::AABB& box = geometry->aabb_local;
-  return {0.5 * (box.min_ + box.max_), 0.5 * (box.max_ - box.min_)};
-}
-
 Eigen::VectorXd vector(const bp::object& obj, const char* name, long n) {
   Array a(obj, name, 'd', n, false);
   return Eigen::Map<const Eigen::VectorXd>(a.f(), n);
@@ -88,20 +81,14 @@ class PyScene {
       body.placement = g.placement;
       body.geometry = g.geometry;
       Array pts(core_points[b], "core_points[b]", 'd', -1, false, 3);
-      Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
-      Eigen::Vector3d hi = -lo;
-      for (Py_ssize_t k = 0; k < pts.size() / 3; ++k) {
-        const Eigen::Vector3d p(pts.f()[3 * k], pts.f()[3 * k + 1], pts.f()[3 * k + 2]);
-        body.core.push_back(p);
-        lo = lo.cwiseMin(p), hi = hi.cwiseMax(p);
-      }
+      for (Py_ssize_t k = 0; k < pts.size() / 3; ++k)
+        body.core.emplace_back(pts.f()[3 * k], pts.f()[3 * k + 1], pts.f()[3 * k + 2]);
       if (body.core.empty()) raise(PyExc_ValueError, "a body needs core points");
       body.core_radius = radius.f()[b];
-      body.sphere_center = 0.5 * (lo + hi);
-      double far = 0.0;
-      for (const Eigen::Vector3d& p : body.core) far = std::max(far, (p - body.sphere_center).norm());
-      body.sphere_radius = far + body.core_radius;
-      std::tie(body.box_center, body.box_half) = local_box(body.geometry);
+      const armplan_native::Ball ball = armplan_native::ball_around(body.core, body.core_radius);
+      body.sphere_center = ball.center;
+      body.sphere_radius = ball.radius;
+      std::tie(body.box_center, body.box_half) = armplan_native::local_box(*body.geometry);
       bodies.push_back(std::move(body));
     }
     std::vector<SampleObstacle> obstacles;
@@ -111,7 +98,7 @@ class PyScene {
       SampleObstacle obstacle;
       obstacle.geometry = g.geometry;
       obstacle.tf = coal::Transform3s(g.placement.rotation(), g.placement.translation());
-      const auto [center, half] = local_box(g.geometry);
+      const auto [center, half] = armplan_native::local_box(*g.geometry);
       obstacle.box.rot = g.placement.rotation();
       obstacle.box.center = g.placement.act(center);
       obstacle.box.half = half;

@@ -156,6 +156,21 @@ def can_scene(robot: robots.Robot, q: FloatArray) -> tuple[robots.BodyScene, rob
     return scene, scene.distances(state)
 
 
+def can_world(robot: robots.Robot) -> dict[str, Any]:
+    """The can of :func:`can_scene` at :data:`READY`, as a request's world."""
+    robot.kinematics(READY)
+    tcp = robot.data.oMf[robot.tool_frame_id]
+    can = {
+        "type": "cylinder",
+        "radius": CAN_RADIUS,
+        "length": CAN_LENGTH,
+        "position": tcp.translation.tolist(),
+        "orientation": pin.Quaternion(tcp.rotation).coeffs().tolist(),
+        "influence": 0.05,
+    }
+    return {"obstacles": [can]}
+
+
 @pytest.mark.parametrize("model", MODELS)
 def test_fixed_fingers_move_their_bodies_along_the_urdf_axes(panda: Panda, model: str) -> None:
     closed, moved = panda(model), panda(model, UNEVEN)
@@ -379,20 +394,7 @@ def test_an_ik_request_with_open_fingers_clears_a_can_closed_ones_cut(
     executor: PlanExecutor,
 ) -> None:
     robot = executor.robot("panda", fixed_joints=OPEN)
-    robot.kinematics(READY)
-    tcp = robot.data.oMf[robot.tool_frame_id]
-    world = {
-        "obstacles": [
-            {
-                "type": "cylinder",
-                "radius": CAN_RADIUS,
-                "length": CAN_LENGTH,
-                "position": tcp.translation.tolist(),
-                "orientation": pin.Quaternion(tcp.rotation).coeffs().tolist(),
-                "influence": 0.05,
-            }
-        ]
-    }
+    world = can_world(robot)
     ik: dict[str, Any] = {
         "robot": "panda",
         "goal": {"configuration": READY.tolist()},
@@ -415,20 +417,7 @@ def test_an_ik_request_with_open_fingers_clears_a_can_closed_ones_cut(
 def test_a_filter_query_keeps_open_fingers_clear_of_a_can(panda: Panda) -> None:
     engine = FilterEngine("test-filter", WorldStore.create())
     robot = panda("capsules", OPEN)
-    robot.kinematics(READY)
-    tcp = robot.data.oMf[robot.tool_frame_id]
-    world = {
-        "obstacles": [
-            {
-                "type": "cylinder",
-                "radius": CAN_RADIUS,
-                "length": CAN_LENGTH,
-                "position": tcp.translation.tolist(),
-                "orientation": pin.Quaternion(tcp.rotation).coeffs().tolist(),
-                "influence": 0.05,
-            }
-        ]
-    }
+    world = can_world(robot)
     query = {
         "robot": "panda",
         "world": world,

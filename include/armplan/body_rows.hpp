@@ -163,30 +163,20 @@ class BodyRows {
   // local AABB (its box, placed at the geometry's placement).
   void bounds() {
     for (const pinocchio::GeometryObject& object : geometry_model_.geometryObjects) {
-      object.geometry->computeLocalAABB();
-      const coal::AABB& box = object.geometry->aabb_local;
-      box_center_.emplace_back(0.5 * (box.min_ + box.max_));
-      box_half_.emplace_back(0.5 * (box.max_ - box.min_));
+      const auto [center, half] = local_box(*object.geometry);
+      box_center_.push_back(center);
+      box_half_.push_back(half);
     }
     for (std::size_t b = 0; b < n_bodies_; ++b) {
-      Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
-      Eigen::Vector3d hi = -lo;
-      for (const Eigen::Vector3d& x : core_local_[b]) lo = lo.cwiseMin(x), hi = hi.cwiseMax(x);
-      const Eigen::Vector3d center = core_local_[b].empty() ? Eigen::Vector3d::Zero()
-                                                            : Eigen::Vector3d(0.5 * (lo + hi));
-      double far = 0.0;
-      for (const Eigen::Vector3d& x : core_local_[b]) far = std::max(far, (x - center).norm());
-      sphere_center_.push_back(center);
-      sphere_radius_.push_back(far + core_radius_[b]);
+      const Ball ball = ball_around(core_local_[b], core_radius_[b]);
+      sphere_center_.push_back(ball.center);
+      sphere_radius_.push_back(ball.radius);
       sphere_joint_.push_back(geometry_model_.geometryObjects[b].parentJoint);
     }
     for (std::size_t g = n_bodies_; g < geometry_model_.geometryObjects.size(); ++g) {
-      const pinocchio::GeometryObject& object = geometry_model_.geometryObjects[g];
-      object.geometry->computeLocalAABB();
-      const coal::AABB& box = object.geometry->aabb_local;
-      const Eigen::Vector3d center = object.placement.act(Eigen::Vector3d(0.5 * (box.min_ + box.max_)));
-      const Eigen::Vector3d half =
-          object.placement.rotation().cwiseAbs() * Eigen::Vector3d(0.5 * (box.max_ - box.min_));
+      const pinocchio::SE3& placement = geometry_model_.geometryObjects[g].placement;
+      const Eigen::Vector3d center = placement.act(box_center_[g]);
+      const Eigen::Vector3d half = placement.rotation().cwiseAbs() * box_half_[g];
       obstacle_lo_.push_back(center - half);
       obstacle_hi_.push_back(center + half);
     }
@@ -204,9 +194,7 @@ class BodyRows {
     double bound;
     if (pair.second >= n_bodies_) {
       const std::size_t o = pair.second - n_bodies_;
-      const Eigen::Vector3d out =
-          (obstacle_lo_[o] - c).cwiseMax(c - obstacle_hi_[o]).cwiseMax(0.0);
-      bound = out.norm() - sphere_radius_[pair.first];
+      bound = point_box_distance(c, obstacle_lo_[o], obstacle_hi_[o]) - sphere_radius_[pair.first];
     } else {
       bound = (c - sphere(pair.second)).norm() - sphere_radius_[pair.first] -
               sphere_radius_[pair.second];

@@ -1,12 +1,15 @@
-// Bounding volumes' distances: lower bounds on two shapes' distance from boxes that hold them
-// (include/armplan/sampling.hpp, include/armplan/body_rows.hpp).
+// Bounding volumes: boxes and balls that hold shapes, and lower bounds on two shapes' distance
+// from them (include/armplan/sampling.hpp, include/armplan/body_rows.hpp).
 #pragma once
 
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <utility>
+#include <vector>
 
 #include <Eigen/Core>
+#include <coal/collision_object.h>
 
 namespace armplan_native {
 
@@ -47,6 +50,31 @@ inline double point_box_distance(const Eigen::Vector3d& p, const Eigen::Vector3d
                                  const Eigen::Vector3d& hi) {
   const Eigen::Vector3d out = (lo - p).cwiseMax(p - hi).cwiseMax(0.0);
   return out.norm();
+}
+
+// A ball: center and radius.
+struct Ball {
+  Eigen::Vector3d center = Eigen::Vector3d::Zero();
+  double radius = 0.0;
+};
+
+// The ball around points: centered on their bounding box, through the farthest.
+inline Ball ball_around(const std::vector<Eigen::Vector3d>& points, double pad = 0.0) {
+  if (points.empty()) return Ball{Eigen::Vector3d::Zero(), pad};
+  Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
+  Eigen::Vector3d hi = -lo;
+  for (const Eigen::Vector3d& p : points) lo = lo.cwiseMin(p), hi = hi.cwiseMax(p);
+  Ball ball{0.5 * (lo + hi), 0.0};
+  for (const Eigen::Vector3d& p : points) ball.radius = std::max(ball.radius, (p - ball.center).norm());
+  ball.radius += pad;
+  return ball;
+}
+
+// The local AABB of a shape: its center and half extents in the shape's frame.
+inline std::pair<Eigen::Vector3d, Eigen::Vector3d> local_box(coal::CollisionGeometry& shape) {
+  shape.computeLocalAABB();
+  const coal::AABB& box = shape.aabb_local;
+  return {0.5 * (box.min_ + box.max_), 0.5 * (box.max_ - box.min_)};
 }
 
 }  // namespace armplan_native

@@ -37,6 +37,7 @@
 #include <limits>
 #include <memory>
 #include <numeric>
+#include <tuple>
 #include <utility>
 #include <vector>
 
@@ -57,23 +58,6 @@ namespace armplan_native {
 using SampleModel = pinocchio::ModelTpl<double, 0, pinocchio::JointCollectionDefaultTpl>;
 using SampleData = pinocchio::DataTpl<double, 0, pinocchio::JointCollectionDefaultTpl>;
 using GeometryPtr = std::shared_ptr<coal::CollisionGeometry>;
-
-// A ball: center and radius.
-struct Ball {
-  Eigen::Vector3d center = Eigen::Vector3d::Zero();
-  double radius = 0.0;
-};
-
-// The ball around points: centered on their bounding box, through the farthest.
-inline Ball ball_around(const std::vector<Eigen::Vector3d>& points, double pad = 0.0) {
-  Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
-  Eigen::Vector3d hi = -lo;
-  for (const Eigen::Vector3d& p : points) lo = lo.cwiseMin(p), hi = hi.cwiseMax(p);
-  Ball ball{0.5 * (lo + hi), 0.0};
-  for (const Eigen::Vector3d& p : points) ball.radius = std::max(ball.radius, (p - ball.center).norm());
-  ball.radius += pad;
-  return ball;
-}
 
 // Balls whose union holds a shape, in the shape's frame: the shape cut into up to `most` slabs
 // across its longest direction, a ball around each slab's part. A convex mesh's part of a slab
@@ -139,10 +123,8 @@ inline std::vector<Ball> cover(const coal::CollisionGeometry& shape, int most) {
   } else if (const auto* sphere = dynamic_cast<const coal::Sphere*>(&shape)) {
     return {Ball{Eigen::Vector3d::Zero(), sphere->radius}};
   } else {
-    coal::CollisionGeometry& any = const_cast<coal::CollisionGeometry&>(shape);
-    any.computeLocalAABB();
-    const Eigen::Vector3d c = 0.5 * (any.aabb_local.min_ + any.aabb_local.max_);
-    return {Ball{c, 0.5 * (any.aabb_local.max_ - any.aabb_local.min_).norm()}};
+    const auto [c, half] = local_box(const_cast<coal::CollisionGeometry&>(shape));
+    return {Ball{c, half.norm()}};
   }
   const int slabs =
       across > 0.0 ? std::clamp(static_cast<int>(std::ceil(2.0 * half / across)), 1, most) : 1;
@@ -173,10 +155,7 @@ struct PointDistance {
     } else if (const auto* cylinder = dynamic_cast<const coal::Cylinder*>(&shape)) {
       out.kind = Kind::kCylinder, out.radius = cylinder->radius, out.length = cylinder->halfLength;
     } else {
-      coal::CollisionGeometry& any = const_cast<coal::CollisionGeometry&>(shape);
-      any.computeLocalAABB();
-      out.center = 0.5 * (any.aabb_local.min_ + any.aabb_local.max_);
-      out.half = 0.5 * (any.aabb_local.max_ - any.aabb_local.min_);
+      std::tie(out.center, out.half) = local_box(const_cast<coal::CollisionGeometry&>(shape));
     }
     return out;
   }
