@@ -83,6 +83,12 @@ bench-peers:
 # checked by benchmarks/clearance.py; MBM_ARGS passes options (e.g. --collision-model capsules,
 # --per-scene 10, --json mbm.json).
 MBM_ARGS ?=
+.PHONY: bench-moveit
+bench-moveit:
+	@test -e $(VENV)/.runtime || test -e $(VENV)/.test || $(MAKE) $(VENV)/.runtime
+	@echo "==> every MotionBenchMaker problem through the moveit/plan key and armplan plan --scene (benchmarks/moveit_mbm.py $(MOVEIT_ARGS))"
+	$(BIN)/python benchmarks/moveit_mbm.py $(MOVEIT_ARGS)
+
 .PHONY: bench-mbm
 bench-mbm:
 	@test -e $(VENV)/.runtime || test -e $(VENV)/.test || $(MAKE) $(VENV)/.runtime

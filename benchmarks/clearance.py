@@ -17,7 +17,7 @@ import functools
 import importlib.metadata
 import itertools
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -387,11 +387,27 @@ class ClearanceChecker:
             for body in range(n_bodies):
                 geom.addCollisionPair(pin.CollisionPair(body, index))
         self.names = [obj.name for obj in geom.geometryObjects]
+        self.n_bodies = n_bodies
         self.geom = geom
-        self.geom_data = pin.GeometryData(geom)
+        self._pairs_changed()
+
+    def _pairs_changed(self) -> None:
+        """Build the distance data of the geometry's pairs."""
+        self.geom_data = pin.GeometryData(self.geom)
         for request in self.geom_data.distanceRequests:
             request.enable_signed_distance = True
-        self.pairs = [(p.first, p.second) for p in geom.collisionPairs]
+        self.pairs = [(p.first, p.second) for p in self.geom.collisionPairs]
+
+    def leave_out(self, skip: Callable[[int, int], bool]) -> None:
+        """Check no more the pairs ``(a, b)`` (geometry indices) for which ``skip`` is true."""
+        n_self = 0
+        for index, (a, b) in enumerate(list(self.pairs)):
+            if skip(a, b):
+                self.geom.removeCollisionPair(pin.CollisionPair(a, b))
+            elif index < self.n_self:
+                n_self += 1
+        self.n_self = n_self
+        self._pairs_changed()
 
     def frame_position(self, q: NDArray[np.float64], frame: str) -> NDArray[np.float64]:
         """Position of ``frame`` at ``q`` [m]."""

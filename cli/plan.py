@@ -25,6 +25,7 @@ from clients.plan_client import (
     PlanClient,
 )
 from service.keys import DEFAULT_PREFIX
+from service.moveit_protocol import MoveItPlanReply
 from service.protocol import ErrorReply, IkResponse, PlanResponse, ProgressReply, SweepResponse
 from service.session import DEFAULT_ENDPOINT
 
@@ -140,6 +141,20 @@ def robot_options(args: argparse.Namespace) -> dict[str, object]:
 def add_plan_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``armplan plan``."""
     add_client_arguments(parser)
+    parser.add_argument(
+        "--scene",
+        metavar="FILE|-",
+        help="a MoveIt planning scene (moveit_msgs/PlanningScene, YAML or JSON); the request "
+        "file is then a MoveIt motion plan request (moveit_msgs/MotionPlanRequest) and the "
+        "answer MoveIt's response (default: none, the request file is armplan's plan request)",
+    )
+    parser.add_argument(
+        "--out",
+        type=Path,
+        metavar="FILE",
+        help="with a planning scene: write MoveIt's response (moveit_msgs/MotionPlanResponse) "
+        "as YAML (default: none)",
+    )
     parser.add_argument(
         "--view",
         action="store_true",
@@ -330,7 +345,7 @@ def format_sweep(reply: SweepResponse, out: TextIO) -> None:
     out.flush()
 
 
-R = TypeVar("R", PlanResponse, SweepResponse, IkResponse)
+R = TypeVar("R", PlanResponse, SweepResponse, IkResponse, MoveItPlanReply)
 """A reply of ``armplan plan``, ``armplan sweep`` or ``armplan ik``."""
 
 
@@ -351,6 +366,19 @@ def _request_reply(
     except OSError as exc:
         print(f"{command}: cannot read the request: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    outcome = _with_client(args, stdout, lambda client: send(client, payload))
+    return outcome if isinstance(outcome, int) else (payload, outcome)
+
+
+def _with_client(
+    args: argparse.Namespace, stdout: TextIO, call: Callable[[PlanClient], R]
+) -> R | int:
+    """``call`` a client of the service as the options say, and report a failure.
+
+    Returns:
+        What ``call`` returned, or the exit code of a failure (already reported).
+    """
+    command = f"armplan {args.command}"
     client = PlanClient(
         tuple(args.connect or ()),
         config_file=args.config,
@@ -361,7 +389,7 @@ def _request_reply(
     )
     try:
         with client:
-            return payload, send(client, payload)
+            return call(client)
     except PlanError as exc:
         if args.json:
             print(ErrorReply(error=exc.detail, worker=exc.worker).model_dump_json(), file=stdout)
@@ -462,6 +490,8 @@ def run_plan(
         :data:`EXIT_OK`, :data:`EXIT_ERROR_REPLY`, :data:`EXIT_USAGE`,
         :data:`EXIT_UNAVAILABLE` or :data:`EXIT_VIEW_FAILED`.
     """
+    if getattr(args, "scene", None) is not None:
+        return run_moveit(args, stdin, stdout)
     html: Path | None = args.html
     save: Path | None = getattr(args, "save", None)
     for flag, path in (("--html", html), ("--save", save)):
@@ -490,3 +520,43 @@ def run_plan(
     if html is None and not args.view:
         return EXIT_OK
     return _show(payload, reply, args, sys.stderr if args.json else stdout)
+
+
+def run_moveit(
+    args: argparse.Namespace, stdin: TextIO = sys.stdin, stdout: TextIO = sys.stdout
+) -> int:
+    """Run ``armplan plan --scene FILE --request FILE``: a MoveIt problem.
+
+    Prints a summary (or the reply JSON) and, with ``--out``, writes MoveIt's response.
+
+    Returns:
+        :data:`EXIT_OK`, :data:`EXIT_ERROR_REPLY`, :data:`EXIT_USAGE` or
+        :data:`EXIT_UNAVAILABLE`.
+    """
+    from cli.moveit_plan import MessageFileError, format_moveit, plan_moveit, write_response
+
+    out: Path | None = getattr(args, "out", None)
+    if out is not None and not out.parent.is_dir():
+        print(f"armplan plan: --out {out}: no folder {out.parent}", file=sys.stderr)
+        return EXIT_USAGE
+    for flag in ("view", "html", "save", "progress", "fixed_joint"):
+        if getattr(args, flag, None):
+            option = "--" + flag.replace("_", "-")
+            print(f"armplan plan: {option} does not go with --scene", file=sys.stderr)
+            return EXIT_USAGE
+    try:
+        outcome = _with_client(args, stdout, lambda client: plan_moveit(client, args, stdin))
+    except (OSError, MessageFileError) as exc:
+        print(f"armplan plan: cannot read the MoveIt messages: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    if isinstance(outcome, int):
+        return outcome
+    print(outcome.model_dump_json() if args.json else format_moveit(outcome), file=stdout)
+    if out is not None:
+        try:
+            write_response(out, outcome)
+        except OSError as exc:
+            print(f"armplan plan: --out {out}: {exc}", file=sys.stderr)
+            return EXIT_USAGE
+        print(f"  wrote {out}", file=sys.stderr if args.json else stdout, flush=True)
+    return EXIT_OK

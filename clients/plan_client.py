@@ -44,6 +44,7 @@ from service.cancel import (
     new_request_id,
     request_attachment,
 )
+from service.cartesian_protocol import CartesianRequest, CartesianResponse
 from service.errors import RequestError
 from service.filter_protocol import (
     FilterReply,
@@ -53,6 +54,7 @@ from service.filter_protocol import (
     StreamOpened,
 )
 from service.keys import DEFAULT_PREFIX, Endpoint, Keys
+from service.moveit_protocol import MoveItPlanReply
 from service.protocol import (
     JSON_ENCODING,
     MAX_PENDING_PLANS,
@@ -358,6 +360,71 @@ class PlanClient:
             RequestFormatError: The request cannot be written as JSON.
         """
         return self._reply(Endpoint.IK, IkResponse, encode_request(request), timeout)
+
+    def cartesian_path(
+        self, request: Request | CartesianRequest, *, timeout: float | None = None
+    ) -> CartesianResponse:
+        """Follow a Cartesian path on one of the workers (MoveIt's ``GetCartesianPath``).
+
+        Args:
+            request: The request (see :class:`service.cartesian_protocol.CartesianRequest`).
+            timeout: How long one attempt waits [s]; the client's ``timeout`` if omitted.
+
+        Returns:
+            The path as far as it was followed (``fraction``, ``status``, ``reason``), timed.
+
+        Raises:
+            PlanError: The service rejected the request (``.code``, ``.field``).
+            ServiceUnavailableError: No worker answered (:class:`NoWorkerError` when none
+                registered within ``discovery_timeout``).
+            ReplyFormatError: The reply does not follow protocol v1.
+            RequestFormatError: The request cannot be written as JSON.
+        """
+        payload = (
+            request.model_dump_json(exclude_none=True).encode()
+            if isinstance(request, CartesianRequest)
+            else encode_request(request)
+        )
+        return self._reply(Endpoint.CARTESIAN, CartesianResponse, payload, timeout)
+
+    def moveit_plan(
+        self,
+        planning_scene: Mapping[str, Any],
+        motion_plan_request: Mapping[str, Any],
+        *,
+        options: Mapping[str, Any] | None = None,
+        request_id: str | None = None,
+        timeout: float | None = None,
+    ) -> MoveItPlanReply:
+        """Plan a MoveIt problem: a planning scene and a motion plan request, as MoveIt's.
+
+        Args:
+            planning_scene: A ``moveit_msgs/PlanningScene`` (ROS 2's field names; parsed
+                YAML as robowflex writes it is read too).
+            motion_plan_request: A ``moveit_msgs/MotionPlanRequest``.
+            options: armplan's options (:class:`service.moveit_protocol.MoveItOptions`).
+            request_id: Echoed in the reply.
+            timeout: How long one attempt waits [s]; the client's ``timeout`` if omitted.
+
+        Returns:
+            ``motion_plan_response`` (MoveIt's, ``error_code.val`` one of MoveIt's codes) and
+            ``armplan`` (the native status, reason, planner and clearance).
+
+        Raises:
+            PlanError: The service rejected the messages (``.code``, ``.field``).
+            ServiceUnavailableError: No worker answered.
+            ReplyFormatError: The reply does not follow protocol v1.
+            RequestFormatError: The messages cannot be written as JSON.
+        """
+        request: dict[str, Any] = {
+            "planning_scene": dict(planning_scene),
+            "motion_plan_request": dict(motion_plan_request),
+        }
+        if options:
+            request["armplan"] = dict(options)
+        if request_id is not None:
+            request["id"] = request_id
+        return self._reply(Endpoint.MOVEIT_PLAN, MoveItPlanReply, encode_request(request), timeout)
 
     def filter(self, request: Request, *, timeout: float | None = None) -> FilterReply:
         """The safe joint velocity closest to a wanted one, at one configuration.

@@ -75,11 +75,20 @@ from planners.safety_filter import (
     SafetyFilter,
 )
 from planners.trace import SafetyTrace
-from planners.world import Clearance, Solid, Sphere, World, load_world, shipped_worlds
+from planners.world import (
+    DEFAULT_INFLUENCE,
+    Clearance,
+    Solid,
+    Sphere,
+    World,
+    load_world,
+    shipped_worlds,
+)
 
 __all__ = [
     "CLFCBF_DEFAULTS",
     "DEFAULT_CBF_RATE",
+    "DEFAULT_INFLUENCE",
     "DEFAULT_SCHEME",
     "GRADIENT_DEFAULTS",
     "PLANNERS",

@@ -32,6 +32,7 @@ from numpy.typing import NDArray
 
 from planners import _native  # type: ignore[attr-defined]
 from planners.cancel import CancelFlag
+from planners.exceptions import InvalidParameterError
 from planners.no_progress import error_floor
 from planners.osqp_backend import DEFAULT_SCHEME, SolveScheme
 from planners.params import PROGRESS_RATIO, DescentParams
@@ -208,6 +209,9 @@ class FieldSpec:
             protection: Its rows in ``world``.
             margin: Clearance margin [m].
             buffer: How far beyond the margin the rows aim [m].
+
+        Raises:
+            InvalidParameterError: Tool protection in a world with a cone or a mesh.
         """
         common: dict[str, Any] = {
             "model": robot.model,
@@ -223,6 +227,10 @@ class FieldSpec:
         }
         if isinstance(protection, BodyProtection):
             return cls("body", scene=protection.scene, **common)
+        if world.distance_field.needs_fresh_result:
+            raise InvalidParameterError(
+                "protect", "tool", "body in a world with a cone or a mesh (its tool rows)"
+            )
         return cls("tool", query=world.distance_field.query, **common)
 
 
@@ -315,10 +323,15 @@ class CompiledLoop:
         """Whether a compiled loop can take ``problem``'s steps.
 
         It can where ``nq == nv`` (no free-flyer or continuous joints), either protection,
-        for goals of the robot's tool frame and configuration goals.
+        for goals of the robot's tool frame and configuration goals; tool protection but in a
+        world with a cone or a mesh (the compiled tool rows reuse one coal result, which those
+        distances would read wrong: :attr:`planners.world.DistanceField.needs_fresh_result`).
         """
         robot, goal = problem.robot, problem.goal_spec
         own_frame = goal.frame_id == robot.tool_frame_id or goal.kind.value == "configuration"
+        tool_rows = not isinstance(problem.protection, BodyProtection)
+        if tool_rows and problem.world.distance_field.needs_fresh_result:
+            return False
         return robot.nq == robot.nv and own_frame
 
     @classmethod

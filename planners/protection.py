@@ -222,7 +222,8 @@ class BodyProtection(Protection):
 
     Rows outside their influence distance are inactive (the QP keeps them with infinite
     bounds, so that its size never changes). A hollow sphere's rows use the closed form of
-    :mod:`robots.scene` (clearance to each body's farthest point).
+    :mod:`robots.scene` (clearance to each body's farthest point). A solid's rows are one per
+    body and piece (:meth:`planners.world.Solid.pieces`: a mesh's flat pieces), all named as it.
 
     Args:
         robot: The robot.
@@ -244,9 +245,11 @@ class BodyProtection(Protection):
             ObstacleGeometry(world.label(i), world.spheres[i].shape(), world.spheres[i].placement())
             for i in filled
         ]
+        pieces = [s.pieces() for s in world.solids]  # a mesh's rows: one per triangle
         obstacles += [
-            ObstacleGeometry(world.label(n_spheres + k), s.shape(), s.placement())
+            ObstacleGeometry(world.label(n_spheres + k), piece, s.placement())
             for k, s in enumerate(world.solids)
+            for piece in pieces[k]
         ]
         enclosures = [
             Enclosure(world.label(i), world.spheres[i].center, abs(world.spheres[i].radius))
@@ -257,7 +260,7 @@ class BodyProtection(Protection):
             robot, world, self_collision, BodyScene(robot, obstacles, enclosures, self_pairs=pairs)
         )
         nb = self.scene.n_bodies
-        solid = filled + [n_spheres + k for k in range(len(world.solids))]
+        solid = filled + [n_spheres + k for k, shapes in enumerate(pieces) for _ in shapes]
         self._influence = np.concatenate(
             [
                 np.repeat(world.influence[solid], nb),

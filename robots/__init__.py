@@ -13,8 +13,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from robots import erd
+from robots.attachments import AttachedObject, AttachedShape, CollisionRules
 from robots.exceptions import (
+    AttachmentError,
     ConfigurationError,
+    DuplicateObjectIdError,
     FixedJointError,
     FixedJointLimitError,
     NonFiniteError,
@@ -25,6 +28,8 @@ from robots.exceptions import (
     UnknownCollisionModelError,
     UnknownFixedJointError,
     UnknownFrameError,
+    UnknownLinkError,
+    UnknownObjectNameError,
     UnknownRobotError,
     WrongDimensionError,
 )
@@ -37,7 +42,7 @@ from robots.robot import (
     RobotVariant,
     frame_jacobian,
 )
-from robots.scene import BodyDistances, BodyScene, Enclosure, ObstacleGeometry
+from robots.scene import UNCHECKED_DISTANCE, BodyDistances, BodyScene, Enclosure, ObstacleGeometry
 
 URDF_DIR = Path(__file__).parent / "urdf"
 
@@ -146,6 +151,7 @@ def load(
     *,
     collision_model: str | None = None,
     fixed_joints: Mapping[str, float] | None = None,
+    collisions: CollisionRules | None = None,
 ) -> Robot:
     """Load a robot by name.
 
@@ -156,6 +162,8 @@ def load(
         fixed_joints: Values of the robot's locked joints [rad] or [m] (e.g. the Panda's
             fingers open, ``{"panda_finger_joint1": 0.04, "panda_finger_joint2": 0.04}``);
             the omitted ones take their neutral value.
+        collisions: Objects the robot holds and collisions that are never checked
+            (:meth:`Robot.with_collisions`); none if ``None``.
 
     Raises:
         UnknownRobotError: The name is not known.
@@ -163,6 +171,7 @@ def load(
         UnknownFixedJointError: A joint of ``fixed_joints`` is not a locked joint.
         FixedJointLimitError: A value of ``fixed_joints`` is outside its joint's limits.
         RobotDataError: The robot's files are not installed.
+        AttachmentError: ``collisions`` names a link the robot lacks, or an id twice.
     """
     spec = REGISTRY.get(name)
     if spec is None:
@@ -176,7 +185,7 @@ def load(
     if spec.robot_data:
         share = erd.share_dir()
         folder, dirs = share / erd.PACKAGE / "robots", [str(share)]
-    return Robot(
+    robot = Robot(
         name,
         folder / model.urdf,
         spec.tool_frame,
@@ -189,6 +198,7 @@ def load(
         collision_model_name=chosen,
         collision_model_names=tuple(spec.collision_models),
     )
+    return robot if collisions is None else robot.with_collisions(collisions)
 
 
 def load_urdf(
@@ -261,11 +271,17 @@ def load_urdf(
 
 
 __all__ = [
+    "UNCHECKED_DISTANCE",
     "URDF_COLLISION_MODEL",
+    "AttachedObject",
+    "AttachedShape",
+    "AttachmentError",
     "BodyDistances",
     "BodyScene",
     "CollisionModel",
+    "CollisionRules",
     "ConfigurationError",
+    "DuplicateObjectIdError",
     "Enclosure",
     "FixedJointError",
     "FixedJointLimitError",
@@ -284,6 +300,8 @@ __all__ = [
     "UnknownCollisionModelError",
     "UnknownFixedJointError",
     "UnknownFrameError",
+    "UnknownLinkError",
+    "UnknownObjectNameError",
     "UnknownRobotError",
     "WrongDimensionError",
     "frame_jacobian",

@@ -167,3 +167,53 @@ class FixedJointLimitError(FixedJointError):
             f"fixed_joints: joint {joint!r} = {value:.6g} is outside its limits "
             f"[{lower:.6g}, {upper:.6g}]"
         )
+
+
+class AttachmentError(RobotError):
+    """A held object or an allowed collision pair that the robot cannot take.
+
+    Attributes:
+        field: Path of the offending request field (e.g. ``attached_objects[0].link_name``).
+        value: The value that was given.
+        allowed: The names the field allows, when the error is about a name (else empty).
+    """
+
+    def __init__(self, message: str, field: str, value: str, allowed: Sequence[str] = ()) -> None:
+        self.field = field
+        self.value = value
+        self.allowed = tuple(allowed)
+        super().__init__(message)
+
+
+def _listed(names: Sequence[str], most: int = 40) -> str:
+    """``names`` joined by commas, the first ``most`` of them."""
+    return ", ".join(list(names)[:most]) + (", …" if len(names) > most else "")
+
+
+class UnknownLinkError(AttachmentError):
+    """A link name (an attached object's ``link_name`` or ``touch_links``) the robot lacks."""
+
+    def __init__(self, field: str, value: str, robot: str, links: Sequence[str]) -> None:
+        super().__init__(
+            f"{field} = {value!r} is not a link of {robot}; choose one of: {_listed(links)}",
+            field,
+            value,
+            links,
+        )
+
+
+class UnknownObjectNameError(AttachmentError):
+    """A name of ``allowed_collisions`` that is no link, attached object or world obstacle."""
+
+    def __init__(self, field: str, value: str, robot: str, known: Sequence[str]) -> None:
+        super().__init__(
+            f"{field} = {value!r} is not a link of {robot}, an attached object or an obstacle "
+            f"of the world; choose one of: {_listed(known)}",
+            field,
+            value,
+            known,
+        )
+
+
+class DuplicateObjectIdError(AttachmentError):
+    """An attached object's id given twice, or the name of one of the robot's links."""

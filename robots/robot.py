@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -12,6 +13,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
+from robots.attachments import CollisionRules, lay_out, link_names
 from robots.exceptions import (
     FixedJointLimitError,
     NonFiniteError,
@@ -21,6 +23,7 @@ from robots.exceptions import (
     UnknownCollisionModelError,
     UnknownFixedJointError,
     UnknownFrameError,
+    UnknownObjectNameError,
     WrongDimensionError,
 )
 
@@ -73,16 +76,19 @@ class LockedJoint:
 
 @dataclass(frozen=True)
 class RobotVariant:
-    """Which collision model and fixed joint values a robot is loaded with.
+    """Which collision model, fixed joint values and collision rules a robot is loaded with.
 
     Attributes:
         collision_model: Name of the collision model.
         fixed_joints: ``(joint, value)`` of every lockable joint, in the robot's order
             [rad] or [m].
+        collisions: The :attr:`robots.CollisionRules.key` of its attached objects and allowed
+            collisions; empty without any.
     """
 
     collision_model: str
     fixed_joints: tuple[tuple[str, float], ...]
+    collisions: str = ""
 
 
 @dataclass(frozen=True)
@@ -362,6 +368,11 @@ class Robot:
         self._upper = _frozen(self.model.upperPositionLimit)
         self._velocity = _frozen(self.model.velocityLimit)
         self._stamp = 0
+        # What collision rules add (robots.attachments): none on a robot loaded from its files.
+        self._base: Robot | None = None
+        self._rules = CollisionRules()
+        self._allowed_rows: Mapping[str, frozenset[int]] = MappingProxyType({})
+        self._outside: tuple[tuple[str, str], ...] = ()
 
     @property
     def spatial(self) -> bool:
@@ -413,13 +424,18 @@ class Robot:
 
     @property
     def variant(self) -> RobotVariant:
-        """The collision model and fixed joint values this robot was loaded with."""
+        """The collision model, fixed joint values and collision rules of this robot."""
         return RobotVariant(
-            self.collision_model_name, tuple((j.name, j.value) for j in self._locked)
+            self.collision_model_name,
+            tuple((j.name, j.value) for j in self._locked),
+            self._rules.key,
         )
 
     def variant_for(
-        self, collision_model: str | None = None, fixed_joints: Mapping[str, float] | None = None
+        self,
+        collision_model: str | None = None,
+        fixed_joints: Mapping[str, float] | None = None,
+        collisions: CollisionRules | None = None,
     ) -> RobotVariant:
         """The variant a request asks for, checked against this robot's choices.
 
@@ -427,6 +443,8 @@ class Robot:
             collision_model: One of :attr:`collision_model_names`; this robot's if ``None``.
             fixed_joints: Values of lockable joints [rad] or [m]; the omitted ones take their
                 neutral value (not this robot's).
+            collisions: Attached objects and allowed collisions (checked by
+                :meth:`with_collisions`, not here); none if ``None``.
 
         Raises:
             UnknownCollisionModelError: The robot has no such collision model.
@@ -437,7 +455,103 @@ class Robot:
         if model not in self.collision_model_names:
             raise UnknownCollisionModelError(self.name, model, self.collision_model_names)
         values = _fixed_values(self.name, self._locked, fixed_joints)
-        return RobotVariant(model, tuple(zip(self.lockable_joints, values, strict=True)))
+        key = "" if collisions is None else collisions.key
+        return RobotVariant(model, tuple(zip(self.lockable_joints, values, strict=True)), key)
+
+    @property
+    def link_names(self) -> tuple[str, ...]:
+        """The robot's links (its model's body frames), in the model's order."""
+        return link_names(self.model)
+
+    @property
+    def collision_rules(self) -> CollisionRules:
+        """The attached objects and allowed collisions of this robot (empty if none)."""
+        return self._rules
+
+    @property
+    def base(self) -> Robot:
+        """This robot without collision rules: itself if it has none."""
+        return self if self._base is None else self._base
+
+    def with_collisions(self, rules: CollisionRules) -> Robot:
+        """This robot holding ``rules``' objects, with its allowed collisions left unchecked.
+
+        The objects' shapes become collision bodies (appended to :attr:`collision_model`, on
+        the joint of their link, placed at the link frame's placement times the shape's
+        pose); the self pairs leave out the allowed pairs of links and gain every pair of an
+        object and a body of another link than its own and its touch links (and of two
+        objects). The new robot shares this one's kinematic model (read only) and has data
+        of its own; rules replace any this robot has (they apply to its :attr:`base`).
+
+        Args:
+            rules: The objects and allowed pairs; empty gives :attr:`base`.
+
+        Raises:
+            DuplicateObjectIdError: An id given twice, the name of a link, or whose geometry
+                names are taken.
+            UnknownLinkError: A ``link_name`` or touch link that is not a link of the robot.
+            AttachmentError: An object without shapes.
+            RobotDataError: A shape is a flat mesh.
+        """
+        base = self.base
+        if rules.empty:
+            return base
+        layout = lay_out(base.name, base.model, base.collision_model, base.self_pairs, rules)
+        robot = copy.copy(base)
+        collision = base.collision_model.copy()
+        for geometry in layout.objects:
+            collision.addGeometryObject(geometry)
+        robot.collision_model = collision
+        robot.collision_data = pin.GeometryData(collision)
+        robot.data = base.model.createData()
+        robot._stamp = 0
+        robot._convex_geometries = [
+            *base.convex_geometries(),
+            *(_convex(g.geometry, g.name) for g in layout.objects),
+        ]
+        robot._self_pairs = layout.self_pairs
+        robot.default_protect = "body" if base.spatial else base.default_protect
+        robot._base = base
+        robot._rules = rules
+        robot._allowed_rows = MappingProxyType(dict(layout.allowed_rows))
+        robot._outside = layout.outside
+        return robot
+
+    @property
+    def allowed_obstacles(self) -> Mapping[str, frozenset[int]]:
+        """The world obstacles the collision rules allow, by name, and their bodies.
+
+        Per obstacle, the bodies allowed to touch it (see :meth:`allowed_bodies`); read-only,
+        empty without rules.
+        """
+        return self._allowed_rows
+
+    def allowed_bodies(self, obstacle: str) -> frozenset[int]:
+        """The collision bodies allowed to touch the world obstacle named ``obstacle``.
+
+        Indices into ``collision_model.geometryObjects``; their rows against that obstacle are
+        left out of the whole-body distances. Empty unless :attr:`collision_rules` allow it.
+        """
+        return self._allowed_rows.get(obstacle, frozenset())
+
+    def check_obstacle_names(self, names: Sequence[str]) -> None:
+        """Check that every name of the allowed collisions that is not the robot's is an obstacle.
+
+        Args:
+            names: The obstacles of the world the robot is used in (its labels).
+
+        Raises:
+            UnknownObjectNameError: A name of ``allowed_collisions`` that is no link, no
+                attached object and none of ``names``.
+        """
+        if not self._outside:
+            return
+        known = set(names)
+        for field, name in self._outside:
+            if name not in known:
+                ids = [o.id for o in self._rules.attached_objects]
+                choices = [*self.link_names, *ids, *names]
+                raise UnknownObjectNameError(field, name, self.name, choices)
 
     @property
     def self_pairs(self) -> tuple[tuple[int, int], ...]:

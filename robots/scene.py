@@ -13,6 +13,11 @@ Rows are ordered:
 2. self rows, in the order the self pairs were given: body ``a`` against body ``b``;
 3. enclosure rows, enclosure by enclosure and body by body.
 
+A row of a body and an obstacle that the robot's collision rules allow
+(:meth:`robots.Robot.allowed_bodies`) keeps its place but is left out of the checks: it is not
+given to coal, and it reads :data:`UNCHECKED_DISTANCE` with zero points, normal and gradient
+(:attr:`BodyScene.unchecked_rows` lists them), so that every row keeps its index.
+
 coal has no shape for the inside of a sphere, so a hollow sphere (an enclosure the robot lives
 in) is handled here in closed form: its clearance to a body is ``R − max_{x ∈ body} ||x − c||``.
 The farthest point is exact for spheres and capsules (sphere-swept points), boxes and convex
@@ -53,6 +58,9 @@ FloatArray = NDArray[np.float64]
 
 GJK_TOLERANCE = 1e-9
 """GJK and EPA tolerance of every pair [m]: witness points precise enough for gradients."""
+UNCHECKED_DISTANCE = 1e6
+"""The distance a row left out of the checks reads [m] (an allowed collision): finite, so that
+every loop takes it as a row, and beyond any influence, so that no barrier enforces it."""
 
 
 @dataclass(frozen=True)
@@ -170,6 +178,7 @@ class SceneRows:
         core_points: Per body, the points whose swept hull encloses it, in its joint's frame,
             (k, 3) [m].
         core_radius: Per body, the swept radius of those points, (nb,) [m].
+        unchecked: The rows left out of the checks (allowed collisions), sorted, (u,) int64.
     """
 
     row_joint: NDArray[np.int64]
@@ -178,6 +187,7 @@ class SceneRows:
     enclosure_radius: FloatArray
     core_points: tuple[FloatArray, ...]
     core_radius: FloatArray
+    unchecked: NDArray[np.int64]
 
 
 @dataclass(frozen=True)
@@ -245,7 +255,9 @@ class BodyScene:
     ``j · n_bodies + i`` is body ``i`` against obstacle ``j``), then the self rows
     (:attr:`n_self_pairs`, at :attr:`self_rows`, in the order of ``self_pairs``), then the
     enclosure rows (row ``n_obstacle_pairs + n_self_pairs + e · n_bodies + i`` is body ``i``
-    against enclosure ``e``).
+    against enclosure ``e``). The rows of a body and an obstacle (or enclosure) that the
+    robot's collision rules allow are :attr:`unchecked_rows`: they read
+    :data:`UNCHECKED_DISTANCE`, with zero points, normal and gradient.
 
     Args:
         robot: The robot; each query reads its data at a :class:`KinematicState` of it.
@@ -306,6 +318,16 @@ class BodyScene:
         first = np.array([a for a, _ in pairs], dtype=np.int64)
         second = np.array([b for _, b in pairs], dtype=np.int64)
         ne = len(enclosures)
+        unchecked = [
+            j * nb + i
+            for j, obs in enumerate(obstacles)
+            for i in sorted(robot.allowed_bodies(obs.name))
+        ]
+        unchecked += [
+            nf * nb + len(pairs) + e * nb + i
+            for e, enc in enumerate(enclosures)
+            for i in sorted(robot.allowed_bodies(enc.name))
+        ]
         self.rows = SceneRows(
             row_joint=np.concatenate(
                 [np.tile(body_joint, nf), body_joint[first], np.tile(body_joint, ne)]
@@ -317,11 +339,19 @@ class BodyScene:
             enclosure_radius=np.array([e.radius for e in enclosures], dtype=float),
             core_points=parts.core_points,
             core_radius=parts.core_radius,
+            unchecked=np.array(unchecked, dtype=np.int64),
         )
         self._compiled = _scene.BodyRows(self)
 
     gjk_tolerance = GJK_TOLERANCE
     """GJK and EPA tolerance of every pair's distance [m] (the compiled rows set it)."""
+    unchecked_distance = UNCHECKED_DISTANCE
+    """What a row left out of the checks reads [m] (the compiled rows write it)."""
+
+    @property
+    def unchecked_rows(self) -> NDArray[np.int64]:
+        """The rows left out of the checks (allowed collisions), sorted."""
+        return self.rows.unchecked
 
     @property
     def n_pairs(self) -> int:

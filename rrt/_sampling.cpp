@@ -51,14 +51,16 @@ Eigen::VectorXd vector(const bp::object& obj, const char* name, long n) {
 // n_bodies objects are the robot's bodies (the rest obstacles fixed to the universe, placed in
 // the world), each body's core points (joint frame) and radius, the enclosures, the self pairs,
 // the rows' motion weights (rows, nv), the margin and resolution [m], the evaluation cap of
-// one motion check and the finest spacing of its probes [rad].
+// one motion check and the finest spacing of its probes [rad], the rows left out of every check
+// (allowed collisions) and the distance they read [m].
 class PyScene {
  public:
   PyScene(const bp::object& model, const bp::object& geometry_model, long n_bodies,
           const bp::object& core_points, const bp::object& core_radius,
           const bp::object& enclosure_center, const bp::object& enclosure_radius,
           const bp::object& self_pairs, const bp::object& weights, double margin,
-          double resolution, long max_evaluations, double probe_step)
+          double resolution, long max_evaluations, double probe_step,
+          const bp::object& unchecked, double unchecked_distance)
       : keep_(bp::make_tuple(model, geometry_model)) {
     const SampleModel& m = extract_ref<SampleModel>(model, "model");
     const auto& geometry = extract_ref<pinocchio::GeometryModel>(geometry_model, "geometry_model");
@@ -129,10 +131,18 @@ class PyScene {
     Eigen::MatrixXd wm(rows, m.nv);
     for (long r = 0; r < rows; ++r)
       for (long j = 0; j < m.nv; ++j) wm(r, j) = w.f()[r * m.nv + j];
+    Array u(unchecked, "unchecked", 'i', -1, false);
+    std::vector<long> left_out;
+    for (Py_ssize_t k = 0; k < u.size(); ++k) {
+      if (u.i()[k] < 0 || u.i()[k] >= rows)
+        raise(PyExc_ValueError, "unchecked row " + std::to_string(u.i()[k]) + " is not a row");
+      left_out.push_back(static_cast<long>(u.i()[k]));
+    }
     scene_ = std::make_unique<SampleScene>(m, std::move(bodies), std::move(obstacles),
                                            std::move(pairs), std::move(centers),
                                            std::move(radii), std::move(wm), margin, resolution,
-                                           max_evaluations, probe_step);
+                                           max_evaluations, probe_step, std::move(left_out),
+                                           unchecked_distance);
   }
 
   SampleScene& scene() { return *scene_; }
@@ -366,10 +376,11 @@ BOOST_PYTHON_MODULE(_sampling) {
   bp::class_<PyScene, boost::noncopyable>(
       "Scene", "Collision checks built for sampling over a robot's bodies and obstacles.",
       bp::init<bp::object, bp::object, long, bp::object, bp::object, bp::object, bp::object,
-               bp::object, bp::object, double, double, long, double>(
+               bp::object, bp::object, double, double, long, double, bp::object, double>(
           bp::args("self", "model", "geometry_model", "n_bodies", "core_points", "core_radius",
                    "enclosure_center", "enclosure_radius", "self_pairs", "weights", "margin",
-                   "resolution", "max_evaluations", "probe_step")))
+                   "resolution", "max_evaluations", "probe_step", "unchecked",
+                   "unchecked_distance")))
       .add_property("n_rows", &PyScene::n_rows)
       .add_property("counters", &PyScene::counters)
       .def("reset_counters", &PyScene::reset_counters, bp::args("self"))

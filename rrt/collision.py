@@ -19,6 +19,11 @@ Pinocchio data (the robot's is left alone). It answers:
 - :meth:`~CollisionChecker.nearest`: the smallest signed distance and its row, by branch and
   bound over the same bounds (the same value as :meth:`robots.BodyScene.distances`' minimum).
 
+The scene's unchecked rows (:attr:`robots.BodyScene.unchecked_rows`, the allowed collisions of
+the robot's :attr:`robots.Robot.collision_rules`) are left out of every check: never a contact,
+never the nearest, and :meth:`~CollisionChecker.distances` reads them as
+:data:`robots.UNCHECKED_DISTANCE`, as the scene does.
+
 The compiled RRT-Connect of :mod:`rrt.search` calls the same checks with no Python in between.
 """
 
@@ -182,7 +187,8 @@ class CollisionChecker:
             _f64(rows.enclosure_center), _f64(rows.enclosure_radius),
             np.ascontiguousarray(np.array(scene.self_pairs, dtype=np.int64).reshape(-1, 2)),
             _f64(bound.weights), self.margin, self.resolution, int(max_evaluations),
-            float(probe_step),
+            float(probe_step), np.ascontiguousarray(rows.unchecked, dtype=np.int64),
+            float(scene.unchecked_distance),
         )  # fmt: skip
 
     @classmethod

@@ -10,6 +10,7 @@ from pydantic import ValidationError
 from pydantic_core import ErrorDetails
 
 import goals
+import ik
 import planners
 import robots
 import rrt
@@ -119,6 +120,12 @@ class StartInCollisionError(RequestError):
                 "or a smaller margin"
             )
         super().__init__(message, "start")
+
+
+class InvalidAttachedShapeError(RequestError):
+    """A shape of ``attached_objects`` that the world format refuses, or that is not a solid."""
+
+    code = ErrorCode.INVALID_REQUEST
 
 
 class ForbiddenError(RequestError):
@@ -259,6 +266,13 @@ def error_detail(exc: BaseException) -> ErrorDetail:
                 field=exc.field,
                 allowed=list(exc.allowed) or None,
             )
+        case robots.AttachmentError():
+            return ErrorDetail(
+                code=ErrorCode.INVALID_REQUEST,
+                message=str(exc),
+                field=exc.field,
+                allowed=list(exc.allowed) or None,
+            )
         case robots.UnknownFrameError():
             # Only a request's URDF robot is loaded while answering: its field is under robot.
             return ErrorDetail(
@@ -307,6 +321,17 @@ def error_detail(exc: BaseException) -> ErrorDetail:
                 allowed=list(exc.known),
             )
         case goals.GoalError():
+            return ErrorDetail(code=ErrorCode.INVALID_REQUEST, message=str(exc), field=exc.field)
+        case ik.UnknownLinkError():
+            return ErrorDetail(
+                code=ErrorCode.INVALID_REQUEST,
+                message=str(exc),
+                field=exc.field,
+                allowed=list(exc.known),
+            )
+        case ik.PathTooLongError():
+            return ErrorDetail(code=ErrorCode.TOO_LARGE, message=str(exc), field=exc.field)
+        case ik.IkError():
             return ErrorDetail(code=ErrorCode.INVALID_REQUEST, message=str(exc), field=exc.field)
         case planners.PlannerError():
             return ErrorDetail(code=ErrorCode.INVALID_REQUEST, message=str(exc), field=exc.field)

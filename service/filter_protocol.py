@@ -16,6 +16,8 @@ from pydantic_core import PydanticCustomError
 import planners
 from service.protocol import (
     PROTOCOL_VERSION,
+    AllowedCollisionsField,
+    AttachedObjectsField,
     CollisionModelField,
     ErrorDetail,
     Finite,
@@ -91,6 +93,8 @@ class FilterFields(Message):
     robot: RobotField = Field(description="Robot name (see the robots key), or a URDF robot.")
     collision_model: CollisionModelField = None
     fixed_joints: FixedJointsField = None
+    attached_objects: AttachedObjectsField = None
+    allowed_collisions: AllowedCollisionsField = None
     world: WorldField = Field(
         default="sphereworld",
         description="A shipped world by name, a shared world by name, or an inline world.",

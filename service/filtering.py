@@ -22,6 +22,7 @@ from pydantic_core import to_json
 
 import planners
 import robots
+from service.collisions import check_names
 from service.filter_protocol import (
     CommandStatusName,
     FilterFields,
@@ -80,6 +81,7 @@ class FilterEngine:
         """
         robot = self._robots.robot_of(fields)
         world, shared = self._robots.world_entry(fields.world)
+        check_names(robot, world)
         protect = planners.Protect.parse(fields.protect or robot.default_protect)
         margin = fields.margin if fields.margin is not None else (
             planners.SPATIAL_MARGIN if robot.spatial else 0.0

@@ -38,6 +38,11 @@ class Endpoint(StrEnum):
     """A filter query: the safe joint velocity closest to a wanted one, at one configuration."""
     STREAM = "stream"
     """Opens a filter stream on one worker (on a worker's own key only)."""
+    CARTESIAN = "cartesian"
+    """A Cartesian path: a link along straight segments through poses (MoveIt's
+    ``GetCartesianPath``)."""
+    MOVEIT_PLAN = "moveit/plan"
+    """A MoveIt planning scene and motion plan request, answered as MoveIt's response."""
 
     @property
     def shared_too(self) -> bool:

@@ -8,7 +8,7 @@ import logging
 import re
 import time
 from collections import OrderedDict
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Final, TypeVar
 
 import numpy as np
@@ -25,6 +25,7 @@ from rrt import RrtConnectPlanner, RrtParams
 from rrt.collision import CollisionChecker
 from rrt.params import TIME_LIMIT as RRT_TIME_LIMIT
 from selftest import run_selftest
+from service.collisions import check_names, collision_rules, rules_key
 from service.errors import (
     MalformedJsonError,
     NestingTooDeepError,
@@ -37,6 +38,7 @@ from service.protocol import (
     MAX_JSON_DEPTH,
     MAX_REQUEST_BYTES,
     MAX_SWEEP_CELLS,
+    AttachedObjectSpec,
     IkAttemptReply,
     IkRequest,
     IkResponse,
@@ -315,7 +317,9 @@ def goal_warnings(problem: planners.Problem) -> list[str]:
     surface (where the repulsive potential is infinite) gets one sentence per obstacle.
 
     A configuration goal gets one sentence per barrier row (obstacle or self pair) at or
-    below the margin there; an orientation goal none.
+    below the margin there; an orientation goal none. With whole-body protection, an obstacle
+    that the robot's collision rules allow a body on the goal frame's joint to touch (e.g. the
+    hand, or an object it holds) gets none.
 
     Args:
         problem: The validated problem.
@@ -331,10 +335,13 @@ def goal_warnings(problem: planners.Problem) -> list[str]:
     world = problem.world
     distance = world.clearance(problem.goal).distance
     goal = _point_text(problem.goal[: problem.robot.task_dim])
+    touching = _touching(problem) if problem.robot.allowed_obstacles else frozenset()
     found = []
     for index in (int(i) for i in np.flatnonzero(distance <= 0.0)):
         d = float(distance[index]) + 0.0
         label = world.label(index)
+        if label in touching:
+            continue
         hollow = index < len(world.spheres) and world.spheres[index].hollow
         if d == 0.0:
             where = f"on the surface of {'the enclosing ' if hollow else ''}{label}"
@@ -344,6 +351,18 @@ def goal_warnings(problem: planners.Problem) -> list[str]:
             where = f"inside {label}"
         found.append(f"goal {goal} is {where} (d = {d:.4g} m): no plan can reach it")
     return found
+
+
+def _touching(problem: planners.Problem) -> frozenset[str]:
+    """The obstacles a body on the goal frame's joint may touch (whole-body protection)."""
+    if not isinstance(problem.protection, BodyProtection):
+        return frozenset()
+    robot = problem.robot
+    joint = robot.model.frames[problem.goal_spec.frame_id].parentJoint
+    near = {
+        i for i, g in enumerate(robot.collision_model.geometryObjects) if g.parentJoint == joint
+    }
+    return frozenset(name for name, bodies in robot.allowed_obstacles.items() if bodies & near)
 
 
 def _finite(value: float) -> float | None:
@@ -550,6 +569,8 @@ class PlanExecutor:
         self.urdf_robots = UrdfRobots(urdf if urdf is not None else UrdfAccess())
         self._robots: dict[str, robots.Robot] = {}
         self._variants: OrderedDict[tuple[str, robots.RobotVariant], robots.Robot] = OrderedDict()
+        # Robots with collision rules, by their robot's id (kept with it) and the rules' key.
+        self._held: OrderedDict[tuple[int, str], tuple[robots.Robot, robots.Robot]] = OrderedDict()
         for name in robots.names():
             try:
                 self._robots[name] = robots.load(name)
@@ -572,17 +593,24 @@ class PlanExecutor:
         spec: str | UrdfRobotSpec,
         collision_model: str | None = None,
         fixed_joints: Mapping[str, float] | None = None,
+        attached_objects: Sequence[AttachedObjectSpec] | None = None,
+        allowed_collisions: Sequence[Sequence[str]] | None = None,
     ) -> robots.Robot:
         """The robot of a request: a registered one by name, or a URDF robot.
 
         A registered robot asked for as it was loaded at start (no option, or options that
         name its default variant) is that robot; another variant is loaded on first use and
-        kept among the last :data:`VARIANT_CACHE_SIZE` used.
+        kept among the last :data:`VARIANT_CACHE_SIZE` used. A robot that holds objects or
+        allows collisions is the robot of the other options with those rules
+        (:meth:`robots.Robot.with_collisions`), built on first use and kept among the last
+        :data:`VARIANT_CACHE_SIZE` used, by that robot and the rules' canonical JSON.
 
         Args:
             spec: The request's ``robot``.
             collision_model: The request's ``collision_model``; the robot's default if ``None``.
             fixed_joints: The request's ``fixed_joints`` [rad] or [m]; neutral if ``None``.
+            attached_objects: The request's ``attached_objects``; none if ``None``.
+            allowed_collisions: The request's ``allowed_collisions``; none if ``None``.
 
         Raises:
             robots.UnknownRobotError: No robot has that name.
@@ -592,7 +620,33 @@ class PlanExecutor:
             service.errors.InvalidUrdfError: The URDF file or a package folder is missing.
             robots.RobotDataError: The URDF cannot be loaded.
             robots.UnknownFrameError: The tool frame or a locked joint is not in the URDF.
+            robots.AttachmentError: An attached object's link or touch link that the robot
+                lacks, or an id given twice or that is a link's name.
+            service.errors.InvalidAttachedShapeError: A shape that is not a solid of the world
+                format.
         """
+        base = self._variant(spec, collision_model, fixed_joints)
+        key = rules_key(attached_objects, allowed_collisions)
+        if not key:
+            return base
+        kept = self._held.get((id(base), key))
+        if kept is not None and kept[0] is base:
+            self._held.move_to_end((id(base), key))
+            return kept[1]
+        rules = collision_rules(attached_objects, allowed_collisions, key)
+        robot = base.with_collisions(rules)
+        self._held[(id(base), key)] = (base, robot)
+        while len(self._held) > VARIANT_CACHE_SIZE:
+            self._held.popitem(last=False)
+        return robot
+
+    def _variant(
+        self,
+        spec: str | UrdfRobotSpec,
+        collision_model: str | None,
+        fixed_joints: Mapping[str, float] | None,
+    ) -> robots.Robot:
+        """The robot of a request without its collision rules (see :meth:`robot`)."""
         if not isinstance(spec, str):
             return self.urdf_robots.get(spec, collision_model, fixed_joints)
         robot = self._robots.get(spec)
@@ -618,8 +672,17 @@ class PlanExecutor:
         return kept
 
     def robot_of(self, request: RobotRequest) -> robots.Robot:
-        """The robot of ``request``, with its collision model and fixed joints (:meth:`robot`)."""
-        return self.robot(request.robot, request.collision_model, request.fixed_joints)
+        """The robot of ``request``, with its variant and collision rules (:meth:`robot`).
+
+        Its collision model, fixed joints, attached objects and allowed collisions.
+        """
+        return self.robot(
+            request.robot,
+            request.collision_model,
+            request.fixed_joints,
+            request.attached_objects,
+            request.allowed_collisions,
+        )
 
     def world(self, spec: str | WorldSpec) -> planners.World:
         """The world of a request: a shipped or shared one by name, or an inline one.
@@ -701,6 +764,7 @@ class PlanExecutor:
         """
         robot = self.robot_of(request)
         world = self.world(request.world)
+        check_names(robot, world)
         problem = planners.Problem.create(
             robot,
             world,
@@ -740,6 +804,17 @@ class PlanExecutor:
         if len(self._prepared) > PREPARED_CACHE_SIZE:
             self._prepared.popitem(last=False)
         return prepared
+
+    def prepared(self, payload: bytes) -> tuple[PlanRequest, planners.Problem]:
+        """The validated request of ``payload`` and its problem, as :meth:`plan` plans them.
+
+        Built once per payload and kept (a later :meth:`plan` of the same payload reuses them).
+
+        Raises:
+            Exception: What :func:`parse_request` and :meth:`problem` raise.
+        """
+        kept = self._prepare(payload)
+        return kept.request, kept.problem
 
     def plan(
         self,
@@ -920,6 +995,7 @@ class PlanExecutor:
         request = parse_message(payload, IkRequest)
         robot = self.robot_of(request)
         world = self.world(request.world)
+        check_names(robot, world)
         target = request.target(robot)
         initial = (
             None

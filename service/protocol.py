@@ -102,7 +102,7 @@ POSITION_GOAL_TAG: Final = "position_goal"
 """Validation tag of a goal given as a list, a tool position (dropped from error paths)."""
 OBJECT_GOAL_TAG: Final = "object_goal"
 """Validation tag of a goal given as an object (dropped from error field paths)."""
-OBSTACLE_KINDS: Final = ("box", "capsule", "cylinder", "sphere")
+OBSTACLE_KINDS: Final = ("box", "capsule", "cylinder", "cone", "mesh", "plane", "sphere")
 """Values of an obstacle's ``type``."""
 UNION_TAGS: Final = frozenset(
     {
@@ -284,6 +284,40 @@ class Message(BaseModel):
         return data
 
 
+def _printable_name(value: str | None) -> str | None:
+    if value is not None and not value.isprintable():
+        raise PydanticCustomError(
+            "invalid_name", "name = {value} must be printable characters", {"value": repr(value)}
+        )
+    return value
+
+
+ObstacleName = Annotated[
+    str | None,
+    Field(
+        min_length=1,
+        max_length=planners.world.MAX_NAME_LENGTH,
+        description=(
+            "Name of the obstacle, unique within the world (e.g. a MoveIt object's id): "
+            "messages, rows and allowed_collisions name it so instead of its label (sphere 1, "
+            "box 0)."
+        ),
+    ),
+    AfterValidator(_printable_name),
+]
+"""An obstacle's optional name, 1 to :data:`planners.world.MAX_NAME_LENGTH` characters."""
+InfluenceField = Annotated[
+    Positive | None,
+    Field(
+        description=(
+            "Distance below which the obstacle repels [m]; "
+            f"{planners.world.DEFAULT_INFLUENCE:g} if omitted."
+        ),
+    ),
+]
+"""An obstacle's influence distance [m] (``None``: :data:`planners.world.DEFAULT_INFLUENCE`)."""
+
+
 class SphereSpec(Message):
     """A spherical obstacle of an inline world."""
 
@@ -293,14 +327,18 @@ class SphereSpec(Message):
     radius: Finite = Field(
         description="Radius [m], non-zero; negative for a hollow sphere whose inside is free."
     )
-    influence: Positive = Field(description="Distance below which the sphere repels [m].")
+    influence: InfluenceField = None
+    name: ObstacleName = None
 
 
 class PlacedSpec(Message):
     """Pose of an obstacle: a position and at most one of orientation and rpy."""
 
     position: list[Finite] | None = Field(
-        default=None, min_length=2, max_length=3, description="Center [m]; the origin if omitted."
+        default=None,
+        min_length=2,
+        max_length=3,
+        description="Center (a mesh's or a plane's frame origin) [m]; the origin if omitted.",
     )
     orientation: list[Finite] | None = Field(
         default=None, min_length=4, max_length=4, description="Unit quaternion (x, y, z, w)."
@@ -311,7 +349,8 @@ class PlacedSpec(Message):
         max_length=3,
         description="Roll, pitch, yaw about the fixed x, y, z axes [rad].",
     )
-    influence: Positive = Field(description="Distance below which the obstacle repels [m].")
+    influence: InfluenceField = None
+    name: ObstacleName = None
 
     @model_validator(mode="after")
     def _one_rotation(self) -> PlacedSpec:
@@ -355,6 +394,80 @@ class BallSpec(PlacedSpec):
     hollow: bool = Field(default=False, description="Whether the free space is inside the sphere.")
 
 
+class ConeSpec(PlacedSpec):
+    """A filled cone along its local z axis, centered on the middle of its axis (as MoveIt's)."""
+
+    type: Literal["cone"]
+    radius: Positive = Field(description="Radius of its base, at z = -length / 2 [m].")
+    length: Positive = Field(description="Height, base to apex at z = +length / 2 [m].")
+
+
+def _cap_items(cap: int, what: str) -> BeforeValidator:
+    """A validator refusing a list of more than ``cap`` items (before reading them)."""
+
+    def check(value: Any) -> Any:
+        if isinstance(value, list) and len(value) > cap:
+            raise PydanticCustomError(
+                ErrorCode.TOO_LARGE.value,
+                "{count} {what} are above the cap of {cap} {what} per mesh",
+                {"count": len(value), "what": what, "cap": cap},
+            )
+        return value
+
+    return BeforeValidator(check)
+
+
+Vertex = Annotated[list[Finite], Field(min_length=3, max_length=3)]
+"""A point ``[x, y, z]`` [m]."""
+TriangleIndices = Annotated[list[Annotated[int, Field(ge=0)]], Field(min_length=3, max_length=3)]
+"""Three vertex indices ``[i, j, k]`` of a triangle, from 0."""
+
+
+class MeshSpec(PlacedSpec):
+    """A triangle mesh, exactly as given (not its convex hull): a surface, as MoveIt's."""
+
+    type: Literal["mesh"]
+    vertices: Annotated[
+        list[Vertex],
+        _cap_items(planners.world.MAX_MESH_VERTICES, "vertices"),
+        Field(
+            min_length=3,
+            description=(
+                "Vertices [x, y, z] in the mesh's frame [m], at most "
+                f"{planners.world.MAX_MESH_VERTICES}."
+            ),
+            json_schema_extra={"maxItems": planners.world.MAX_MESH_VERTICES},
+        ),
+    ]
+    triangles: Annotated[
+        list[TriangleIndices],
+        _cap_items(planners.world.MAX_MESH_TRIANGLES, "triangles"),
+        Field(
+            min_length=1,
+            description=(
+                "Triangles, three indices into vertices each, not collinear, at most "
+                f"{planners.world.MAX_MESH_TRIANGLES} (and "
+                f"{planners.world.MAX_WORLD_TRIANGLES} in the whole world)."
+            ),
+            json_schema_extra={"maxItems": planners.world.MAX_MESH_TRIANGLES},
+        ),
+    ]
+
+
+class PlaneSpec(PlacedSpec):
+    """MoveIt's plane: two-sided and thin, a x + b y + c z + d = 0 in its frame."""
+
+    type: Literal["plane"]
+    coefficients: list[Finite] = Field(
+        min_length=4,
+        max_length=4,
+        description=(
+            "[a, b, c, d] of a x + b y + c z + d = 0, (a, b, c) not zero, in the frame placed "
+            "by position and orientation or rpy (the world's if omitted)."
+        ),
+    )
+
+
 def _obstacle_tag(value: Any) -> str | None:
     kind = value.get("type") if isinstance(value, dict) else getattr(value, "type", None)
     return f"{kind}_obstacle" if kind in OBSTACLE_KINDS else None
@@ -364,6 +477,9 @@ ObstacleField = Annotated[
     Annotated[BoxSpec, Tag("box_obstacle")]
     | Annotated[CapsuleSpec, Tag("capsule_obstacle")]
     | Annotated[CylinderSpec, Tag("cylinder_obstacle")]
+    | Annotated[ConeSpec, Tag("cone_obstacle")]
+    | Annotated[MeshSpec, Tag("mesh_obstacle")]
+    | Annotated[PlaneSpec, Tag("plane_obstacle")]
     | Annotated[BallSpec, Tag("sphere_obstacle")],
     Discriminator(
         _obstacle_tag,
@@ -373,7 +489,7 @@ ObstacleField = Annotated[
         ),
     ),
 ]
-"""A box, capsule, cylinder or sphere obstacle, by its ``type``."""
+"""A box, capsule, cylinder, cone, mesh, plane or sphere obstacle, by its ``type``."""
 
 
 class WorldVersion(BaseModel):
@@ -386,6 +502,19 @@ class WorldVersion(BaseModel):
     sha256: str = Field(description="SHA-256 of the world's canonical JSON.")
 
 
+class ObjectPoseSpec(Message):
+    """The pose of a MoveIt collision object in the world."""
+
+    position: list[Finite] = Field(min_length=3, max_length=3, description="Position [m].")
+    orientation: list[Finite] = Field(
+        min_length=4, max_length=4, description="Quaternion (x, y, z, w)."
+    )
+
+
+ObstacleNameText = Annotated[str, Field(min_length=1, max_length=128)]
+"""A collision object's id."""
+
+
 class WorldSpec(Message):
     """An inline world: spheres and, optionally, other obstacles."""
 
@@ -395,7 +524,17 @@ class WorldSpec(Message):
     )
     obstacles: list[ObstacleField] = Field(
         default_factory=list,
-        description="Boxes, capsules, cylinders and spheres with a pose.",
+        description=(
+            "Boxes, capsules, cylinders, cones, triangle meshes, planes and spheres with a pose."
+        ),
+    )
+    object_poses: dict[ObstacleNameText, ObjectPoseSpec] | None = Field(
+        default=None,
+        description=(
+            "Poses of MoveIt collision objects whose shapes are the obstacles named id or "
+            "id#k (kept so that a later scene diff's MOVE moves them as MoveIt does); the "
+            "planners do not read them."
+        ),
     )
 
     @model_validator(mode="after")
@@ -406,6 +545,13 @@ class WorldSpec(Message):
                 ErrorCode.TOO_LARGE.value,
                 "{count} obstacles are above the cap of {cap} obstacles",
                 {"count": count, "cap": MAX_OBSTACLES},
+            )
+        triangles = sum(len(o.triangles) for o in self.obstacles if isinstance(o, MeshSpec))
+        if triangles > planners.world.MAX_WORLD_TRIANGLES:
+            raise PydanticCustomError(
+                ErrorCode.TOO_LARGE.value,
+                "{count} mesh triangles are above the cap of {cap} triangles per world",
+                {"count": triangles, "cap": planners.world.MAX_WORLD_TRIANGLES},
             )
         return self
 
@@ -576,6 +722,94 @@ RobotField = Annotated[
 """A robot by name, or a URDF robot."""
 
 
+MAX_ATTACHED_OBJECTS: Final = 16
+"""Most objects a request's robot may hold (``attached_objects``)."""
+MAX_ATTACHED_SHAPES: Final = 64
+"""Most shapes of a request's attached objects, all objects together."""
+MAX_TOUCH_LINKS: Final = 64
+"""Most ``touch_links`` of one attached object."""
+MAX_ALLOWED_COLLISIONS: Final = 1024
+"""Most pairs of a request's ``allowed_collisions``."""
+CollisionName = Annotated[str, Field(min_length=1, max_length=256)]
+"""A name of ``allowed_collisions``: a link, an attached object's id or a world obstacle."""
+
+
+class AttachedObjectSpec(Message):
+    """An object the robot holds: shapes fixed to one of its links.
+
+    Its shapes become collision bodies of the robot, named ``<id>_<k>``: with whole-body
+    protection (the spatial arms' default), every planner, the inverse kinematics and the
+    safety filter keep them clear of the world and (with self-collision) of every body of the
+    robot but those of ``link_name`` and ``touch_links``.
+    """
+
+    id: str = Field(
+        min_length=1,
+        max_length=128,
+        description="Unique name of the object (not a link's name), e.g. in allowed_collisions.",
+    )
+    link_name: CollisionName = Field(description="The link of the robot that holds it.")
+    shapes: list[dict[str, Any]] = Field(
+        min_length=1,
+        max_length=MAX_ATTACHED_SHAPES,
+        description=(
+            "Its shapes, obstacles of the world format (box, sphere, capsule, cylinder, cone, "
+            "mesh, as in world.obstacles; a mesh is held as its convex hull, a plane or a "
+            "hollow sphere is refused), each posed (position, orientation or rpy) in the "
+            "link's frame; influence may be left out and is not used."
+        ),
+    )
+    touch_links: list[CollisionName] = Field(
+        default_factory=list,
+        max_length=MAX_TOUCH_LINKS,
+        description=(
+            "Links whose bodies it may touch (e.g. the fingers that grasp it); link_name's "
+            "bodies are never checked against it either."
+        ),
+    )
+
+
+def _cap_attached_shapes(value: list[AttachedObjectSpec] | None) -> list[AttachedObjectSpec] | None:
+    count = sum(len(o.shapes) for o in value or ())
+    if count > MAX_ATTACHED_SHAPES:
+        raise PydanticCustomError(
+            ErrorCode.TOO_LARGE.value,
+            "{count} attached shapes are above the cap of {cap} shapes",
+            {"count": count, "cap": MAX_ATTACHED_SHAPES},
+        )
+    return value
+
+
+AttachedObjectsField = Annotated[
+    list[AttachedObjectSpec] | None,
+    Field(
+        max_length=MAX_ATTACHED_OBJECTS,
+        description=(
+            'Objects the robot holds, each {"id": ..., "link_name": ..., "shapes": [...], '
+            f'"touch_links": [...]}}, at most {MAX_ATTACHED_OBJECTS} objects and '
+            f"{MAX_ATTACHED_SHAPES} shapes in all; none if omitted."
+        ),
+    ),
+    AfterValidator(_cap_attached_shapes),
+]
+"""The objects a request's robot holds (``None``: none)."""
+AllowedCollisionsField = Annotated[
+    list[Annotated[list[CollisionName], Field(min_length=2, max_length=2)]] | None,
+    Field(
+        max_length=MAX_ALLOWED_COLLISIONS,
+        description=(
+            "Pairs [name_a, name_b] that are never checked against each other: names of the "
+            "robot's links, of attached objects (their id) or of the world's obstacles (their "
+            "name, else their label, e.g. box 0); a name is matched against the links first, "
+            "then the attached objects. Two links: their self pairs are left out; a link or "
+            "an object and an obstacle: those rows are left out of every distance. None if "
+            "omitted."
+        ),
+    ),
+]
+"""The pairs of names a request never checks (``None``: none)."""
+
+
 class RobotRequest(Protocol):
     """A request that names a robot and the variant of it to load (plan, IK, sweep, filter)."""
 
@@ -590,6 +824,14 @@ class RobotRequest(Protocol):
     @property
     def fixed_joints(self) -> Mapping[str, float] | None:
         """The values of locked joints asked for [rad] or [m] (``None``: neutral)."""
+
+    @property
+    def attached_objects(self) -> list[AttachedObjectSpec] | None:
+        """The objects the robot holds (``None``: none)."""
+
+    @property
+    def allowed_collisions(self) -> list[list[str]] | None:
+        """The pairs of names never checked (``None``: none)."""
 
 
 class PotentialSpec(Message):
@@ -630,6 +872,8 @@ class TargetFields(Message):
     )
     collision_model: CollisionModelField = None
     fixed_joints: FixedJointsField = None
+    attached_objects: AttachedObjectsField = None
+    allowed_collisions: AllowedCollisionsField = None
     goal: GoalField = Field(
         description=(
             "Tool position, task_dim values (2 for planar) [m]; or an object: "
@@ -1056,6 +1300,16 @@ class SweepRequest(Message):
         description="Indices of the goals, from 0 (printed tables show goal 0 as g1); every "
         "goal if omitted.",
     )
+
+    @property
+    def attached_objects(self) -> None:
+        """A sweep's robots hold no objects."""
+        return None
+
+    @property
+    def allowed_collisions(self) -> None:
+        """A sweep allows no collisions."""
+        return None
 
     def grid(self) -> SweepGrid:
         """The planners' sweep grid.

@@ -45,6 +45,8 @@ from pydantic import BaseModel
 
 from planners import CancelFlag
 from service.cancel import CancelFlags, CancelReply, CancelRequest, parse_attachment
+from service.cartesian import cartesian
+from service.cartesian_protocol import cartesian_schemas
 from service.errors import (
     PayloadTooLargeError,
     WorkerBusyError,
@@ -54,6 +56,8 @@ from service.errors import (
 from service.filter_protocol import SharedWorldDocument, SharedWorldReply, filter_schemas
 from service.filtering import FilterEngine
 from service.keys import Endpoint, Keys
+from service.moveit_plan import moveit_plan
+from service.moveit_protocol import MoveItPlanReply, moveit_schemas
 from service.planning import PlanExecutor
 from service.protocol import (
     JSON_ENCODING,
@@ -65,6 +69,7 @@ from service.protocol import (
     HealthReply,
     ProgressReply,
     QueuedReply,
+    WorldSpec,
     schemas,
 )
 from service.session import SessionOpenError, SessionSettings, open_session
@@ -72,6 +77,7 @@ from service.signals import StopRequest
 from service.streams import StreamHub
 from service.urdf_robots import ALLOW_OPTION, UrdfAccess
 from service.worker_view import WorkerView
+from service.worlds import SharedWorld
 from viewer.scene_pages import DEFAULT_MAX_PAGES, DEFAULT_TTL_S, PageLimits
 
 LOG = logging.getLogger(__name__)
@@ -161,7 +167,9 @@ class Worker:
             Endpoint.PLAN: executor.plan,
             Endpoint.SWEEP: executor.sweep,
             Endpoint.IK: executor.ik,
+            Endpoint.CARTESIAN: partial(cartesian, executor),
             Endpoint.SELFTEST: executor.selftest,
+            Endpoint.MOVEIT_PLAN: self._moveit_plan,
         }
         self._answered_at_once: dict[Endpoint, Callable[[zenoh.Query, str], None]] = {
             Endpoint.ECHO: self._echo,
@@ -172,7 +180,9 @@ class Worker:
         self._cancels = CancelFlags()
         self._static = {
             Endpoint.ROBOTS: executor.robots_reply.model_dump_json().encode(),
-            Endpoint.SCHEMA: json.dumps({**schemas(), **filter_schemas()}).encode(),
+            Endpoint.SCHEMA: json.dumps(
+                {**schemas(), **filter_schemas(), **moveit_schemas(), **cartesian_schemas()}
+            ).encode(),
         }
         self.worlds = executor.shared_worlds
         self.filters = FilterEngine(self.worker_id, self.worlds, executor.urdf_robots.access)
@@ -488,6 +498,23 @@ class Worker:
             self._reply(query, key, None, exc)
         else:
             self._reply(query, key, body, None, query.encoding)
+
+    def _moveit_plan(self, payload: bytes, cancel: CancelFlag) -> MoveItPlanReply:
+        """Answer a ``moveit/plan`` request; a scene diff naming a shared world puts it."""
+        return moveit_plan(self.executor, payload, cancel, self._put_world)
+
+    def _put_world(self, name: str, spec: WorldSpec) -> SharedWorld:
+        """Take the next version of shared world ``name`` and put it for the other workers.
+
+        Raises:
+            RequestError: The world could not be taken (e.g. the cap of shared worlds).
+        """
+        entry, document = self.worlds.take_next(name, spec)
+        if self._session is not None:
+            self._session.put(
+                self.keys.world(name), document.model_dump_json().encode(), encoding=_JSON
+            )
+        return entry
 
     def _plan_loop(self) -> None:
         while (item := self._queue.get()) is not None:

@@ -196,6 +196,25 @@ class WorldStore:
             listener(name, entry)
         return entry
 
+    def take_next(self, name: str, spec: WorldSpec) -> tuple[SharedWorld, SharedWorldDocument]:
+        """Take ``spec`` as the next version of ``name`` (version 1 if none is held).
+
+        Returns:
+            The version now held, and the document to put for the other workers.
+
+        Raises:
+            InvalidWorldNameError: ``name`` is not allowed.
+            RequestError: The cap of shared worlds, or the world was deleted meanwhile.
+            planners.PlannerError: A world the planners reject.
+        """
+        held = self.get(name)
+        document = SharedWorldDocument(version=1 if held is None else held.version + 1, world=spec)
+        self.take(name, document)
+        entry = self.get(name)
+        if entry is None:
+            raise RequestError(f"shared world {name!r} was deleted meanwhile", "world")
+        return entry, document
+
     def remove(self, name: str) -> SharedWorld | None:
         """Delete ``name``; the version that was held, if any."""
         with self._lock:

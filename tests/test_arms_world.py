@@ -113,7 +113,7 @@ def test_world_roundtrips_with_obstacles() -> None:
 @pytest.mark.parametrize(
     ("obstacle", "message"),
     [
-        ({"type": "cone", "influence": 1}, "obstacles[0].type = 'cone' is not allowed"),
+        ({"type": "torus", "influence": 1}, "obstacles[0].type = 'torus' is not allowed"),
         ({"type": "box", "size": [1, 2], "influence": 1}, "obstacles[0].size must have 3 values"),
         (
             {"type": "box", "size": [1, 2, 3], "orientation": [0, 0, 0, 2], "influence": 1},

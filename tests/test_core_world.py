@@ -93,9 +93,9 @@ def test_world_roundtrips_through_the_file_format() -> None:
     [
         ({}, "spheres", "spheres must be a list of spheres"),
         (
-            {"spheres": [{"center": [0, 0], "radius": 1}]},
+            {"spheres": [{"center": [0, 0], "influence": 1}]},
             "spheres[0]",
-            "spheres[0] must be an object with center, radius and influence",
+            "spheres[0] must be an object with center and radius (influence and name optional)",
         ),
         (
             {"spheres": [{"center": [0, 0], "radius": 0, "influence": 1}]},

@@ -2,9 +2,9 @@
 
 Layers, from the bottom: ``robots`` ← ``goals`` ← ``planners`` ← ``ik`` and ``trajectories``
 ← ``service`` ← ``clients`` ← ``cli``; ``viewer`` and ``figures`` sit above ``planners`` and
-below ``cli``; ``moveit`` sits above ``planners``. A package imports only packages of its own
-layer or below, and third-party libraries. Every import counts: module level, inside functions
-(lazy imports), under ``TYPE_CHECKING``, and relative imports.
+below ``cli``; ``moveit`` sits above ``planners`` and below ``service``. A package imports only
+packages of its own layer or below, and third-party libraries. Every import counts: module
+level, inside functions (lazy imports), under ``TYPE_CHECKING``, and relative imports.
 """
 
 from __future__ import annotations
@@ -44,6 +44,7 @@ ALLOWED: dict[str, frozenset[str]] = {
     ),
     "service": frozenset(
         {
+            "moveit",
             "robots",
             "goals",
             "planners",
@@ -57,6 +58,7 @@ ALLOWED: dict[str, frozenset[str]] = {
     ),
     "clients": frozenset(
         {
+            "moveit",
             "robots",
             "goals",
             "planners",
@@ -71,6 +73,7 @@ ALLOWED: dict[str, frozenset[str]] = {
     ),
     "cli": frozenset(
         {
+            "moveit",
             "robots",
             "goals",
             "planners",

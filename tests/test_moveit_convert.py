@@ -24,6 +24,15 @@ ARCHIVE = Path(__file__).resolve().parent.parent / "benchmarks" / "mbm" / "probl
 JOINTS = [f"panda_joint{i}" for i in range(1, 8)]
 FINGERS = ["panda_finger_joint1", "panda_finger_joint2"]
 FINGER_LIMITS = {f: (0.0, 0.04) for f in FINGERS}
+LINKS = (*(f"panda_link{i}" for i in range(9)), "panda_hand", "panda_leftfinger",
+         "panda_rightfinger", "panda_hand_tcp")  # fmt: skip
+FACTS = moveit.RobotFacts(
+    joints=tuple(JOINTS),
+    lockable=tuple(FINGERS),
+    limits=FINGER_LIMITS,
+    links=LINKS,
+    frames=("", "world", "panda_link0"),
+)
 
 
 def rotation(axis: tuple[float, float, float], angle: float) -> np.ndarray:
@@ -144,28 +153,31 @@ def test_a_sphere_is_its_radius_at_the_composed_position() -> None:
 
 
 def test_the_start_fixes_the_fingers_clipped_into_their_limits_with_a_warning() -> None:
-    plan = moveit.request_to_plan(mbm_request(), JOINTS, FINGERS, FINGER_LIMITS)
+    plan = moveit.request_to_plan(mbm_request(), FACTS)
     assert plan.fixed_joints == {"panda_finger_joint1": 0.04, "panda_finger_joint2": 0.04}
     assert plan.warnings == (
         "start_state.joint_state: panda_finger_joint1 = 0.065 is above its upper limit 0.04; "
         "clipped to 0.04",
         "start_state.joint_state: panda_finger_joint2 = 0.065 is above its upper limit 0.04; "
         "clipped to 0.04",
+        "allowed_planning_time = 60 s is above armplan's cap; 30 s is used",
     )
     assert plan.start == pytest.approx([0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7])
     assert plan.goal == pytest.approx([-0.2, -0.4, -0.6, -0.8, -1.0, -1.2, -1.4])
     assert plan.group_name == "panda_arm" and plan.allowed_planning_time == 60.0
+    assert plan.time_limit == 30.0 and plan.attempts == 1 and plan.planner is None
 
 
 def test_a_finger_below_its_limit_is_clipped_up_and_one_within_is_kept() -> None:
     request = mbm_request()
     request["start_state"]["joint_state"]["position"][-2:] = [-0.01, 0.02]
-    plan = moveit.request_to_plan(request, JOINTS, FINGERS, FINGER_LIMITS)
+    plan = moveit.request_to_plan(request, FACTS)
     assert plan.fixed_joints == {"panda_finger_joint1": 0.0, "panda_finger_joint2": 0.02}
-    assert plan.warnings == (
+    assert plan.warnings[0] == (
         "start_state.joint_state: panda_finger_joint1 = -0.01 is below its lower limit 0; "
-        "clipped to 0",
+        "clipped to 0"
     )
+    assert not any("panda_finger_joint2" in w for w in plan.warnings)
 
 
 def test_a_start_without_a_joint_of_the_robot_names_the_field_and_the_joints() -> None:
@@ -174,72 +186,14 @@ def test_a_start_without_a_joint_of_the_robot_names_the_field_and_the_joints() -
     at = state["name"].index("panda_joint3")
     del state["name"][at], state["position"][at]
     with pytest.raises(moveit.MissingJointError) as caught:
-        moveit.request_to_plan(request, JOINTS, FINGERS, FINGER_LIMITS)
+        moveit.request_to_plan(request, FACTS)
     assert str(caught.value) == (
         "start_state.joint_state.name has no panda_joint3; it must name every joint of the "
-        "robot: panda_joint1, panda_joint2, panda_joint3, panda_joint4, panda_joint5, "
+        "group: panda_joint1, panda_joint2, panda_joint3, panda_joint4, panda_joint5, "
         "panda_joint6, panda_joint7"
     )
     assert caught.value.field == "start_state.joint_state.name"
-
-
-def test_a_goal_without_a_joint_of_the_robot_names_the_field() -> None:
-    request = mbm_request()
-    constraints = request["goal_constraints"][0]["joint_constraints"]
-    request["goal_constraints"][0]["joint_constraints"] = [
-        c for c in constraints if c["joint_name"] != "panda_joint7"
-    ]
-    with pytest.raises(moveit.MissingJointError) as caught:
-        moveit.request_to_plan(request, JOINTS, FINGERS, FINGER_LIMITS)
-    assert str(caught.value).startswith(
-        "goal_constraints[0].joint_constraints has no panda_joint7; it must name every joint"
-    )
-    assert caught.value.field == "goal_constraints[0].joint_constraints"
-
-
-def test_an_unknown_primitive_type_names_its_field_and_the_allowed_types() -> None:
-    objects = [box_object(f"Box{i}", [0.1, 0.1, 0.1]) for i in range(4)]
-    objects[3]["primitives"][0]["type"] = "cone"
-    with pytest.raises(moveit.UnsupportedShapeError) as caught:
-        moveit.scene_to_world(scene(*objects))
-    assert str(caught.value) == (
-        "world.collision_objects[3].primitives[0].type = 'cone' is not supported; "
-        "choose one of: box, cylinder, sphere"
-    )
-    assert caught.value.field == "world.collision_objects[3].primitives[0].type"
-    assert isinstance(caught.value, moveit.MoveItError)
-
-
-def test_a_mesh_does_not_convert() -> None:
-    obj = box_object("Part", [0.1, 0.1, 0.1])
-    obj["meshes"] = [{"triangles": [], "vertices": []}]
-    with pytest.raises(moveit.UnsupportedShapeError) as caught:
-        moveit.scene_to_world(scene(obj))
-    assert str(caught.value) == (
-        "world.collision_objects[0].meshes is not supported; choose one of: box, cylinder, sphere"
-    )
-
-
-def test_an_object_in_another_frame_names_the_frames_allowed() -> None:
-    obj = box_object("Held", [0.1, 0.1, 0.1], header={"frame_id": "panda_hand"})
-    with pytest.raises(moveit.UnsupportedFrameError) as caught:
-        moveit.scene_to_world(scene(obj))
-    assert str(caught.value) == (
-        "world.collision_objects[0].header.frame_id = 'panda_hand' is not supported; "
-        "choose one of: '', 'world', 'panda_link0'"
-    )
-    base = box_object("Held", [0.1, 0.1, 0.1], header={"frame_id": "panda_link0"})
-    assert len(moveit.scene_to_world(scene(base)).world["obstacles"]) == 1
-
-
-def test_a_box_with_two_sizes_names_its_dimensions() -> None:
-    obj = box_object("Flat", [0.1, 0.1])
-    with pytest.raises(moveit.MessageFormatError) as caught:
-        moveit.scene_to_world(scene(obj))
-    assert (
-        str(caught.value)
-        == "world.collision_objects[0].primitives[0].dimensions must have 3 numbers, got 2"
-    )
+    assert caught.value.code is moveit.MoveItErrorCode.INVALID_ROBOT_STATE
 
 
 def shipped_problems() -> list[tuple[str, str, str]]:

@@ -87,7 +87,7 @@ ERROR_CASES: list[tuple[str, bytes, ErrorCode, str | None]] = [
      ErrorCode.INVALID_REQUEST, "world.spheres[0].radius"),
     ("negative influence", raw(world={"spheres": [SPHERE, {**SPHERE, "influence": -1}]}),
      ErrorCode.INVALID_REQUEST, "world.spheres[1].influence"),
-    ("unknown obstacle", raw(world={"obstacles": [{"type": "cone", "influence": 1}]}),
+    ("unknown obstacle", raw(world={"obstacles": [{"type": "torus", "influence": 1}]}),
      ErrorCode.INVALID_REQUEST, "world.obstacles[0]"),
     ("two rotations", raw(world={"obstacles": [{"type": "box", "size": [1, 1, 1],
      "rpy": [0, 0, 0], "orientation": [0, 0, 0, 1], "influence": 1}]}),

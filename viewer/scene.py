@@ -26,7 +26,7 @@ from pinocchio.visualize import MeshcatVisualizer
 
 from planners.result import PlanResult
 from planners.sampling import arclength_indices
-from planners.world import World
+from planners.world import Solid, World
 from robots import Robot
 from viewer.meshcat_server import MeshcatServer
 from viewer.motion import FRAME_RATE, TimedMotion
@@ -66,6 +66,12 @@ CYLINDER_TO_Z = np.array([[1.0, 0, 0, 0], [0, 0, -1.0, 0], [0, 1.0, 0, 0], [0, 0
 """Rotation taking meshcat's cylinder axis (y) to the solids' axis (z)."""
 RING_POINTS = 181
 """Points of each hollow sphere's ring."""
+PLANE_EXTENT = 5.0
+"""Side of the square that shows a plane, centred on the foot of the world origin on it [m]."""
+PLANE_THICKNESS = 0.002
+"""Thickness of that square [m] (a plane is thin)."""
+PLANE_OPACITY = 0.25
+"""Opacity of that square: fainter than the other obstacles, so that the robot shows through."""
 
 
 @dataclass(frozen=True)
@@ -170,6 +176,26 @@ def _translation(p: FloatArray) -> FloatArray:
     return tf
 
 
+def solid_ball(solid: Solid) -> tuple[FloatArray, float] | None:
+    """A ball holding a solid, its center in the world [m] and radius [m]; ``None`` for a plane.
+
+    A box's, capsule's, cylinder's and cone's is centred on its position (a cylinder's as
+    large as the capsule of its radius and length); a mesh's on the middle of its vertices'
+    bounding box, through the farthest vertex.
+    """
+    if solid.kind == "plane":
+        return None
+    if solid.kind == "box":
+        return np.asarray(solid.position, dtype=float), 0.5 * float(np.linalg.norm(solid.size))
+    if solid.kind == "mesh" and solid.vertices is not None:
+        points = np.asarray(solid.vertices) @ np.asarray(solid.rotation).T + solid.position
+        center = (points.min(axis=0) + points.max(axis=0)) / 2.0
+        return center, float(np.max(np.linalg.norm(points - center, axis=1)))
+    radius, length = solid.size
+    cap = 0.0 if solid.kind == "cone" else radius
+    return np.asarray(solid.position, dtype=float), float(np.hypot(radius, length / 2.0 + cap))
+
+
 @dataclass(frozen=True)
 class CameraFrame:
     """Where the camera of a view looks from and at, in the world frame [m].
@@ -264,11 +290,15 @@ class PlanScene:
         centers, radii = list(robot), [0.0] * len(robot)
         balls = [(s.center, abs(s.radius)) for s in world.spheres if not s.hollow]
         for solid in world.solids:
-            if solid.kind == "box":
-                balls.append((solid.position, 0.5 * float(np.linalg.norm(solid.size))))
-            else:
-                radius, length = solid.size
-                balls.append((solid.position, float(np.hypot(radius, length / 2.0 + radius))))
+            ball = solid_ball(solid)
+            if ball is not None:
+                balls.append(ball)
+                continue
+            normal = solid.rotation[:, 2]  # a plane: its point nearest to the robot's region
+            foot = own.target - float(normal @ (own.target - solid.position)) * normal
+            if float(np.linalg.norm(foot - own.target)) <= FRAME_REACH * own.radius:
+                centers.append(foot)
+                radii.append(0.0)
         for center, radius in balls:
             point = np.asarray(center, dtype=float)
             away = point - own.target
@@ -284,7 +314,12 @@ class PlanScene:
         return CameraFrame.around(np.array(centers), np.array(radii))
 
     def draw_world(self, world: World) -> None:
-        """Filled spheres as translucent balls, hollow ones as a faint shell and a ring."""
+        """Filled spheres as translucent balls, hollow ones as a faint shell and a ring.
+
+        Solids are drawn in their frame: boxes, cylinders, capsules (a cylinder and two
+        balls), cones (a cylinder of top radius 0, its apex at +z), meshes as their triangles,
+        and planes as a thin square of :data:`PLANE_EXTENT` on their frame's z = 0 plane.
+        """
         for i, sphere in enumerate(world.spheres):
             node = self.node["world"][f"sphere_{i}"]
             radius = abs(sphere.radius)
@@ -317,8 +352,21 @@ class PlanScene:
             if solid.kind == "box":
                 node["shape"].set_object(mg.Box(list(solid.size)), material)
                 continue
+            if solid.kind == "mesh" and solid.vertices is not None:
+                surface = mg.TriangularMeshGeometry(solid.vertices, solid.triangles)
+                node["shape"].set_object(surface, material)
+                continue
+            if solid.kind == "plane":
+                square = mg.Box([PLANE_EXTENT, PLANE_EXTENT, PLANE_THICKNESS])
+                sheet = mg.MeshLambertMaterial(color=OBSTACLE_COLOR, opacity=PLANE_OPACITY)
+                node["shape"].set_object(square, sheet)
+                continue
             radius, length = solid.size
-            node["shaft"].set_object(mg.Cylinder(length, radius), material)
+            if solid.kind == "cone":
+                shaft = mg.Cylinder(length, radiusTop=0.0, radiusBottom=radius)
+            else:
+                shaft = mg.Cylinder(length, radius)
+            node["shaft"].set_object(shaft, material)
             node["shaft"].set_transform(CYLINDER_TO_Z)
             if solid.kind == "capsule":
                 for end, z in (("cap_top", length / 2), ("cap_bottom", -length / 2)):
@@ -424,7 +472,15 @@ def scene_extent(world: World, tool_path: ArrayLike) -> float:
     """
     reach = [float(np.max(np.linalg.norm(np.atleast_2d(tool_path), axis=1)))]
     reach += [float(np.linalg.norm(s.center)) + abs(s.radius) for s in world.spheres]
-    reach += [float(np.linalg.norm(s.position)) + max(s.size) for s in world.solids]
+    for solid in world.solids:
+        if solid.size:  # a box, capsule, cylinder or cone
+            reach.append(float(np.linalg.norm(solid.position)) + max(solid.size))
+            continue
+        ball = solid_ball(solid)
+        if ball is None:  # a plane: how far it passes from the origin
+            reach.append(float(np.linalg.norm(solid.position)))
+        else:
+            reach.append(float(np.linalg.norm(ball[0])) + ball[1])
     return max(max(reach), 0.1)
 
 

@@ -7,7 +7,9 @@
 // pinocchio::computeDistances): the filled obstacles, obstacle by obstacle and body by body,
 // then the self pairs (two bodies of the robot); then the enclosures, enclosure by enclosure and
 // body by body (hollow spheres: the clearance R - max ||x - c|| to each body's farthest point,
-// over the points and swept radius that enclose the body).
+// over the points and swept radius that enclose the body). The scene's unchecked rows (allowed
+// collisions) keep their index but are never computed: they read the scene's
+// unchecked_distance, with zero points, normal and gradient.
 #pragma once
 
 #include <boost/python.hpp>
@@ -32,7 +34,8 @@ class BodyRows {
  public:
   // scene: a robots.BodyScene; its robot's model and data, its geometry model and data, and
   // its compiled description (row_joint, row_joint2, enclosure_center, enclosure_radius,
-  // core_points, core_radius) are read by name. Keeps the Python objects alive.
+  // core_points, core_radius, unchecked) and unchecked_distance are read by name. Keeps the
+  // Python objects alive.
   explicit BodyRows(const bp::object& scene)
       : keep_(bp::make_tuple(scene.attr("robot").attr("model"), scene.attr("robot").attr("data"),
                              scene.attr("geometry_model"), scene.attr("geometry_data"))),
@@ -92,6 +95,19 @@ class BodyRows {
     if (!enclosure_radius_.empty())
       body_joint_.assign(row_joint_.begin() + static_cast<std::ptrdiff_t>(n_filled_),
                          row_joint_.begin() + static_cast<std::ptrdiff_t>(n_filled_ + n_bodies_));
+    // The rows left out: never given to coal (computeDistances skips an inactive pair).
+    Array unchecked(rows.attr("unchecked"), "rows.unchecked", 'i', -1, false);
+    unchecked_.assign(row_joint_.size(), 0);
+    for (Py_ssize_t k = 0; k < unchecked.size(); ++k) {
+      const long long r = unchecked.i()[k];
+      if (r < 0 || r >= static_cast<long long>(row_joint_.size()))
+        raise(PyExc_ValueError, "unchecked row " + std::to_string(r) + " is not a row");
+      unchecked_[static_cast<std::size_t>(r)] = 1;
+      skipped_.push_back(static_cast<std::size_t>(r));
+      if (static_cast<std::size_t>(r) < n_filled_)
+        geometry_data_.activeCollisionPairs[static_cast<std::size_t>(r)] = false;
+    }
+    unchecked_distance_ = bp::extract<double>(scene.attr("unchecked_distance"))();
     bounds();
   }
 
@@ -117,6 +133,7 @@ class BodyRows {
       double best = std::numeric_limits<double>::infinity();
       culled_.clear();
       for (std::size_t k = 0; k < n_filled_; ++k) {
+        if (unchecked_[k]) continue;
         const double bound = pair_bound(k, cutoff[k]);
         if (bound >= cutoff[k]) {
           culled_.emplace_back(bound, k);
@@ -154,6 +171,12 @@ class BodyRows {
       }
     }
     if (!enclosure_radius_.empty()) enclosures(dist, p1, p2, normal);
+    for (const std::size_t r : skipped_) {
+      dist[r] = unchecked_distance_;
+      Row3(p1 + 3 * r).setZero();
+      Row3(p2 + 3 * r).setZero();
+      Row3(normal + 3 * r).setZero();
+    }
     if (gradient != nullptr) gradients(p1, p2, normal, gradient);
   }
 
@@ -314,6 +337,9 @@ class BodyRows {
   std::vector<double> sphere_radius_;
   std::vector<pinocchio::JointIndex> sphere_joint_;
   std::vector<std::pair<double, std::size_t>> culled_;
+  std::vector<char> unchecked_;       // per row: left out of the checks
+  std::vector<std::size_t> skipped_;  // those rows, in order
+  double unchecked_distance_ = 0.0;   // what they read [m]
 };
 
 }  // namespace armplan_native

@@ -8,7 +8,8 @@
 // box), self pairs (two bodies) and enclosures (hollow spheres: the clearance R - max |x - c| of
 // each body's farthest point). Rows are ordered as robots.BodyScene orders them: obstacle j's
 // rows body by body (row j * n_bodies + i), then the self pairs, then enclosure e's rows body by
-// body.
+// body. Unchecked rows (allowed collisions) keep their index but are left out of every check:
+// never in contact, never the nearest, and their distance reads the scene's unchecked distance.
 //
 // Broad phase: a row's distance is at least the gap between the body's bounding sphere and the
 // obstacle's world AABB (or the other body's sphere), at least the gap between the obstacle and
@@ -248,7 +249,8 @@ class SampleScene {
               std::vector<std::pair<int, int>> self_pairs,
               std::vector<Eigen::Vector3d> enclosure_center,
               std::vector<double> enclosure_radius, Eigen::MatrixXd weights, double margin,
-              double resolution, long max_evaluations, double probe_step)
+              double resolution, long max_evaluations, double probe_step,
+              std::vector<long> unchecked = {}, double unchecked_distance = 0.0)
       : model_(model),
         data_(model),
         bodies_(std::move(bodies)),
@@ -260,6 +262,7 @@ class SampleScene {
         resolution_(resolution),
         max_evaluations_(max_evaluations),
         probe_step_(probe_step),
+        unchecked_distance_(unchecked_distance),
         poses_(bodies_.size()),
         lower_(model.lowerPositionLimit),
         upper_(model.upperPositionLimit) {
@@ -312,8 +315,12 @@ class SampleScene {
     distance_request_.gjk_tolerance = 1e-9;
     distance_request_.epa_tolerance = 1e-9;
     distance_request_.gjk_initial_guess = coal::GJKInitialGuess::CachedGuess;
-    order_.resize(rows_.size());
-    std::iota(order_.begin(), order_.end(), 0);
+    unchecked_.assign(rows_.size(), 0);
+    for (const long r : unchecked)
+      if (r >= 0 && r < static_cast<long>(rows_.size()))
+        unchecked_[static_cast<std::size_t>(r)] = 1;
+    for (int r = 0; r < static_cast<int>(rows_.size()); ++r)
+      if (!unchecked_[static_cast<std::size_t>(r)]) order_.push_back(r);
     // Each joint's axis in its own frame (the angular part of its motion subspace; the linear
     // part for a prismatic joint) and each body's chain of joints, its own first.
     SampleData probe(model_);
@@ -494,8 +501,7 @@ class SampleScene {
   // their bounds).
   Nearest nearest_placed() {
     bounds_.clear();
-    for (int r = 0; r < static_cast<int>(rows_.size()); ++r)
-      bounds_.emplace_back(lower_bound(r), r);
+    for (const int r : order_) bounds_.emplace_back(lower_bound(r), r);
     std::sort(bounds_.begin(), bounds_.end());
     Nearest best;
     for (const auto& [bound, r] : bounds_) {
@@ -520,10 +526,12 @@ class SampleScene {
       if (d < reach) near.emplace_back(r, d);
     };
     for (int r = 0; r < static_cast<int>(rows_.size()); ++r) {
+      if (unchecked_[static_cast<std::size_t>(r)]) continue;
       cheap_[static_cast<std::size_t>(r)] = cheap_bound(r);
       if (cheap_[static_cast<std::size_t>(r)] < reach) visit(r);
     }
     for (int r = 0; r < static_cast<int>(rows_.size()); ++r) {
+      if (unchecked_[static_cast<std::size_t>(r)]) continue;
       const double cheap = cheap_[static_cast<std::size_t>(r)];
       if (cheap >= reach && cheap < best.distance) visit(r);
     }
@@ -533,7 +541,8 @@ class SampleScene {
   // Every row's signed distance at q (the reference of the branch and bound).
   void distances(const Eigen::VectorXd& q, double* out) {
     place(q);
-    for (int r = 0; r < static_cast<int>(rows_.size()); ++r) out[r] = exact(r, false);
+    for (int r = 0; r < static_cast<int>(rows_.size()); ++r)
+      out[r] = unchecked_[static_cast<std::size_t>(r)] ? unchecked_distance_ : exact(r, false);
   }
 
   // Bodies at q: joint placements (pinocchio::forwardKinematics on the scene's own data), each
@@ -802,6 +811,8 @@ class SampleScene {
   double margin_, resolution_;
   long max_evaluations_;
   double probe_step_;  // finest spacing of a motion's probes, in its largest joint change
+  double unchecked_distance_;      // what an unchecked row's distance reads [m]
+  std::vector<char> unchecked_;    // per row: left out of every check
   std::vector<SampleRow> rows_;
   std::vector<std::unique_ptr<coal::ComputeCollision>> collide_;
   std::vector<std::unique_ptr<coal::ComputeDistance>> distance_;
@@ -814,7 +825,7 @@ class SampleScene {
   mutable std::vector<BodyPose> poses_;
   mutable std::vector<long> pose_stamp_, ball_stamp_;  // the placement each pose is of
   long place_stamp_ = 0;
-  std::vector<int> order_;  // the state check's order of rows (the last contact first)
+  std::vector<int> order_;  // the checked rows, in the state check's order (last contact first)
   Eigen::VectorXd lower_, upper_;
   Eigen::VectorXd rates_;
   std::vector<Stretch> stretches_;
