@@ -16,10 +16,9 @@ from typing import Any, Final, TextIO
 import yaml
 
 from clients.plan_client import PlanClient
+from moveit.problem import SAFE_LOADER
 from service.moveit_protocol import MoveItPlanReply
 
-SAFE_LOADER: Final = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
-"""PyYAML's safe loader, libyaml's when PyYAML was built with it."""
 SAFE_DUMPER: Final = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
 """PyYAML's safe dumper, libyaml's when PyYAML was built with it."""
 

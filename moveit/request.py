@@ -156,7 +156,7 @@ def joint_state(start: Mapping[str, object], path: str) -> dict[str, float]:
     return out
 
 
-def _fixed(
+def fixed_values(
     state: Mapping[str, float],
     lockable: Sequence[str],
     limits: Mapping[str, JointRange],
@@ -555,7 +555,7 @@ def request_to_plan(request: Mapping[str, Any], facts: RobotFacts) -> RequestCon
         for name in state
         if name not in known
     ]
-    fixed, clipped = _fixed(state, facts.lockable, facts.limits or {})
+    fixed, clipped = fixed_values(state, facts.lockable, facts.limits or {})
     warnings += clipped
     options, notes = _goals(request, facts)
     warnings += notes

@@ -138,19 +138,10 @@ def start_state(request: CartesianRequest, robot: robots.Robot) -> StartState:
                 f"{STATE}.name",
                 moving,
             )
-    warnings: list[str] = []
     fixed = dict(request.fixed_joints or {})
-    for name, locked in lockable.items():
-        if name not in given:
-            continue
-        value = given[name]
-        clipped = min(max(value, locked.lower), locked.upper)
-        if clipped != value:
-            side = "above its upper" if value > locked.upper else "below its lower"
-            warnings.append(
-                f"{STATE}: {name} = {value:.6g} is {side} limit {clipped:.6g}; clipped to "
-                f"{clipped:.6g}"
-            )
+    limits = {name: (j.lower, j.upper) for name, j in lockable.items()}
+    clipped_values, warnings = moveit.fixed_values(given, list(lockable), limits)
+    for name, clipped in clipped_values.items():
         asked = fixed.get(name)
         if asked is not None and asked != clipped:
             raise StartStateError(
