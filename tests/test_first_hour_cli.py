@@ -166,10 +166,38 @@ def test_a_wrong_password_says_the_login_was_refused(tmp_path: Path) -> None:
 # Item 9: a router without workers.
 
 
-def test_a_router_without_workers_says_so_at_once(bare_router: RunningProcess) -> None:
-    began = time.monotonic()
-    done = run(plan_command("--connect", bare_router.listening, "--request", "-"), PLAN)
-    elapsed = time.monotonic() - began
+DEFAULT_DISCOVERY_S = 5.0
+SHORT_DISCOVERY_S = 0.5
+
+
+@pytest.fixture(scope="module")
+def discovery_waits(
+    bare_router: RunningProcess,
+) -> dict[str, tuple[subprocess.CompletedProcess[str], float]]:
+    """``armplan plan`` with the default discovery wait and ``armplan sweep`` with a short one,
+    against a router without workers: each run and its wall time [s], measured in the same run
+    (so that their start-up costs, whatever the machine's speed, are alike)."""
+    runs = {
+        "default": (plan_command("--connect", bare_router.listening, "--request", "-"), PLAN),
+        "short": (
+            cli_command("sweep", "--connect", bare_router.listening, "--discovery-timeout",
+                        str(SHORT_DISCOVERY_S), "--request", "-"),
+            SWEEP,
+        ),
+    }  # fmt: skip
+    out = {}
+    for name, (command, payload) in runs.items():
+        began = time.monotonic()
+        done = run(command, payload)
+        out[name] = (done, time.monotonic() - began)
+    return out
+
+
+def test_a_router_without_workers_says_so_at_once(
+    bare_router: RunningProcess,
+    discovery_waits: dict[str, tuple[subprocess.CompletedProcess[str], float]],
+) -> None:
+    done, elapsed = discovery_waits["default"]
     assert done.returncode == 3
     assert done.stderr == (
         f"armplan plan: no worker is registered on {bare_router.listening}: it answers, but no "
@@ -178,28 +206,22 @@ def test_a_router_without_workers_says_so_at_once(bare_router: RunningProcess) -
         "here 'armplan')\n"
     )
     assert "no reply" not in done.stderr
-    assert elapsed < 5.0 + 2.5, elapsed  # the discovery wait, no further attempts
+    assert elapsed >= DEFAULT_DISCOVERY_S  # it waited for a worker to register
+    # The discovery wait and nothing more (no further attempts): beyond the short run, whose
+    # start-up is the same, it took the difference of the waits, not attempts × timeouts.
+    extra = elapsed - discovery_waits["short"][1] - (DEFAULT_DISCOVERY_S - SHORT_DISCOVERY_S)
+    assert extra < 2.5, extra
 
 
-def test_a_shorter_discovery_wait_fails_sooner(bare_router: RunningProcess) -> None:
-    began = time.monotonic()
-    done = run(
-        cli_command(
-            "sweep",
-            "--connect",
-            bare_router.listening,
-            "--discovery-timeout",
-            "0.5",
-            "--request",
-            "-",
-        ),
-        SWEEP,
-    )
-    elapsed = time.monotonic() - began
+def test_a_shorter_discovery_wait_fails_sooner(
+    bare_router: RunningProcess,
+    discovery_waits: dict[str, tuple[subprocess.CompletedProcess[str], float]],
+) -> None:
+    done, elapsed = discovery_waits["short"]
     assert done.returncode == 3
     assert f"armplan sweep: no worker is registered on {bare_router.listening}: " in done.stderr
     assert "appeared within 0.5 s" in done.stderr
-    assert elapsed < 0.5 + 2.5, elapsed
+    assert SHORT_DISCOVERY_S <= elapsed < discovery_waits["default"][1]
 
 
 # Item 10: a second service on a taken port.
