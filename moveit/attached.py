@@ -28,6 +28,7 @@ from moveit.scene import (
     check_frame,
     object_of,
     obstacles_of,
+    operation_of,
 )
 
 ADD, REMOVE, APPEND = 0, 1, 2
@@ -135,17 +136,8 @@ def attach_operation(message: Mapping[str, object], path: str) -> int:
     Raises:
         MessageFormatError: Another value (MOVE does not apply to a held object).
     """
-    value = message.get("operation", ADD)
-    names = {ADD: "ADD", REMOVE: "REMOVE", APPEND: "APPEND"}
-    if isinstance(value, str) and value.upper() in names.values():
-        return next(k for k, v in names.items() if v == value.upper())
-    if isinstance(value, bool) or not isinstance(value, int) or value not in names:
-        at = child(path, "operation")
-        allowed = ", ".join(f"{k} ({v})" for k, v in names.items())
-        raise MessageFormatError(
-            f"{at} = {value!r} is not allowed for a held object; choose one of: {allowed}", at
-        )
-    return value
+    allowed = {ADD: "ADD", REMOVE: "REMOVE", APPEND: "APPEND"}
+    return operation_of(message, path, allowed, " for a held object")
 
 
 def _touch_links(message: Mapping[str, object], path: str, links: Sequence[str]) -> list[str]:

@@ -359,14 +359,32 @@ def object_of(
     return SceneObject(name, reference * placed, tuple(shapes))
 
 
-def _operation(message: Mapping[str, object], path: str) -> int:
+def operation_of(
+    message: Mapping[str, object],
+    path: str,
+    allowed: Mapping[int, str] = OPERATIONS,
+    where: str = "",
+) -> int:
+    """A collision object's ``operation`` (a number or its name), one of ``allowed``.
+
+    Args:
+        message: The collision object.
+        path: Its field's path.
+        allowed: The operations that apply, by number.
+        where: Said after "is not allowed" (e.g. `` for a held object``).
+
+    Raises:
+        MessageFormatError: Another value.
+    """
     value = message.get("operation", 0)
-    if isinstance(value, str) and value.upper() in OPERATIONS.values():
-        return next(k for k, v in OPERATIONS.items() if v == value.upper())
-    if isinstance(value, bool) or not isinstance(value, int) or value not in OPERATIONS:
+    if isinstance(value, str) and value.upper() in allowed.values():
+        return next(k for k, v in allowed.items() if v == value.upper())
+    if isinstance(value, bool) or not isinstance(value, int) or value not in allowed:
         at = child(path, "operation")
-        allowed = ", ".join(f"{k} ({v})" for k, v in OPERATIONS.items())
-        raise MessageFormatError(f"{at} = {value!r} is not allowed; choose one of: {allowed}", at)
+        names = ", ".join(f"{k} ({v})" for k, v in allowed.items())
+        raise MessageFormatError(
+            f"{at} = {value!r} is not allowed{where}; choose one of: {names}", at
+        )
     return value
 
 
@@ -387,7 +405,7 @@ def apply_objects(
     for i, raw in enumerate(messages):
         where = child(path, i)
         message = mapping(raw, where)
-        operation = _operation(message, where)
+        operation = operation_of(message, where)
         name = text(field(message, "id", where), child(where, "id"))
         if operation == 1:  # REMOVE
             if not name:
