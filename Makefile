@@ -26,18 +26,21 @@ toolchain:
 	  { echo "==> installing g++ and python3-dev (apt-get) to compile the extensions"; \
 	    apt-get update -qq && apt-get install -y -qq g++ python3-dev >/dev/null; }
 
-NATIVE := setup.py planners/_native.cpp robots/_scene.cpp trajectories/_advance.cpp $(wildcard include/*.h include/armplan/*.hpp)
+NATIVE := setup.py planners/_native.cpp robots/_scene.cpp armplan/trajectories/_advance.cpp \
+  armplan/rrt/_sampling.cpp $(wildcard include/*.h include/armplan/*.hpp)
 
 $(VENV)/.runtime: pyproject.toml $(NATIVE) | toolchain $(BIN)/python
 	@echo "==> installing armplan and its dependencies into $(VENV) (pip install -e .) and"
-	@echo "    compiling the extensions planners/_native.cpp, robots/_scene.cpp and trajectories/_advance.cpp (a few minutes)"
+	@echo "    compiling the extensions planners/_native.cpp, robots/_scene.cpp,"
+	@echo "    armplan/trajectories/_advance.cpp and armplan/rrt/_sampling.cpp (a few minutes)"
 	$(BIN)/python -m pip install -q -e .
 	touch $@
 
 $(VENV)/.test: pyproject.toml $(NATIVE) | toolchain $(BIN)/python
 	@echo "==> installing armplan, its dependencies and the test tools into $(VENV)"
 	@echo "    (pip install -e '.[test]') and compiling the extensions planners/_native.cpp,"
-	@echo "    robots/_scene.cpp and trajectories/_advance.cpp (a few minutes)"
+	@echo "    robots/_scene.cpp, armplan/trajectories/_advance.cpp and armplan/rrt/_sampling.cpp"
+	@echo "    (a few minutes)"
 	$(BIN)/python -m pip install -q -e '.[test]'
 	touch $@
 

@@ -1,8 +1,8 @@
 """Build of the compiled extensions against Pinocchio, coal and Boost.Python.
 
 ``planners._native`` runs the planners' step loops and the QP solve scheme; ``robots._scene``
-the per-step work of the whole-body distances; ``trajectories._advance`` the conservative
-advancement that certifies trajectories; ``rrt._sampling`` the collision checks built for
+the per-step work of the whole-body distances; ``armplan.trajectories._advance`` the conservative
+advancement that certifies trajectories; ``armplan.rrt._sampling`` the collision checks built for
 sampling and the compiled RRT-Connect over them. Their shared C++ lives in ``include/``.
 
 The headers and libraries come from the ``pin`` wheel's ``cmeel.prefix`` (a build requirement
@@ -98,9 +98,14 @@ LIBRARIES = ["pinocchio_collision", "pinocchio_default"]
 native = _extension("planners._native", "planners/_native.cpp", [*LIBRARIES, "dl"], COLLISION)
 scene = _extension("robots._scene", "robots/_scene.cpp", [*LIBRARIES, "dl"], COLLISION)
 advance = _extension(
-    "trajectories._advance", "trajectories/_advance.cpp", [*LIBRARIES, "dl"], COLLISION
+    "armplan.trajectories._advance",
+    "armplan/trajectories/_advance.cpp",
+    [*LIBRARIES, "dl"],
+    COLLISION,
 )
-sampling = _extension("rrt._sampling", "rrt/_sampling.cpp", [*LIBRARIES, "dl"], COLLISION)
+sampling = _extension(
+    "armplan.rrt._sampling", "armplan/rrt/_sampling.cpp", [*LIBRARIES, "dl"], COLLISION
+)
 
 # The extensions compile side by side, one per core.
 setup(

@@ -337,7 +337,7 @@ class Service:
         self.endpoint = tcp_endpoint(self.port)
         with open(log or os.devnull, "wb") as out:
             self.process = subprocess.Popen(
-                [sys.executable, "-m", "cli.main", "serve", "--workers", str(workers),
+                [sys.executable, "-m", "armplan.cli.main", "serve", "--workers", str(workers),
                  "--listen", self.endpoint, "--log-level", "WARNING"],
                 stdin=subprocess.DEVNULL, stdout=out, stderr=subprocess.STDOUT,
             )  # fmt: skip

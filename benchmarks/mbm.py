@@ -45,9 +45,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import clearance
 import records
 
-import moveit
 import robots
-from goals import Goal
+from armplan import moveit
+from armplan.goals import Goal
 from planners import Problem, World
 from service.errors import error_detail
 from service.planning import PlanExecutor

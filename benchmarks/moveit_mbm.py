@@ -47,9 +47,9 @@ import bench
 import clearance
 import mbm
 
-import moveit
 import robots
-from cli.main import main as armplan
+from armplan import moveit
+from armplan.cli.main import main as armplan
 from clients import PlanClient
 from service.moveit_protocol import MoveItPlanReply
 

@@ -36,10 +36,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import robots
-from goals import Goal
+from armplan.goals import Goal
+from armplan.rrt.collision import CollisionChecker
+from armplan.rrt.search import SearchStatus, connect, connect_compiled
 from planners import Problem, World
-from rrt.collision import CollisionChecker
-from rrt.search import SearchStatus, connect, connect_compiled
 
 FloatArray = NDArray[np.float64]
 

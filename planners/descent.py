@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from goals import GoalKind, GoalTolerance, Residual, residual
+from armplan.goals import GoalKind, GoalTolerance, Residual, residual
 from planners.cancel import CancelFlag
 from planners.compiled import CompiledLoop, PathBuffer, seconds_left
 from planners.no_progress import describe, error_floor, goal_error, no_progress, running_best

@@ -32,7 +32,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from goals import Goal, GoalKind
+from armplan.goals import Goal, GoalKind
 from planners.params import DescentParams
 
 FloatArray = NDArray[np.float64]

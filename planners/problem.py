@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from goals import Goal, GoalKind
+from armplan.goals import Goal, GoalKind
 from planners.params import PotentialParams
 from planners.potentials import Attractive, Repulsive, Total
 from planners.protection import Protect, Protection, check_margin, protection_for

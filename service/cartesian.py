@@ -25,12 +25,14 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-import moveit
 import planners
 import robots
-from ik.cartesian import CartesianParams, CartesianPath, cartesian_path
+from armplan import moveit
+from armplan.ik.cartesian import CartesianParams, CartesianPath, cartesian_path
+from armplan.rrt.collision import CollisionChecker
+from armplan.trajectories import JointLimits, SegmentChecker, TrajectoryError
+from armplan.trajectories.through import TimedPoints, time_through
 from planners import CancelFlag
-from rrt.collision import CollisionChecker
 from service.cartesian_protocol import (
     ERROR_CODES,
     QUATERNION_SLACK,
@@ -51,8 +53,6 @@ from service.ros_messages import (
     RobotStateReply,
     RobotTrajectoryReply,
 )
-from trajectories import JointLimits, SegmentChecker, TrajectoryError
-from trajectories.through import TimedPoints, time_through
 
 FloatArray = NDArray[np.float64]
 

@@ -24,8 +24,8 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 from pydantic_core import PydanticCustomError
 
 import planners
-from ik.cartesian import MAX_STEPS, CartesianStatus
-from moveit import MoveItErrorCode
+from armplan.ik.cartesian import MAX_STEPS, CartesianStatus
+from armplan.moveit import MoveItErrorCode
 from service.protocol import (
     PROTOCOL_VERSION,
     AllowedCollisionsField,

@@ -9,12 +9,9 @@ from collections.abc import Sequence
 from pydantic import ValidationError
 from pydantic_core import ErrorDetails
 
-import goals
-import ik
 import planners
 import robots
-import rrt
-import trajectories
+from armplan import goals, ik, rrt, trajectories
 from service.protocol import (
     MAX_JSON_DEPTH,
     MAX_SWEEP_CELLS,

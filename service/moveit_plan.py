@@ -24,13 +24,13 @@ import numpy as np
 import pinocchio as pin
 from pydantic import ValidationError
 
-import moveit
 import planners
 import robots
-from moveit import MoveItErrorCode as Code
-from moveit.fields import text as moveit_text
+from armplan import moveit
+from armplan.moveit import MoveItErrorCode as Code
+from armplan.moveit.fields import text as moveit_text
+from armplan.rrt.collision import CollisionChecker
 from planners.protection import BodyProtection
-from rrt.collision import CollisionChecker
 from service.errors import RequestError, error_detail
 from service.moveit_protocol import (
     ArmplanOutcome,

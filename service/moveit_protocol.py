@@ -12,7 +12,7 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
-import moveit
+from armplan import moveit
 from service.protocol import (
     PROTOCOL_VERSION,
     CollisionModelField,

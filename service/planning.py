@@ -15,16 +15,18 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel
 
-import goals
 import planners
 import robots
-from ik import IkParams, IkResult, IkStatus, solve_ik
+from armplan import goals
+from armplan.ik import IkParams, IkResult, IkStatus, solve_ik
+from armplan.rrt import RrtConnectPlanner, RrtParams
+from armplan.rrt.collision import CollisionChecker
+from armplan.rrt.params import TIME_LIMIT as RRT_TIME_LIMIT
+from armplan.selftest import run_selftest
+from armplan.trajectories import JointLimits, Trajectory, TrajectoryError, time_path
+from armplan.viewer.motion import TimedMotion
 from planners.protection import BodyProtection
 from planners.sweep import sweep, sweep_pairs
-from rrt import RrtConnectPlanner, RrtParams
-from rrt.collision import CollisionChecker
-from rrt.params import TIME_LIMIT as RRT_TIME_LIMIT
-from selftest import run_selftest
 from service.collisions import check_names, collision_rules, rules_key
 from service.errors import (
     MalformedJsonError,
@@ -61,8 +63,6 @@ from service.provenance import provenance
 from service.urdf_robots import UrdfAccess, UrdfRobots
 from service.worker_view import WorkerView
 from service.worlds import SharedWorld, WorldStore
-from trajectories import JointLimits, Trajectory, TrajectoryError, time_path
-from viewer.motion import TimedMotion
 
 LOG = logging.getLogger(__name__)
 

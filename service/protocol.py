@@ -44,20 +44,20 @@ from pydantic import (
 )
 from pydantic_core import PydanticCustomError
 
-import goals
 import planners
 import robots
+from armplan import goals
+from armplan.selftest.versions import installed_versions
 from planners import PlanResult, Problem, Status
 from planners.params import PROGRESS_RATIO, SPATIAL_PROGRESS_WINDOW
 from planners.sweep import SweepGrid, SweepResult
-from selftest.versions import installed_versions
 from service.cancel import CancelReply, CancelRequest
 from service.provenance import Provenance
 
 if TYPE_CHECKING:  # a reply is built from one; importing it loads TOPP-RA and matplotlib
+    from armplan.selftest import SelfTestReport
+    from armplan.trajectories import Trajectory
     from planners import SafetyTrace
-    from selftest import SelfTestReport
-    from trajectories import Trajectory
 
 PROTOCOL_VERSION: Final = 1
 """Version of the messages described here."""

@@ -17,7 +17,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 import planners
 import robots
-from selftest.versions import installed_versions
+from armplan.selftest.versions import installed_versions
 
 FileRole = Literal["urdf", "srdf", "mesh", "world"]
 """What a file is to the plan."""

@@ -20,6 +20,7 @@ from typing import Final
 
 import zenoh
 
+from armplan.viewer.scene_pages import PageLimits
 from service.errors import StartupError
 from service.keys import DEFAULT_PREFIX, Keys
 from service.ports import free_port, tcp_endpoint
@@ -33,7 +34,6 @@ from service.session import (
 from service.signals import StopRequest
 from service.urdf_robots import ALLOW_OPTION, UrdfAccess
 from service.worker import MAX_SCENES_OPTION, READY_LINE, SCENE_TTL_OPTION
-from viewer.scene_pages import PageLimits
 
 LOG = logging.getLogger(__name__)
 

@@ -43,6 +43,7 @@ from typing import Final, NamedTuple
 import zenoh
 from pydantic import BaseModel
 
+from armplan.viewer.scene_pages import DEFAULT_MAX_PAGES, DEFAULT_TTL_S, PageLimits
 from planners import CancelFlag
 from service.cancel import CancelFlags, CancelReply, CancelRequest, parse_attachment
 from service.cartesian import cartesian
@@ -78,7 +79,6 @@ from service.streams import StreamHub
 from service.urdf_robots import ALLOW_OPTION, UrdfAccess
 from service.worker_view import WorkerView
 from service.worlds import SharedWorld
-from viewer.scene_pages import DEFAULT_MAX_PAGES, DEFAULT_TTL_S, PageLimits
 
 LOG = logging.getLogger(__name__)
 

@@ -1,9 +1,10 @@
 """One worker's pages of plans: each plan drawn gets a page of its own, kept for a time.
 
 A plan request with ``visualize`` is drawn, animated, by the answering worker into its meshcat
-server (:class:`viewer.meshcat_server.MeshcatServer`, loopback only, free ports, started on the
-first such request), whose scene is cleared before each plan; the scene is then exported as a
-self-contained page and kept by the worker's :class:`viewer.scene_pages.ScenePages` at an
+server (:class:`armplan.viewer.meshcat_server.MeshcatServer`, loopback only, free ports, started
+on the first such request), whose scene is cleared before each plan; the scene is then exported
+as a self-contained page and kept by the worker's :class:`armplan.viewer.scene_pages.ScenePages`
+at an
 address of its own, ``http://127.0.0.1:<port>/scenes/<scene id>``, which shows exactly that plan
 until it expires (:class:`viewer.scene_pages.PageLimits`: ``armplan serve --scene-ttl`` and
 ``--max-scenes``) and then answers ``410 Gone``. Both stop when the worker stops (the meshcat
@@ -19,10 +20,10 @@ from dataclasses import dataclass
 from enum import StrEnum
 from typing import Final
 
+from armplan.viewer.meshcat_server import START_TIMEOUT, MeshcatServer
+from armplan.viewer.motion import TimedMotion
+from armplan.viewer.scene_pages import PageLimits, ScenePages, ScenePagesClosedError
 from planners import PlanResult, Problem
-from viewer.meshcat_server import START_TIMEOUT, MeshcatServer
-from viewer.motion import TimedMotion
-from viewer.scene_pages import PageLimits, ScenePages, ScenePagesClosedError
 
 LOG = logging.getLogger(__name__)
 
@@ -115,7 +116,7 @@ class WorkerView:
                     ViewStatus.CLOSED, None, "the worker is stopping; its meshcat scene is closed"
                 )
             try:
-                from viewer.scene import clear_scene, finite_prefix, plan_html
+                from armplan.viewer.scene import clear_scene, finite_prefix, plan_html
 
                 server = self._running_server()
                 path, tool_path = finite_prefix(result.path, result.tool_path)

@@ -22,7 +22,7 @@ import umsgpack
 from numpy.typing import NDArray
 from PIL import Image
 
-from viewer.meshcat_server import MeshcatServer
+from armplan.viewer.meshcat_server import MeshcatServer
 
 CHROMIUM_FLAGS = (
     "--headless=new",

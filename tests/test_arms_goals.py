@@ -10,9 +10,9 @@ import pinocchio as pin
 import pytest
 from numpy.typing import NDArray
 
-import goals
 import robots
-from goals import Goal, GoalKind, residual
+from armplan import goals
+from armplan.goals import Goal, GoalKind, residual
 from planners import (
     SPATIAL_CLFCBF_DEFAULTS,
     SPATIAL_MARGIN,

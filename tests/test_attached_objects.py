@@ -25,9 +25,9 @@ from numpy.typing import NDArray
 
 import planners
 import robots
+from armplan.rrt.collision import CollisionChecker
 from planners.protection import BodyProtection
 from robots import erd
-from rrt.collision import CollisionChecker
 from service.errors import error_detail
 from service.filtering import FilterEngine
 from service.planning import VARIANT_CACHE_SIZE, PlanExecutor, goal_warnings, parse_request

@@ -18,10 +18,11 @@ import pytest
 from benchmark_modules import load
 from numpy.typing import NDArray
 
-import ik
 import robots
+from armplan import ik
+from armplan.ik.cartesian import MIN_STEPS_FOR_JUMP, CartesianParams, absolute_jump, relative_jump
+from armplan.trajectories import JointLimits
 from clients import PlanClient, PlanError
-from ik.cartesian import MIN_STEPS_FOR_JUMP, CartesianParams, absolute_jump, relative_jump
 from planners import CancelFlag
 from service.cartesian import cartesian
 from service.cartesian_protocol import (
@@ -37,7 +38,6 @@ from service.errors import error_detail
 from service.planning import PlanExecutor
 from service.protocol import ErrorCode
 from service.ros_messages import DurationReply
-from trajectories import JointLimits
 
 CL = load("clearance")
 FloatArray = NDArray[np.float64]

@@ -14,9 +14,10 @@ import pytest
 from PIL import Image
 
 import robots
-from cli.main import main
-from figures import data as fd
-from figures.drawing import FIGURES, Inputs, Resolution
+from armplan.cli.main import main
+from armplan.figures import data as fd
+from armplan.figures.drawing import FIGURES, Inputs, Resolution
+from armplan.rrt import RrtConnectPlanner, RrtParams
 from planners import (
     Attractive,
     ClfCbfParams,
@@ -33,7 +34,6 @@ from planners import (
     load_world,
 )
 from planners.sweep import SweepGrid, sweep
-from rrt import RrtConnectPlanner, RrtParams
 
 WORLD = load_world("sphereworld")
 POINT = robots.load("point")

@@ -32,7 +32,7 @@ from zenoh_fixtures import (
 
 import planners
 import robots
-from cli.main import EXIT_BROKEN_PIPE, build_parser
+from armplan.cli.main import EXIT_BROKEN_PIPE, build_parser
 from service.ports import free_port, tcp_endpoint
 from service.protocol import SweepRequest, SweepRow
 
@@ -442,7 +442,7 @@ def test_make_demo_says_what_it_does_at_each_step(tmp_path: Path) -> None:
 def test_the_demo_table_meets_a_closed_pipe_with_a_broken_pipe_not_an_exit(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    from cli.demo import print_table
+    from armplan.cli.demo import print_table
     from planners import load_world
     from planners.classic import demo_scenarios
 

@@ -18,8 +18,8 @@ import pytest
 from browser_fixtures import scene_commands
 
 import robots
+from armplan.viewer.scene import CAMERA_POSITION, export_html
 from planners import World, load_world
-from viewer.scene import CAMERA_POSITION, export_html
 
 HALF_FOV_DEG = 37.5
 """Half of meshcat's vertical field of view (75°)."""

@@ -20,9 +20,9 @@ import pytest
 from numpy.typing import NDArray
 
 import robots
-from cli.main import build_parser
-from cli.plan import fixed_joint, robot_options
-from cli.plan_view import local_robot
+from armplan.cli.main import build_parser
+from armplan.cli.plan import fixed_joint, robot_options
+from armplan.cli.plan_view import local_robot
 from robots import erd
 from service.errors import error_detail
 from service.filtering import FilterEngine

@@ -11,8 +11,8 @@ import pytest
 from numpy.typing import NDArray
 
 import robots
-from goals import Goal
-from ik import IkParams, IkResult, IkStatus, reach, solve_ik
+from armplan.goals import Goal
+from armplan.ik import IkParams, IkResult, IkStatus, reach, solve_ik
 from planners import CancelFlag, InvalidParameterError, World
 from robots import Robot
 

@@ -1,9 +1,11 @@
 """The top-level layout: which package may import which, and no folder holding most of the code.
 
-Layers, from the bottom: ``robots`` ← ``goals`` ← ``planners`` ← ``ik`` and ``trajectories``
-← ``service`` ← ``clients`` ← ``cli``; ``viewer`` and ``figures`` sit above ``planners`` and
-below ``cli``; ``moveit`` sits above ``planners`` and below ``service``. A package imports only
-packages of its own layer or below, and third-party libraries. Every import counts: module
+Layers, from the bottom: ``robots`` ← ``armplan.goals`` ← ``planners`` ← ``armplan.ik`` and
+``armplan.trajectories`` ← ``service`` ← ``clients`` ← ``armplan.cli`` ← ``armplan``;
+``armplan.viewer`` and ``armplan.figures`` sit above ``planners`` and below ``armplan.cli``;
+``armplan.moveit`` sits above ``planners`` and below ``service``. Each subpackage of ``armplan``
+is a layer of its own. A layer imports only layers of its own level or below, and third-party
+libraries. Every import counts: module
 level, inside functions (lazy imports), under ``TYPE_CHECKING``, and relative imports.
 """
 
@@ -17,80 +19,114 @@ ROOT = Path(__file__).resolve().parent.parent
 
 ALLOWED: dict[str, frozenset[str]] = {
     "robots": frozenset({"robots"}),
-    "goals": frozenset({"robots", "goals"}),
-    "planners": frozenset({"robots", "goals", "planners"}),
-    "ik": frozenset({"robots", "goals", "planners", "ik"}),
-    "viewer": frozenset({"robots", "goals", "planners", "viewer"}),
-    "figures": frozenset(
-        {"robots", "goals", "planners", "ik", "trajectories", "rrt", "viewer", "figures"}
-    ),
-    "trajectories": frozenset({"robots", "goals", "planners", "trajectories"}),
-    "moveit": frozenset({"robots", "goals", "planners", "moveit"}),
-    "rrt": frozenset({"robots", "goals", "planners", "ik", "trajectories", "rrt"}),
-    "selftest": frozenset({"robots", "goals", "planners", "selftest"}),
-    "replay": frozenset(
+    "armplan.goals": frozenset({"robots", "armplan.goals"}),
+    "planners": frozenset({"robots", "armplan.goals", "planners"}),
+    "armplan.ik": frozenset({"robots", "armplan.goals", "planners", "armplan.ik"}),
+    "armplan.viewer": frozenset({"robots", "armplan.goals", "planners", "armplan.viewer"}),
+    "armplan.figures": frozenset(
         {
             "robots",
-            "goals",
+            "armplan.goals",
             "planners",
-            "ik",
-            "viewer",
-            "trajectories",
-            "rrt",
-            "selftest",
+            "armplan.ik",
+            "armplan.trajectories",
+            "armplan.rrt",
+            "armplan.viewer",
+            "armplan.figures",
+        }
+    ),
+    "armplan.trajectories": frozenset(
+        {"robots", "armplan.goals", "planners", "armplan.trajectories"}
+    ),
+    "armplan.moveit": frozenset({"robots", "armplan.goals", "planners", "armplan.moveit"}),
+    "armplan.rrt": frozenset(
+        {"robots", "armplan.goals", "planners", "armplan.ik", "armplan.trajectories", "armplan.rrt"}
+    ),
+    "armplan.selftest": frozenset({"robots", "armplan.goals", "planners", "armplan.selftest"}),
+    "armplan.replay": frozenset(
+        {
+            "robots",
+            "armplan.goals",
+            "planners",
+            "armplan.ik",
+            "armplan.viewer",
+            "armplan.trajectories",
+            "armplan.rrt",
+            "armplan.selftest",
             "service",
-            "replay",
+            "armplan.replay",
         }
     ),
     "service": frozenset(
         {
-            "moveit",
+            "armplan.moveit",
             "robots",
-            "goals",
+            "armplan.goals",
             "planners",
-            "ik",
-            "viewer",
-            "trajectories",
-            "rrt",
-            "selftest",
+            "armplan.ik",
+            "armplan.viewer",
+            "armplan.trajectories",
+            "armplan.rrt",
+            "armplan.selftest",
             "service",
         }
     ),
     "clients": frozenset(
         {
-            "moveit",
+            "armplan.moveit",
             "robots",
-            "goals",
+            "armplan.goals",
             "planners",
-            "ik",
-            "viewer",
-            "trajectories",
-            "rrt",
-            "selftest",
+            "armplan.ik",
+            "armplan.viewer",
+            "armplan.trajectories",
+            "armplan.rrt",
+            "armplan.selftest",
             "service",
             "clients",
         }
     ),
-    "cli": frozenset(
+    "armplan.cli": frozenset(
         {
-            "moveit",
+            "armplan.moveit",
             "robots",
-            "goals",
+            "armplan.goals",
             "planners",
-            "ik",
-            "viewer",
-            "figures",
-            "trajectories",
-            "rrt",
-            "selftest",
+            "armplan.ik",
+            "armplan.viewer",
+            "armplan.figures",
+            "armplan.trajectories",
+            "armplan.rrt",
+            "armplan.selftest",
             "service",
-            "replay",
+            "armplan.replay",
             "clients",
-            "cli",
+            "armplan.cli",
+        }
+    ),
+    "armplan": frozenset(
+        {
+            "armplan",
+            "armplan.cli",
+            "armplan.figures",
+            "armplan.goals",
+            "armplan.ik",
+            "armplan.moveit",
+            "armplan.replay",
+            "armplan.rrt",
+            "armplan.selftest",
+            "armplan.trajectories",
+            "armplan.viewer",
+            "clients",
+            "planners",
+            "robots",
+            "service",
         }
     ),
 }
-"""Project packages each top-level package may import (anything else is third-party)."""
+"""Project packages each layer may import (anything else is third-party): the top-level packages
+and the subpackages of ``armplan``; ``armplan`` itself (its ``__init__`` and ``__main__``) sits on
+top."""
 
 PACKAGES = frozenset(ALLOWED)
 BEYOND_TOP = "a module above the top level (a relative import climbing out of its package)"
@@ -103,9 +139,21 @@ MAX_SHARE = 1 / 3
 """Largest share of the project's code one top-level folder may hold."""
 
 
-def python_files(package: str) -> list[Path]:
-    """Every .py file under a top-level package, caches left out."""
-    return sorted(p for p in (ROOT / package).rglob("*.py") if "__pycache__" not in p.parts)
+def python_files(layer: str) -> list[Path]:
+    """Every .py file of a layer, caches left out (``armplan``: its own modules only)."""
+    if layer == "armplan":
+        return sorted((ROOT / "armplan").glob("*.py"))
+    folder = ROOT.joinpath(*layer.split("."))
+    return sorted(p for p in folder.rglob("*.py") if "__pycache__" not in p.parts)
+
+
+def layer_of(module: str) -> str | None:
+    """The layer a dotted module name belongs to; ``None`` for third-party modules."""
+    parts = module.split(".")
+    if parts[0] != "armplan":
+        return parts[0] if parts[0] in PACKAGES else None
+    sub = ".".join(parts[:2])
+    return sub if sub in PACKAGES else "armplan"
 
 
 def module_name(path: Path) -> list[str]:
@@ -125,6 +173,11 @@ def imported_modules(path: Path) -> Iterator[tuple[int, str, str]]:
                 yield node.lineno, ast.unparse(node), alias.name
         elif isinstance(node, ast.ImportFrom):
             statement = ast.unparse(node)
+            if node.level == 0 and node.module == "armplan":
+                # from armplan import goals: each name may be a subpackage of its own layer
+                for alias in node.names:
+                    yield node.lineno, statement, f"armplan.{alias.name}"
+                continue
             if node.level == 0:
                 yield node.lineno, statement, node.module or ""
                 continue
@@ -139,26 +192,38 @@ def imported_modules(path: Path) -> Iterator[tuple[int, str, str]]:
                     yield node.lineno, statement, ".".join([*base, alias.name])
 
 
-def test_every_top_level_package_has_a_layer() -> None:
-    packages = {p.parent.name for p in ROOT.glob("*/__init__.py")}
-    missing = sorted(packages - PACKAGES)
-    assert not missing, f"top-level packages without a layer in tests/test_layout.py: {missing}"
-    absent = sorted(PACKAGES - packages)
+def found_layers() -> set[str]:
+    """The top-level packages and the subpackages of ``armplan`` on disk."""
+    top = {p.parent.name for p in ROOT.glob("*/__init__.py")}
+    subs = {f"armplan.{p.parent.name}" for p in (ROOT / "armplan").glob("*/__init__.py")}
+    return top | subs
+
+
+def test_every_package_has_a_layer() -> None:
+    found = found_layers()
+    missing = sorted(found - PACKAGES)
+    assert not missing, f"packages without a layer in tests/test_layout.py: {missing}"
+    absent = sorted(PACKAGES - found)
     assert not absent, f"packages of the layout missing from {ROOT}: {absent}"
+
+
+def test_at_most_five_top_level_import_names() -> None:
+    top = sorted(p.parent.name for p in ROOT.glob("*/__init__.py"))
+    assert top == ["armplan", "clients", "planners", "robots", "service"], top
 
 
 def test_packages_import_only_their_layer_and_below() -> None:
     violations = []
     checked = 0
-    for package, allowed in ALLOWED.items():
-        for path in python_files(package):
+    for layer, allowed in ALLOWED.items():
+        for path in python_files(layer):
             checked += 1
             for line, statement, module in sorted(imported_modules(path)):
-                top = module.split(".")[0]
-                if (top in PACKAGES and top not in allowed) or module == BEYOND_TOP:
+                target = layer_of(module)
+                if (target is not None and target not in allowed) or module == BEYOND_TOP:
                     violations.append(
                         f"{path.relative_to(ROOT)}:{line}: `{statement}` imports {module}; "
-                        f"{package}/ may import only {sorted(allowed)} and third-party libraries"
+                        f"{layer} may import only {sorted(allowed)} and third-party libraries"
                     )
     assert checked > 0, "no module found to check"
     assert not violations, "imports against the layout:\n" + "\n".join(violations)
@@ -171,15 +236,17 @@ def code_lines(path: Path) -> int:
 
 
 def counted_folders() -> list[Path]:
-    """Top-level folders whose code is counted."""
-    return sorted(
+    """Top-level folders whose code is counted, ``armplan``'s subpackages each on its own."""
+    folders = [
         p
         for p in ROOT.iterdir()
         if p.is_dir()
         and not p.name.startswith(".")
         and not p.name.endswith(".egg-info")
         and p.name not in NOT_COUNTED
-    )
+    ]
+    subpackages = [p.parent for p in (ROOT / "armplan").glob("*/__init__.py")]
+    return sorted([p for p in folders if p.name != "armplan"] + subpackages)
 
 
 def folder_lines(folder: Path) -> int:
@@ -196,7 +263,7 @@ def folder_lines(folder: Path) -> int:
 
 
 def test_no_top_level_folder_holds_more_than_a_third_of_the_code() -> None:
-    counts = {folder.name: folder_lines(folder) for folder in counted_folders()}
+    counts = {str(folder.relative_to(ROOT)): folder_lines(folder) for folder in counted_folders()}
     total = sum(counts.values())
     assert total > 0, "no code found"
     table = ", ".join(f"{name}/ {n}" for name, n in sorted(counts.items(), key=lambda kv: -kv[1]))

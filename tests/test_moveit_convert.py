@@ -16,9 +16,9 @@ from typing import Any
 import numpy as np
 import pytest
 
-import moveit
 import planners
 import robots
+from armplan import moveit
 
 ARCHIVE = Path(__file__).resolve().parent.parent / "benchmarks" / "mbm" / "problems.tar.bz2"
 JOINTS = [f"panda_joint{i}" for i in range(1, 8)]

@@ -15,9 +15,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-import moveit
 import robots
-from moveit import MoveItErrorCode as Code
+from armplan import moveit
+from armplan.moveit import MoveItErrorCode as Code
 
 JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
 FINGERS = ("panda_finger_joint1", "panda_finger_joint2")

@@ -23,10 +23,10 @@ import yaml
 from benchmark_modules import load
 from zenoh_fixtures import RunningProcess, plan_command
 
-import moveit
 import robots
+from armplan import moveit
+from armplan.moveit import MoveItErrorCode as Code
 from clients import PlanClient, PlanError
-from moveit import MoveItErrorCode as Code
 from service.protocol import ErrorCode
 
 MBM = load("mbm")

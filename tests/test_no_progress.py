@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import robots
-from goals import Goal
+from armplan.goals import Goal
 from planners import (
     SPATIAL_CLFCBF_DEFAULTS,
     SPATIAL_GRADIENT_DEFAULTS,

@@ -12,8 +12,8 @@ import pytest
 from zenoh_fixtures import RunningProcess, cli_command
 
 import robots
-from replay import load_bundle, save_bundle
-from replay.compare import Verdict, replay
+from armplan.replay import load_bundle, save_bundle
+from armplan.replay.compare import Verdict, replay
 from service.planning import PlanExecutor
 
 REQUEST = {"robot": "two_link", "planner": "potential", "start": [2.35, 1.27], "goal": [8.25, 0.0]}

@@ -22,11 +22,11 @@ from benchmark_modules import load
 from zenoh_fixtures import running, serve_command
 
 import robots
+from armplan.figures.data import QUADRATIC_STRONG
+from armplan.rrt import RrtConnectPlanner, RrtParams
 from clients import PlanClient
-from figures.data import QUADRATIC_STRONG
 from planners.classic import Scenario
 from planners.world import World, load_world
-from rrt import RrtConnectPlanner, RrtParams
 from service.planning import PlanExecutor
 from service.ports import free_port, tcp_endpoint
 from service.protocol import PlanResponse

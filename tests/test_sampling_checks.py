@@ -17,12 +17,12 @@ import pytest
 from benchmark_modules import load
 
 import robots
-from goals import Goal
+from armplan.goals import Goal
+from armplan.rrt import RrtConnectPlanner, RrtParams
+from armplan.rrt.collision import CollisionChecker
+from armplan.rrt.search import SearchStatus, connect_compiled
 from planners import CancelFlag, Problem, World
 from planners.potentials import barrier_potential
-from rrt import RrtConnectPlanner, RrtParams
-from rrt.collision import CollisionChecker
-from rrt.search import SearchStatus, connect_compiled
 
 MBM = load("mbm")
 CL = load("clearance")

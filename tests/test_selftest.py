@@ -11,14 +11,14 @@ import pytest
 from zenoh_fixtures import cli_command
 
 import robots
-from clients import PlanClient
-from selftest import (
+from armplan.selftest import (
     CLASSIC_FINAL_DISTANCE,
     CLASSIC_STEPS,
     DISTRIBUTIONS,
     run_selftest,
     two_link_jacobian,
 )
+from clients import PlanClient
 from service.planning import PlanExecutor
 
 NAMES = ["two_link_jacobian", "body_gradient", "clfcbf_kkt", "classic_scenario"]

@@ -7,8 +7,8 @@ import socket
 
 from rich.console import Console
 
-from cli.demo import run_demo
-from cli.demo_service import demo_endpoint, run_service_demo
+from armplan.cli.demo import run_demo
+from armplan.cli.demo_service import demo_endpoint, run_service_demo
 from service.ports import LOOPBACK, free_port, port_is_free, tcp_endpoint
 
 

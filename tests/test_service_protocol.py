@@ -15,11 +15,11 @@ import zenoh
 
 import planners
 import robots
+from armplan.rrt import RrtConnectPlanner
 from clients import encode_request
 from clients.backoff import Backoff
 from clients.deadlines import Deadlines
 from clients.discovery import WorkerRegistry
-from rrt import RrtConnectPlanner
 from service.errors import error_detail, field_path
 from service.keys import Endpoint, InvalidPrefixError, Keys
 from service.planning import WORLD_CACHE_SIZE, PlanExecutor, parse_request

@@ -37,6 +37,8 @@ from zenoh_fixtures import (
 
 import planners
 import robots
+from armplan.viewer.scene import finite_prefix
+from armplan.viewer.scene_pages import PageLimits
 from clients import PlanClient
 from service.keys import Keys
 from service.planning import PlanExecutor
@@ -45,8 +47,6 @@ from service.protocol import PlanResponse, schemas
 from service.session import SessionSettings
 from service.worker import Worker, new_worker_id
 from service.worker_view import WorkerView
-from viewer.scene import finite_prefix
-from viewer.scene_pages import PageLimits
 
 WORLD = planners.load_world("sphereworld")
 ARM_REQUEST: dict[str, Any] = {
@@ -122,7 +122,11 @@ def endpoint(proc: RunningProcess) -> str:
 
 def meshcat_children(worker_pid: int) -> list[int]:
     """The meshcat servers that a worker process has started."""
-    return [pid for pid in children_of(worker_pid) if "viewer.meshcat_server" in command_line(pid)]
+    return [
+        pid
+        for pid in children_of(worker_pid)
+        if "armplan.viewer.meshcat_server" in command_line(pid)
+    ]
 
 
 def assert_shows_the_arm(pixels: RobotPixels) -> None:
@@ -390,7 +394,9 @@ def test_plan_command_serves_the_plan_until_sigterm(
         line = _wait_for_line(proc, "meshcat: ")
         url = line.split()[1]
         assert urlsplit(url).hostname == "127.0.0.1"
-        servers = [p for p in children_of(proc.pid) if "viewer.meshcat_server" in command_line(p)]
+        servers = [
+            p for p in children_of(proc.pid) if "armplan.viewer.meshcat_server" in command_line(p)
+        ]
         assert len(servers) == 1
         assert_shows_the_arm(RobotPixels.of(screenshot(url, tmp_path / "view.png")))
         proc.signal(signal.SIGTERM)

@@ -14,9 +14,7 @@ import toppra.constraint
 from benchmark_modules import load as load_benchmark
 
 import robots
-from planners import Problem
-from service.planning import PlanExecutor, parse_request
-from trajectories import (
+from armplan.trajectories import (
     InvalidLimitError,
     JointLimits,
     RowGroup,
@@ -26,7 +24,9 @@ from trajectories import (
     simplify,
     time_path,
 )
-from trajectories.limits import PANDA_ACCELERATION, UR5_ACCELERATION
+from armplan.trajectories.limits import PANDA_ACCELERATION, UR5_ACCELERATION
+from planners import Problem
+from service.planning import PlanExecutor, parse_request
 
 UR5_START = [0.0, -1.2, 1.2, -1.5, -1.5, 0.0]
 UR5_GOAL = [0.27797286, 0.4512332, 0.39463961]

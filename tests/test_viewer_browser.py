@@ -15,10 +15,10 @@ from browser_fixtures import (
 )
 
 import robots
+from armplan.viewer.meshcat_server import MeshcatServer
+from armplan.viewer.scene import ROOT, draw_plan, export_html
 from planners import GradientPlanner, PlanResult, Problem, load_world
 from planners.classic import ARM_GRADIENT
-from viewer.meshcat_server import MeshcatServer
-from viewer.scene import ROOT, draw_plan, export_html
 
 __all__ = ["meshcat_server"]
 

@@ -20,7 +20,7 @@ from urllib.parse import urlsplit
 import pytest
 from test_viewer_server import listeners
 
-from viewer.scene_pages import (
+from armplan.viewer.scene_pages import (
     PRUNE_INTERVAL_S,
     PageLimits,
     PageStatus,

@@ -12,14 +12,14 @@ import pytest
 from browser_fixtures import meshcat_server, scene_commands
 
 import robots
-from cli.main import main
-from cli.view import ViewRequest, run_view
+from armplan.cli.main import main
+from armplan.cli.view import ViewRequest, run_view
+from armplan.viewer.meshcat_server import MeshcatServer
+from armplan.viewer.motion import FRAME_RATE, TimedMotion
+from armplan.viewer.scene import PlanArrays, clear_scene, draw_plan, export_html, plan_html
 from planners import GradientPlanner, PlanResult, Problem, load_world
 from planners.classic import ARM_GRADIENT, POINT_GRADIENT
 from planners.sampling import arclength_indices, frame_indices
-from viewer.meshcat_server import MeshcatServer
-from viewer.motion import FRAME_RATE, TimedMotion
-from viewer.scene import PlanArrays, clear_scene, draw_plan, export_html, plan_html
 
 __all__ = ["meshcat_server"]
 

@@ -24,7 +24,7 @@ import pytest
 from browser_fixtures import meshcat_server
 from netns_fixtures import NetnsHost, linked_to_this_host
 
-from viewer.meshcat_server import MeshcatServer
+from armplan.viewer.meshcat_server import MeshcatServer
 
 __all__ = ["meshcat_server"]
 
@@ -102,7 +102,7 @@ def test_host() -> Iterator[NetnsHost]:
 IN_NAMESPACE = {
     "armplan": (
         "import sys, time\n"
-        "from viewer.meshcat_server import MeshcatServer\n"
+        "from armplan.viewer.meshcat_server import MeshcatServer\n"
         "server = MeshcatServer()\n"
         "print(server.url.split(':')[2].split('/')[0], flush=True)\n"
         "sys.stdin.read()\n"
@@ -242,7 +242,7 @@ def test_two_servers_get_different_ports() -> None:
 
 OWNER = """
 import sys, time
-from viewer.meshcat_server import MeshcatServer
+from armplan.viewer.meshcat_server import MeshcatServer
 server = MeshcatServer()
 print(server.pid, flush=True)
 time.sleep(120)

@@ -26,10 +26,12 @@ from benchmark_modules import load
 from browser_fixtures import scene_commands
 from numpy.typing import NDArray
 
-import moveit
 import planners
 import robots
-from goals import Goal
+from armplan import moveit
+from armplan.goals import Goal
+from armplan.rrt.collision import CollisionChecker
+from armplan.viewer.scene import PLANE_EXTENT, PLANE_THICKNESS, export_html
 from planners import DEFAULT_INFLUENCE, GradientPlanner, Problem, World, WorldFormatError
 from planners.classic import POINT_GRADIENT
 from planners.compiled import CompiledLoop
@@ -40,11 +42,9 @@ from planners.world import (
     MAX_NAME_LENGTH,
     MAX_WORLD_TRIANGLES,
 )
-from rrt.collision import CollisionChecker
 from service.errors import error_detail
 from service.planning import PlanExecutor, parse_request
 from service.protocol import ErrorCode, PlanRequest, WorldSpec, schemas
-from viewer.scene import PLANE_EXTENT, PLANE_THICKNESS, export_html
 
 FloatArray = NDArray[np.float64]
 CL = load("clearance")

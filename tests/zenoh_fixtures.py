@@ -208,12 +208,12 @@ def plan_with_config(config: Path, request: str) -> subprocess.CompletedProcess[
 
 def serve_command(*args: str) -> list[str]:
     """``armplan serve`` with ``args``."""
-    return [sys.executable, "-m", "cli.main", "serve", *args]
+    return [sys.executable, "-m", "armplan.cli.main", "serve", *args]
 
 
 def cli_command(command: str, *args: str) -> list[str]:
     """``armplan <command>`` with ``args``."""
-    return [sys.executable, "-m", "cli.main", command, *args]
+    return [sys.executable, "-m", "armplan.cli.main", command, *args]
 
 
 def plan_command(*args: str) -> list[str]:
