@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from importlib import import_module
 from typing import Any
 
 import coal  # noqa: F401  (loads libcoal before the extension that links it)
@@ -30,7 +31,6 @@ import numpy as np
 import pinocchio  # noqa: F401  (loads libpinocchio and Boost.Python, likewise)
 from numpy.typing import NDArray
 
-from planners import _native  # type: ignore[attr-defined]
 from planners.cancel import CancelFlag
 from planners.exceptions import InvalidParameterError
 from planners.no_progress import error_floor
@@ -42,6 +42,9 @@ from planners.qp import QpLayout
 from planners.result import Status
 from planners.world import CoalQuery, World
 from robots import BodyScene, Robot
+
+_native: Any = import_module("planners._native")
+"""The compiled extension (loaded after coal and Pinocchio, whose libraries it links)."""
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]

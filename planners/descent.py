@@ -21,6 +21,7 @@ from planners.progress import ProgressProbe
 from planners.protection import Barrier
 from planners.result import PlanResult, Status
 from robots import KinematicState
+from robots.distance_text import distance_text
 
 FloatArray = NDArray[np.float64]
 
@@ -120,7 +121,7 @@ def _goal_state(
 ) -> StepState:
     """:func:`evaluate` for a pose, orientation or configuration goal, or another frame.
 
-    ``U_attr = ||e||^p`` of the goal's error ``e`` (:func:`goals.residual`), with gradient
+    ``U_attr = ||e||^p`` of the goal's error ``e`` (:func:`armplan.goals.residual`), with gradient
     ``p ||e||^(p−2) Jₑᵀ e``.
     """
     res = residual(problem.goal_spec, problem.robot, tool)
@@ -168,7 +169,7 @@ def _nearest(problem: Problem, barrier: Barrier) -> str:
     if not barrier.distance.size:
         return "no obstacle"
     i = int(np.argmin(barrier.distance))
-    return f"{problem.protection.label(i)} (d = {barrier.distance[i]:.4g} m)"
+    return f"{problem.protection.label(i)} ({distance_text(barrier.distance[i])})"
 
 
 def _closest(problem: Problem, barrier: Barrier) -> str:
@@ -177,14 +178,14 @@ def _closest(problem: Problem, barrier: Barrier) -> str:
         return ""
     i = int(np.argmin(barrier.h))
     kind = "self-collision pair " if problem.protection.is_self(i) else ""
-    return f"; closest: {kind}{problem.protection.label(i)} (d = {barrier.distance[i]:.4g} m)"
+    return f"; closest: {kind}{problem.protection.label(i)} ({distance_text(barrier.distance[i])})"
 
 
 def _within_margin(problem: Problem, barrier: Barrier) -> str:
     i = int(np.argmin(barrier.h))
     return (
         f"within the margin {problem.margin:g} m of {problem.protection.label(i)} "
-        f"(d = {barrier.distance[i]:.4g} m)"
+        f"({distance_text(barrier.distance[i])})"
     )
 
 

@@ -20,7 +20,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Final
+from importlib import import_module
+from typing import Any, Final
 
 import coal  # noqa: F401  (loads libcoal before the extension that links it)
 import numpy as np
@@ -29,7 +30,9 @@ import pinocchio  # noqa: F401  (loads libpinocchio and Boost.Python, likewise)
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
-from planners import _native  # type: ignore[attr-defined]
+_native: Any = import_module("planners._native")
+"""The compiled extension (loaded after coal and Pinocchio, whose libraries it links)."""
+
 
 FloatArray = NDArray[np.float64]
 IndexArray = NDArray[np.int64]

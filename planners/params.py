@@ -203,3 +203,8 @@ SPATIAL_MARGIN = 0.01
 SPATIAL_SLACK_WEIGHT = 1e4
 """Default CLF slack weight on spatial arms: with ``m = α`` the slack wins centimetres short
 of the goal on metre-sized arms."""
+
+
+DEFAULT_CBF_RATE = 5.0
+"""The filter's CBF rate ``c_h`` unless told [1/s]: a barrier may shrink by at most this share
+of itself per second."""

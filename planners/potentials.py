@@ -5,13 +5,16 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from enum import StrEnum
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from planners.exceptions import InvalidParameterError, UnknownChoiceError
-from planners.world import Clearance, World
-from robots import Robot
+
+if TYPE_CHECKING:  # the wire protocol reads Shape without loading coal or Pinocchio
+    from planners.world import Clearance, World
+    from robots import Robot
 
 FloatArray = NDArray[np.float64]
 

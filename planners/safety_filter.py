@@ -18,14 +18,18 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from enum import StrEnum
+from importlib import import_module
+from typing import Any
 
+import coal  # noqa: F401  (loads libcoal before the extension that links it)
 import numpy as np
+import pinocchio  # noqa: F401  (loads libpinocchio and Boost.Python, likewise)
 from numpy.typing import NDArray
 
-from planners import _native  # type: ignore[attr-defined]
 from planners.compiled import FieldSpec, StepRule
 from planners.exceptions import InvalidParameterError
 from planners.osqp_backend import DEFAULT_SCHEME, QpData, QpSolver, SolveScheme
+from planners.params import DEFAULT_CBF_RATE as DEFAULT_CBF_RATE
 from planners.protection import Protect, Protection, barrier_buffer, protection_for
 from planners.qp import (
     BarrierRows,
@@ -39,12 +43,12 @@ from planners.qp import (
 from planners.world import World
 from robots import KinematicState, Robot
 
+_native: Any = import_module("planners._native")
+"""The compiled extension (loaded after coal and Pinocchio, whose libraries it links)."""
+
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
-DEFAULT_CBF_RATE = 5.0
-"""The filter's CBF rate ``c_h`` unless told [1/s]: a barrier may shrink by at most this share
-of itself per second."""
 BINDING_TOLERANCE = 1e-7
 """A row whose value is this close to a finite bound (relative to 1 + |bound|) binds."""
 DAMPING = 1e-3

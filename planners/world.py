@@ -76,23 +76,16 @@ import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from planners.exceptions import UnknownWorldError, WorldFormatError
+from planners.world_caps import DEFAULT_INFLUENCE as DEFAULT_INFLUENCE
+from planners.world_caps import MAX_MESH_TRIANGLES as MAX_MESH_TRIANGLES
+from planners.world_caps import MAX_MESH_VERTICES as MAX_MESH_VERTICES
+from planners.world_caps import MAX_NAME_LENGTH as MAX_NAME_LENGTH
+from planners.world_caps import MAX_WORLD_TRIANGLES as MAX_WORLD_TRIANGLES
+from planners.world_caps import shipped_worlds as shipped_worlds
 
 FloatArray = NDArray[np.float64]
 IndexArray = NDArray[np.int64]
 
-DEFAULT_INFLUENCE: Final = 0.05
-"""Distance below which an obstacle repels when its ``influence`` is omitted [m]."""
-MAX_MESH_VERTICES: Final = 6_000
-"""Most vertices of one mesh obstacle (three per triangle when no vertex is shared)."""
-MAX_MESH_TRIANGLES: Final = 2_000
-"""Most triangles of one mesh obstacle. A mesh's whole-body rows are one per body and flat
-piece (:meth:`Solid.pieces`): a curved mesh of 1,500 triangles (800 pieces) gives the Panda
-13,600 rows, a scene of 140 MB built in 0.7 s; the build grows faster than the square of the
-pieces (Pinocchio adds one geometry object at a time)."""
-MAX_WORLD_TRIANGLES: Final = 2_000
-"""Most mesh triangles of one world, all its meshes together."""
-MAX_NAME_LENGTH: Final = 128
-"""Longest name of an obstacle [characters]."""
 COLLINEAR_TOLERANCE: Final = 1e-12
 """A triangle is degenerate when twice its area is at most this times its longest edge
 squared (its vertices collinear, or two of them the same point)."""
@@ -969,12 +962,6 @@ class World:
         if self.solids:
             out["obstacles"] = [s.to_dict() for s in self.solids]
         return out
-
-
-def shipped_worlds() -> list[str]:
-    """Names of the worlds that ship with armplan, sorted."""
-    folder = resources.files("planners") / "worlds"
-    return sorted(p.name[: -len(".json")] for p in folder.iterdir() if p.name.endswith(".json"))
 
 
 def load_world(name: str) -> World:

@@ -44,15 +44,19 @@ import math
 import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
+from importlib import import_module
+from typing import Any
 
 import coal
 import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from robots import _scene  # type: ignore[attr-defined]
 from robots.exceptions import ConfigurationError
 from robots.robot import KinematicState, Robot
+
+_scene: Any = import_module("robots._scene")
+"""The compiled extension (loaded after coal and Pinocchio, whose libraries it links)."""
 
 FloatArray = NDArray[np.float64]
 

@@ -34,9 +34,10 @@ import uuid
 from collections import OrderedDict
 from typing import Final, NamedTuple
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import ConfigDict, Field
 
 from planners import CancelFlag
+from service.wire import WireModel
 
 REQUEST_ID_BYTES: Final = 32
 """Length of a request id (and of a client id): 32 lowercase hex digits."""
@@ -107,7 +108,7 @@ def parse_request_id(attachment: bytes | None) -> str | None:
     return tag.request_id if tag else None
 
 
-class CancelRequest(BaseModel):
+class CancelRequest(WireModel):
     """A client's request to stop one of its plan or sweep requests."""
 
     model_config = ConfigDict(extra="forbid")
@@ -120,7 +121,7 @@ class CancelRequest(BaseModel):
     )
 
 
-class CancelReply(BaseModel):
+class CancelReply(WireModel):
     """What a worker did with a :class:`CancelRequest`."""
 
     request: str = Field(description="The request id.")

@@ -20,11 +20,11 @@ from __future__ import annotations
 import math
 from typing import Any, Final, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import ConfigDict, Field, model_validator
 from pydantic_core import PydanticCustomError
 
 import planners
-from armplan.ik.cartesian import MAX_STEPS, CartesianStatus
+from armplan.ik.cartesian_status import MAX_STEPS, CartesianStatus
 from armplan.moveit import MoveItErrorCode
 from service.protocol import (
     PROTOCOL_VERSION,
@@ -47,6 +47,7 @@ from service.ros_messages import (
     RobotStateReply,
     RobotTrajectoryReply,
 )
+from service.wire import WireModel
 
 MAX_WAYPOINTS: Final = 1000
 """Most waypoints of one request."""
@@ -386,7 +387,7 @@ class CartesianRequest(Message):
         return self.robot if isinstance(self.robot, str) else self.robot.name
 
 
-class CartesianResponse(BaseModel):
+class CartesianResponse(WireModel):
     """A Cartesian path: ``GetCartesianPath``'s response, with armplan's status and reason."""
 
     model_config = ConfigDict(frozen=True)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from typing import Annotated, Final, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import ConfigDict, Field, model_validator
 from pydantic_core import PydanticCustomError
 
 import planners
@@ -32,8 +32,9 @@ from service.protocol import (
     WorldSpec,
     WorldVersion,
 )
+from service.wire import WireModel
 
-DEFAULT_CBF_RATE: Final = planners.DEFAULT_CBF_RATE
+DEFAULT_CBF_RATE: Final = planners.params.DEFAULT_CBF_RATE
 """The filter's CBF rate unless told [1/s]."""
 MAX_CBF_RATE: Final = 1000.0
 """Largest CBF rate of a filter [1/s]."""
@@ -73,7 +74,7 @@ class SharedWorldDocument(Message):
     world: WorldSpec = Field(description="The world, as inline in a request.")
 
 
-class SharedWorldReply(BaseModel):
+class SharedWorldReply(WireModel):
     """One worker's copy of a shared world (a reply of a get on ``<prefix>/worlds/<name>``)."""
 
     model_config = ConfigDict(frozen=True)
@@ -162,7 +163,7 @@ class FilterRequest(FilterFields, FilterReference):
     """A filter query: the safe velocity at ``q`` closest to the reference."""
 
 
-class FilterRowReply(BaseModel):
+class FilterRowReply(WireModel):
     """A row that binds at the answer."""
 
     model_config = ConfigDict(frozen=True)
@@ -172,7 +173,7 @@ class FilterRowReply(BaseModel):
     h: float = Field(description="Barrier value: d - margin [m], or the room to the limit.")
 
 
-class FilterAnswer(BaseModel):
+class FilterAnswer(WireModel):
     """What a filter query and a stream's command share."""
 
     model_config = ConfigDict(frozen=True)
@@ -229,7 +230,7 @@ class StreamOpenRequest(FilterFields):
         return self.validity_s if self.validity_s is not None else self.watchdog_s
 
 
-class StreamOpened(BaseModel):
+class StreamOpened(WireModel):
     """The reply of a stream's opening: where to publish states and read commands."""
 
     model_config = ConfigDict(frozen=True)

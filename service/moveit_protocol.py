@@ -10,9 +10,10 @@ from __future__ import annotations
 
 from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import ConfigDict, Field
 
-from armplan import moveit
+from armplan.moveit.codes import MoveItErrorCode
+from planners.world_caps import DEFAULT_INFLUENCE
 from service.protocol import (
     PROTOCOL_VERSION,
     CollisionModelField,
@@ -24,9 +25,10 @@ from service.protocol import (
     RobotField,
 )
 from service.ros_messages import ErrorCodeReply, RobotStateReply, RobotTrajectoryReply
+from service.wire import WireModel
 
 
-class Described(BaseModel):
+class Described(WireModel):
     """A MoveIt message as the schema key describes it (fields beyond these are read too)."""
 
     model_config = ConfigDict(extra="allow")
@@ -80,7 +82,7 @@ class MeshTriangle(Described):
 
 
 class Mesh(Described):
-    """``shape_msgs/Mesh``, at most :data:`moveit.MAX_MESH_TRIANGLES` triangles."""
+    """``shape_msgs/Mesh``, at most :data:`planners.world_caps.MAX_MESH_TRIANGLES` triangles."""
 
     triangles: list[MeshTriangle]
     vertices: list[Vector3]
@@ -256,7 +258,7 @@ class MoveItOptions(Message):
         default=0.0, description="Clearance kept from obstacles [m] (MoveIt pads nothing)."
     )
     influence: Positive = Field(
-        default=moveit.DEFAULT_INFLUENCE,
+        default=DEFAULT_INFLUENCE,
         description="Distance below which each object repels the local planners [m].",
     )
     seed: int = Field(default=0, ge=0, le=2**31 - 2, description="Seed of the first attempt.")
@@ -275,7 +277,7 @@ class MoveItPlanRequest(Message):
     armplan: MoveItOptions = Field(default_factory=MoveItOptions)
 
 
-class MotionPlanResponse(BaseModel):
+class MotionPlanResponse(WireModel):
     """``moveit_msgs/MotionPlanResponse``."""
 
     trajectory_start: RobotStateReply = Field(
@@ -289,7 +291,7 @@ class MotionPlanResponse(BaseModel):
     error_code: ErrorCodeReply
 
 
-class ArmplanOutcome(BaseModel):
+class ArmplanOutcome(WireModel):
     """What armplan says of the answer beyond MoveIt's fields."""
 
     status: str = Field(
@@ -317,7 +319,7 @@ class ArmplanOutcome(BaseModel):
     worker: str = Field(description="Id of the worker that planned.")
 
 
-class MoveItPlanReply(BaseModel):
+class MoveItPlanReply(WireModel):
     """The reply of the ``moveit/plan`` key."""
 
     version: int = PROTOCOL_VERSION
@@ -333,5 +335,5 @@ def moveit_schemas() -> dict[str, Any]:
         "moveit_plan_reply": MoveItPlanReply.model_json_schema(),
         "planning_scene": PlanningScene.model_json_schema(),
         "motion_plan_request": MotionPlanRequest.model_json_schema(),
-        "moveit_error_codes": {c.name: int(c) for c in moveit.MoveItErrorCode},
+        "moveit_error_codes": {c.name: int(c) for c in MoveItErrorCode},
     }

@@ -27,6 +27,7 @@ from armplan.trajectories import JointLimits, Trajectory, TrajectoryError, time_
 from armplan.viewer.motion import TimedMotion
 from planners.protection import BodyProtection
 from planners.sweep import sweep, sweep_pairs
+from robots.distance_text import distance_text
 from service.collisions import check_names, collision_rules, rules_key
 from service.errors import (
     MalformedJsonError,
@@ -304,8 +305,8 @@ def _configuration_warnings(
     kind = "self-collision pair " if problem.protection.is_self(row) else ""
     more = f" and {rows.size - 1} more" if rows.size > 1 else ""
     return [
-        f"goal configuration is in collision: {kind}{problem.protection.label(row)} at d = "
-        f"{float(barrier.distance[row]) + 0.0:.4g} m{more} (margin {problem.margin:g} m): no "
+        f"goal configuration is in collision: {kind}{problem.protection.label(row)} at "
+        f"{distance_text(float(barrier.distance[row]))}{more} (margin {problem.margin:g} m): no "
         "plan can reach it"
     ]
 
@@ -441,7 +442,7 @@ def _certified(problem: planners.Problem, result: planners.PlanResult) -> planne
         why = "could not be certified within its evaluation limit"
     else:
         why = (
-            f"passes {checker.label(motion.row)} at d = {motion.distance:.4g} m "
+            f"passes {checker.label(motion.row)} at {distance_text(motion.distance)} "
             f"(margin {problem.margin:g} m)"
         )
     return dataclasses.replace(

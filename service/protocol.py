@@ -34,7 +34,6 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import (
     AfterValidator,
-    BaseModel,
     BeforeValidator,
     ConfigDict,
     Discriminator,
@@ -45,19 +44,25 @@ from pydantic import (
 from pydantic_core import PydanticCustomError
 
 import planners
-import robots
-from armplan import goals
+from armplan.goals.defaults import DEFAULT_ORIENTATION_WEIGHT
 from armplan.selftest.versions import installed_versions
-from planners import PlanResult, Problem, Status
+from planners import world_caps
 from planners.params import PROGRESS_RATIO, SPATIAL_PROGRESS_WINDOW
-from planners.sweep import SweepGrid, SweepResult
+from planners.result import Status
 from service.cancel import CancelReply, CancelRequest
 from service.provenance import Provenance
+from service.wire import WireModel
 
-if TYPE_CHECKING:  # a reply is built from one; importing it loads TOPP-RA and matplotlib
+# The messages load none of the planning stack (Pinocchio, coal, OSQP, OMPL, TOPP-RA): clients
+# import them. What turns a message into a planner's input, or a result into a reply, imports
+# it when called.
+if TYPE_CHECKING:
+    import robots
+    from armplan import goals
     from armplan.selftest import SelfTestReport
     from armplan.trajectories import Trajectory
-    from planners import SafetyTrace
+    from planners import PlanResult, Problem, SafetyTrace
+    from planners.sweep import SweepGrid, SweepResult
 
 PROTOCOL_VERSION: Final = 1
 """Version of the messages described here."""
@@ -264,7 +269,7 @@ FixedJointsField = Annotated[
 """The values a request fixes locked joints at (``None``: every one at neutral)."""
 
 
-class Message(BaseModel):
+class Message(WireModel):
     """Base of the request models: strict types, unknown fields named with the allowed ones."""
 
     model_config = ConfigDict(strict=True, extra="forbid", frozen=True)
@@ -296,7 +301,7 @@ ObstacleName = Annotated[
     str | None,
     Field(
         min_length=1,
-        max_length=planners.world.MAX_NAME_LENGTH,
+        max_length=world_caps.MAX_NAME_LENGTH,
         description=(
             "Name of the obstacle, unique within the world (e.g. a MoveIt object's id): "
             "messages, rows and allowed_collisions name it so instead of its label (sphere 1, "
@@ -305,17 +310,17 @@ ObstacleName = Annotated[
     ),
     AfterValidator(_printable_name),
 ]
-"""An obstacle's optional name, 1 to :data:`planners.world.MAX_NAME_LENGTH` characters."""
+"""An obstacle's optional name, 1 to :data:`world_caps.MAX_NAME_LENGTH` characters."""
 InfluenceField = Annotated[
     Positive | None,
     Field(
         description=(
             "Distance below which the obstacle repels [m]; "
-            f"{planners.world.DEFAULT_INFLUENCE:g} if omitted."
+            f"{world_caps.DEFAULT_INFLUENCE:g} if omitted."
         ),
     ),
 ]
-"""An obstacle's influence distance [m] (``None``: :data:`planners.world.DEFAULT_INFLUENCE`)."""
+"""An obstacle's influence distance [m] (``None``: :data:`world_caps.DEFAULT_INFLUENCE`)."""
 
 
 class SphereSpec(Message):
@@ -429,27 +434,27 @@ class MeshSpec(PlacedSpec):
     type: Literal["mesh"]
     vertices: Annotated[
         list[Vertex],
-        _cap_items(planners.world.MAX_MESH_VERTICES, "vertices"),
+        _cap_items(world_caps.MAX_MESH_VERTICES, "vertices"),
         Field(
             min_length=3,
             description=(
                 "Vertices [x, y, z] in the mesh's frame [m], at most "
-                f"{planners.world.MAX_MESH_VERTICES}."
+                f"{world_caps.MAX_MESH_VERTICES}."
             ),
-            json_schema_extra={"maxItems": planners.world.MAX_MESH_VERTICES},
+            json_schema_extra={"maxItems": world_caps.MAX_MESH_VERTICES},
         ),
     ]
     triangles: Annotated[
         list[TriangleIndices],
-        _cap_items(planners.world.MAX_MESH_TRIANGLES, "triangles"),
+        _cap_items(world_caps.MAX_MESH_TRIANGLES, "triangles"),
         Field(
             min_length=1,
             description=(
                 "Triangles, three indices into vertices each, not collinear, at most "
-                f"{planners.world.MAX_MESH_TRIANGLES} (and "
-                f"{planners.world.MAX_WORLD_TRIANGLES} in the whole world)."
+                f"{world_caps.MAX_MESH_TRIANGLES} (and "
+                f"{world_caps.MAX_WORLD_TRIANGLES} in the whole world)."
             ),
-            json_schema_extra={"maxItems": planners.world.MAX_MESH_TRIANGLES},
+            json_schema_extra={"maxItems": world_caps.MAX_MESH_TRIANGLES},
         ),
     ]
 
@@ -492,7 +497,7 @@ ObstacleField = Annotated[
 """A box, capsule, cylinder, cone, mesh, plane or sphere obstacle, by its ``type``."""
 
 
-class WorldVersion(BaseModel):
+class WorldVersion(WireModel):
     """Which version of a shared world an answer used."""
 
     model_config = ConfigDict(frozen=True)
@@ -547,11 +552,11 @@ class WorldSpec(Message):
                 {"count": count, "cap": MAX_OBSTACLES},
             )
         triangles = sum(len(o.triangles) for o in self.obstacles if isinstance(o, MeshSpec))
-        if triangles > planners.world.MAX_WORLD_TRIANGLES:
+        if triangles > world_caps.MAX_WORLD_TRIANGLES:
             raise PydanticCustomError(
                 ErrorCode.TOO_LARGE.value,
                 "{count} mesh triangles are above the cap of {cap} triangles per world",
-                {"count": triangles, "cap": planners.world.MAX_WORLD_TRIANGLES},
+                {"count": triangles, "cap": world_caps.MAX_WORLD_TRIANGLES},
             )
         return self
 
@@ -909,7 +914,7 @@ class TargetFields(Message):
         description="A configuration goal is reached with every joint this close [rad] or [m].",
     )
     orientation_weight: Positive = Field(
-        default=goals.DEFAULT_ORIENTATION_WEIGHT,
+        default=DEFAULT_ORIENTATION_WEIGHT,
         description=(
             "Weight of the orientation error against the position error in a pose goal's "
             "error [m/rad]: the default counts a rotation as the displacement of a point "
@@ -960,6 +965,8 @@ class TargetFields(Message):
             robots.ConfigurationError: A position or configuration the robot cannot take.
             goals.GoalError: An unknown tool frame, or an orientation on a planar robot.
         """
+        from armplan import goals
+
         goal = self.goal
         if isinstance(goal, list):
             return goals.Goal.position_goal(robot, goal, self.tool_frame)
@@ -1317,6 +1324,8 @@ class SweepRequest(Message):
         Raises:
             planners.PlannerError: A value the planners reject.
         """
+        from planners.sweep import SweepGrid
+
         return SweepGrid(
             tuple(self.repulsive_weight),
             tuple(self.epsilon),
@@ -1343,7 +1352,7 @@ def _finite_or_none(value: float) -> float | None:
     return value if math.isfinite(value) else None
 
 
-class TraceReply(BaseModel):
+class TraceReply(WireModel):
     """A plan's safety trace (``"trace": true``): arrays with one row per path point."""
 
     model_config = ConfigDict(frozen=True)
@@ -1400,7 +1409,7 @@ class TraceReply(BaseModel):
         )
 
 
-class TrajectoryPoint(BaseModel):
+class TrajectoryPoint(WireModel):
     """One point of a trajectory, as ROS's ``trajectory_msgs/JointTrajectoryPoint``."""
 
     model_config = ConfigDict(frozen=True)
@@ -1411,7 +1420,7 @@ class TrajectoryPoint(BaseModel):
     time_from_start: float = Field(description="Time of the point from the start [s].")
 
 
-class TrajectoryReply(BaseModel):
+class TrajectoryReply(WireModel):
     """A plan timed within joint limits, as ROS's ``trajectory_msgs/JointTrajectory``."""
 
     model_config = ConfigDict(frozen=True)
@@ -1475,7 +1484,7 @@ class TrajectoryReply(BaseModel):
         )
 
 
-class LocalAttempt(BaseModel):
+class LocalAttempt(WireModel):
     """The local plan that failed before a fallback answered, as it ended."""
 
     model_config = ConfigDict(frozen=True)
@@ -1503,7 +1512,7 @@ class LocalAttempt(BaseModel):
         )
 
 
-class PlanResponse(BaseModel):
+class PlanResponse(WireModel):
     """A plan: the path and how it ended, with who planned it and how long it took."""
 
     model_config = ConfigDict(frozen=True)
@@ -1724,7 +1733,7 @@ class PlanResponse(BaseModel):
         return np.array(getattr(self, name), dtype=float)
 
 
-class SweepRow(BaseModel):
+class SweepRow(WireModel):
     """One cell of a sweep: its parameters and how its plan ended."""
 
     model_config = ConfigDict(frozen=True)
@@ -1750,7 +1759,7 @@ class SweepRow(BaseModel):
     )
 
 
-class SweepResponse(BaseModel):
+class SweepResponse(WireModel):
     """A sweep: one row per cell in grid order (planner, shape, α, ε, start, goal)."""
 
     model_config = ConfigDict(frozen=True)
@@ -1811,7 +1820,7 @@ IkStatusName = Literal["solved", "not_reached", "timed_out", "cancelled"]
 """How an inverse-kinematics solve ended."""
 
 
-class IkAttemptReply(BaseModel):
+class IkAttemptReply(WireModel):
     """One seed's attempt of an inverse-kinematics solve."""
 
     model_config = ConfigDict(frozen=True)
@@ -1828,7 +1837,7 @@ class IkAttemptReply(BaseModel):
     note: str = Field(description="Why the attempt ended.")
 
 
-class IkResponse(BaseModel):
+class IkResponse(WireModel):
     """An inverse-kinematics answer: a verified configuration, or why none was found."""
 
     model_config = ConfigDict(frozen=True)
@@ -1865,7 +1874,7 @@ class IkResponse(BaseModel):
     )
 
 
-class ErrorDetail(BaseModel):
+class ErrorDetail(WireModel):
     """What went wrong with a request."""
 
     model_config = ConfigDict(frozen=True)
@@ -1879,7 +1888,7 @@ class ErrorDetail(BaseModel):
     allowed: list[str] | None = Field(default=None, description="The allowed values, when a few.")
 
 
-class ErrorReply(BaseModel):
+class ErrorReply(WireModel):
     """The payload of every error reply."""
 
     model_config = ConfigDict(frozen=True)
@@ -1889,7 +1898,7 @@ class ErrorReply(BaseModel):
     worker: str | None = Field(default=None, description="Id of the worker that answered.")
 
 
-class JointInfo(BaseModel):
+class JointInfo(WireModel):
     """One joint of a robot."""
 
     model_config = ConfigDict(frozen=True)
@@ -1900,7 +1909,7 @@ class JointInfo(BaseModel):
     velocity: float = Field(description="Velocity limit of the URDF [m/s] or [rad/s].")
 
 
-class LockableJointInfo(BaseModel):
+class LockableJointInfo(WireModel):
     """A joint the planning model locks, which a request's ``fixed_joints`` may set."""
 
     model_config = ConfigDict(frozen=True)
@@ -1911,7 +1920,7 @@ class LockableJointInfo(BaseModel):
     value: float = Field(description="Value it is fixed at unless told [m] or [rad].")
 
 
-class RobotInfo(BaseModel):
+class RobotInfo(WireModel):
     """A robot the service can load."""
 
     model_config = ConfigDict(frozen=True)
@@ -1965,7 +1974,7 @@ class RobotInfo(BaseModel):
         )
 
 
-class RobotsReply(BaseModel):
+class RobotsReply(WireModel):
     """The reply of the ``robots`` key."""
 
     model_config = ConfigDict(frozen=True)
@@ -1975,7 +1984,7 @@ class RobotsReply(BaseModel):
     worlds: list[str] = Field(description="Names of the shipped worlds.")
 
 
-class HealthReply(BaseModel):
+class HealthReply(WireModel):
     """The reply of the ``health`` key: one worker's state."""
 
     model_config = ConfigDict(frozen=True)
@@ -1991,7 +2000,7 @@ class HealthReply(BaseModel):
     rejected: int = Field(description="Plan requests answered with an error.")
 
 
-class ProgressReply(BaseModel):
+class ProgressReply(WireModel):
     """An intermediate reply of a plan with ``progress``: where the plan is."""
 
     model_config = ConfigDict(frozen=True)
@@ -2005,7 +2014,7 @@ class ProgressReply(BaseModel):
     elapsed_s: float = Field(description="Time since the plan started [s].")
 
 
-class QueuedReply(BaseModel):
+class QueuedReply(WireModel):
     """A worker's notice that a request waits behind others, sent before its final reply.
 
     Sent at once, to clients that ask for it (see :mod:`service.cancel`), when a plan, sweep,
@@ -2028,7 +2037,7 @@ class QueuedReply(BaseModel):
     worker: str = Field(description="The worker that holds the request.")
 
 
-class SelfTestCheck(BaseModel):
+class SelfTestCheck(WireModel):
     """One check of the self-test."""
 
     model_config = ConfigDict(frozen=True)
@@ -2040,7 +2049,7 @@ class SelfTestCheck(BaseModel):
     seconds: float = Field(description="Wall time of the check [s].")
 
 
-class SelfTestReply(BaseModel):
+class SelfTestReply(WireModel):
     """The reply of the ``selftest`` key: the checks of one worker's own installation."""
 
     model_config = ConfigDict(frozen=True)

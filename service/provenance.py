@@ -13,17 +13,18 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import ConfigDict, Field
 
 import planners
 import robots
 from armplan.selftest.versions import installed_versions
+from service.wire import WireModel
 
 FileRole = Literal["urdf", "srdf", "mesh", "world"]
 """What a file is to the plan."""
 
 
-class FileHash(BaseModel):
+class FileHash(WireModel):
     """One file a plan read."""
 
     model_config = ConfigDict(frozen=True)
@@ -33,7 +34,7 @@ class FileHash(BaseModel):
     sha256: str = Field(description="SHA-256 of its bytes, hex.")
 
 
-class Provenance(BaseModel):
+class Provenance(WireModel):
     """Versions, file hashes and the world of a plan."""
 
     model_config = ConfigDict(frozen=True)

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import ConfigDict, Field
+
+from service.wire import WireModel
 
 
-class DurationReply(BaseModel):
+class DurationReply(WireModel):
     """A ``builtin_interfaces/Duration``."""
 
     model_config = ConfigDict(frozen=True)
@@ -25,7 +27,7 @@ class DurationReply(BaseModel):
         return self.sec + self.nanosec * 1e-9
 
 
-class HeaderReply(BaseModel):
+class HeaderReply(WireModel):
     """A ``std_msgs/Header``."""
 
     model_config = ConfigDict(frozen=True)
@@ -34,7 +36,7 @@ class HeaderReply(BaseModel):
     frame_id: str = Field(description="The planning frame.")
 
 
-class JointTrajectoryPointReply(BaseModel):
+class JointTrajectoryPointReply(WireModel):
     """A ``trajectory_msgs/JointTrajectoryPoint``."""
 
     model_config = ConfigDict(frozen=True)
@@ -46,7 +48,7 @@ class JointTrajectoryPointReply(BaseModel):
     time_from_start: DurationReply
 
 
-class JointTrajectoryReply(BaseModel):
+class JointTrajectoryReply(WireModel):
     """A ``trajectory_msgs/JointTrajectory``."""
 
     model_config = ConfigDict(frozen=True)
@@ -58,7 +60,7 @@ class JointTrajectoryReply(BaseModel):
     )
 
 
-class RobotTrajectoryReply(BaseModel):
+class RobotTrajectoryReply(WireModel):
     """A ``moveit_msgs/RobotTrajectory`` (its joint trajectory)."""
 
     model_config = ConfigDict(frozen=True)
@@ -66,7 +68,7 @@ class RobotTrajectoryReply(BaseModel):
     joint_trajectory: JointTrajectoryReply
 
 
-class JointStateReply(BaseModel):
+class JointStateReply(WireModel):
     """A ``sensor_msgs/JointState``."""
 
     model_config = ConfigDict(frozen=True)
@@ -77,7 +79,7 @@ class JointStateReply(BaseModel):
     effort: list[float] = Field(default_factory=list)
 
 
-class RobotStateReply(BaseModel):
+class RobotStateReply(WireModel):
     """A ``moveit_msgs/RobotState``."""
 
     model_config = ConfigDict(frozen=True)
@@ -86,7 +88,7 @@ class RobotStateReply(BaseModel):
     is_diff: bool = False
 
 
-class ErrorCodeReply(BaseModel):
+class ErrorCodeReply(WireModel):
     """A ``moveit_msgs/MoveItErrorCodes``."""
 
     model_config = ConfigDict(frozen=True)

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from importlib import import_module
+from typing import Any
+
 import coal
 import numpy as np
 import pinocchio as pin
@@ -153,7 +156,7 @@ def test_compiled_rows_equal_the_rows_read_one_by_one(robot: robots.Robot) -> No
 
 
 def test_compiled_rows_name_a_wrong_array() -> None:
-    from robots import _scene  # type: ignore[attr-defined]
+    _scene: Any = import_module("robots._scene")
 
     scene = scene_for(PANDA)
     PANDA.kinematics(np.zeros(PANDA.nq))
@@ -196,7 +199,7 @@ def test_a_scene_refuses_a_stale_state_and_a_robot_model_of_the_wrong_type() -> 
         rows = scene.rows
         n_bodies = scene.n_bodies
 
-    from robots import _scene  # type: ignore[attr-defined]
+    _scene: Any = import_module("robots._scene")
 
     with pytest.raises(TypeError, match=r"^scene.geometry_data has the wrong type$"):
         _scene.BodyRows(Fake())

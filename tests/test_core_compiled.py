@@ -4,6 +4,7 @@ input checks."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from importlib import import_module
 from typing import Any, ClassVar
 
 import numpy as np
@@ -305,7 +306,7 @@ class OddRows(BarrierRows):
 
 
 def test_compiled_clfcbf_refuses_a_layout_it_cannot_fill() -> None:
-    from planners import _native  # type: ignore[attr-defined]
+    _native: Any = import_module("planners._native")
 
     problem = Problem.create(POINT, WORLD, WORLD.starts[0, :2], WORLD.goals[0, :2])
     rule = StepRule(0.5, 1e-3)

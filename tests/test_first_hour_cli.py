@@ -407,7 +407,8 @@ def test_make_demo_says_what_it_does_at_each_step(tmp_path: Path) -> None:
         "setup.py",
         "planners/_native.cpp",
         "robots/_scene.cpp",
-        "trajectories/_advance.cpp",
+        "armplan/trajectories/_advance.cpp",
+        "armplan/rrt/_sampling.cpp",
     ):
         (work / name).parent.mkdir(parents=True, exist_ok=True)
         (work / name).write_text("")
@@ -429,8 +430,8 @@ def test_make_demo_says_what_it_does_at_each_step(tmp_path: Path) -> None:
     assert lines == [
         f"==> creating the environment .venv ({python} -m venv) and upgrading pip",
         "==> installing armplan and its dependencies into .venv (pip install -e .) and",
-        "    compiling the extensions planners/_native.cpp, robots/_scene.cpp and "
-        "trajectories/_advance.cpp (a few minutes)",
+        "    compiling the extensions planners/_native.cpp, robots/_scene.cpp,",
+        "    armplan/trajectories/_advance.cpp and armplan/rrt/_sampling.cpp (a few minutes)",
         "==> running the classic scenarios through the service (armplan demo)",
     ]
     assert done.stdout.rstrip().endswith("demo table")

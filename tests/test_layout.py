@@ -272,3 +272,25 @@ def test_no_top_level_folder_holds_more_than_a_third_of_the_code() -> None:
         f"{too_big} hold more than a third of the {total} non-blank code lines "
         f"(limit {MAX_SHARE * total:.0f}): {table}"
     )
+
+
+def test_no_package_exports_a_name_of_one_of_its_modules() -> None:
+    """A lazy package's public name equal to a submodule's would read back as the module."""
+    clashes = []
+    for layer in PACKAGES - {"armplan"}:
+        folder = ROOT.joinpath(*layer.split("."))
+        tree = ast.parse((folder / "__init__.py").read_text(encoding="utf-8"))
+        exported = {
+            elt.value
+            for node in tree.body
+            if isinstance(node, ast.Assign)
+            and any(isinstance(t, ast.Name) and t.id == "__all__" for t in node.targets)
+            and isinstance(node.value, ast.List)
+            for elt in node.value.elts
+            if isinstance(elt, ast.Constant) and isinstance(elt.value, str)
+        }
+        modules = {p.stem for p in folder.glob("*.py")} | {
+            p.parent.name for p in folder.glob("*/__init__.py")
+        }
+        clashes += [f"{layer}.{name}" for name in sorted(exported & modules)]
+    assert not clashes, f"public names that are also module names: {clashes}"

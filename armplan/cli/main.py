@@ -10,12 +10,9 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Final
 
-import robots
-from armplan.cli.plan import add_client_arguments, add_plan_arguments, run_ik, run_plan, run_sweep
-from armplan.cli.replay import add_replay_arguments
-from armplan.cli.selftest import add_selftest_arguments
-from armplan.cli.serve import add_serve_arguments, run_serve
-
+EXIT_INTERRUPTED: Final = 128 + signal.SIGINT
+"""Exit code after Ctrl-C (SIGINT) at any moment of any subcommand: 130, what a shell reports
+for a command ended by SIGINT; one line on standard error says so."""
 EXIT_BROKEN_PIPE: Final = 128 + signal.SIGPIPE
 """Exit code when the reader of standard output closed it (``armplan plan | head -1``): 141,
 what a shell reports for a command ended by SIGPIPE; nothing is printed about it."""
@@ -44,6 +41,13 @@ def _subcommand(
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``armplan`` parser with its subcommands (every option's help shows its default)."""
+    # Imported here, inside main()'s handling of Ctrl-C; none of them loads the planning stack.
+    import robots
+    from armplan.cli.plan import add_client_arguments, add_plan_arguments
+    from armplan.cli.replay import add_replay_arguments
+    from armplan.cli.selftest import add_selftest_arguments
+    from armplan.cli.serve import add_serve_arguments
+
     parser = argparse.ArgumentParser(
         prog="armplan", description="Robot-arm planning service.", formatter_class=HelpFormatter
     )
@@ -125,7 +129,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``armplan`` console script.
 
     A closed standard output (the reader of a pipe is gone) ends the command quietly with
-    :data:`EXIT_BROKEN_PIPE`.
+    :data:`EXIT_BROKEN_PIPE`; Ctrl-C, while it starts or at any later moment, ends it with one
+    line and :data:`EXIT_INTERRUPTED`.
 
     Returns:
         The process exit code.
@@ -133,6 +138,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         code = _run(build_parser(), argv)
         sys.stdout.flush()
+    except KeyboardInterrupt:
+        print("armplan: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
     except BrokenPipeError:
         # Later writes, and the interpreter's own flush at exit, must not fail again.
         devnull = os.open(os.devnull, os.O_WRONLY)
@@ -151,13 +159,14 @@ def _run(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> int:
         run_service_demo()
         return 0
     if args.command == "serve":
+        from armplan.cli.serve import run_serve
+
         return run_serve(args)
-    if args.command == "plan":
-        return run_plan(args)
-    if args.command == "sweep":
-        return run_sweep(args)
-    if args.command == "ik":
-        return run_ik(args)
+    if args.command in ("plan", "sweep", "ik"):
+        from armplan.cli.plan import run_ik, run_plan, run_sweep
+
+        run = {"plan": run_plan, "sweep": run_sweep, "ik": run_ik}[args.command]
+        return run(args)
     if args.command == "replay":
         from armplan.cli.replay import run_replay_command
 

@@ -15,7 +15,7 @@ from typing import Any, Final, TextIO
 
 import yaml
 
-from armplan.moveit.problem import SAFE_LOADER
+from armplan.moveit.yaml_text import SAFE_LOADER
 from clients.plan_client import PlanClient
 from service.moveit_protocol import MoveItPlanReply
 

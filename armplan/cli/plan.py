@@ -17,6 +17,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
+from armplan.cli.main import EXIT_INTERRUPTED
 from clients.errors import ClientError, ConfigFileError, PlanError, ServiceUnavailableError
 from clients.plan_client import (
     DEFAULT_ATTEMPTS,
@@ -39,9 +40,6 @@ EXIT_UNAVAILABLE: Final = 3
 """No worker answered, or the client could not reach the service."""
 EXIT_VIEW_FAILED: Final = 4
 """The plan was received (and printed) but could not be shown or written as a page."""
-EXIT_INTERRUPTED: Final = 130
-"""Interrupted (Ctrl-C) while waiting for the reply: 128 + SIGINT, as a shell reports it; the
-request is cancelled on its worker."""
 
 
 def add_client_arguments(

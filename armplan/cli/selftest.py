@@ -7,7 +7,6 @@ import json
 from pathlib import Path
 from typing import TextIO
 
-from armplan.selftest import run_selftest
 from clients.errors import ClientError, ConfigFileError, ServiceUnavailableError
 from clients.plan_client import SELFTEST_TIMEOUT_S, PlanClient
 from service.keys import DEFAULT_PREFIX
@@ -61,6 +60,8 @@ def format_report(reply: SelfTestReply, where: str) -> str:
 def run_selftest_command(args: argparse.Namespace, stdout: TextIO, stderr: TextIO) -> int:
     """Run ``armplan selftest``; the exit code."""
     if args.connect is None:
+        from armplan.selftest import run_selftest
+
         replies = [SelfTestReply.from_report(run_selftest(args.two_link_urdf), "this process")]
     else:
         if args.two_link_urdf is not None:

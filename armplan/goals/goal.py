@@ -11,15 +11,11 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
+from armplan.goals.defaults import DEFAULT_ORIENTATION_WEIGHT
 from armplan.goals.exceptions import InvalidGoalError, UnknownGoalFrameError
 from robots import Robot
 
 FloatArray = NDArray[np.float64]
-
-DEFAULT_ORIENTATION_WEIGHT = 0.3
-"""Default weight of the orientation error against the position error [m/rad]: a rotation
-counts as the displacement it gives a point 0.3 m from the frame's origin (a hand's length),
-so that a pose goal's orientation converges along with its position."""
 
 
 class GoalKind(StrEnum):

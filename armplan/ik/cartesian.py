@@ -40,7 +40,6 @@ import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from enum import StrEnum
 from typing import Final, Protocol
 
 import numpy as np
@@ -48,6 +47,8 @@ import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from armplan.goals import DEFAULT_ORIENTATION_WEIGHT
+from armplan.ik.cartesian_status import MAX_STEPS as MAX_STEPS
+from armplan.ik.cartesian_status import CartesianStatus as CartesianStatus
 from armplan.ik.exceptions import CartesianParameterError, PathTooLongError, UnknownLinkError
 from planners import CancelFlag
 from robots import Robot, frame_jacobian
@@ -67,8 +68,6 @@ ORIENTATION_TOLERANCE: Final = 1e-4
 """A step is solved with the frame's rotation this close to its orientation [rad]."""
 ITERATIONS: Final = 20
 """Most Newton iterations per step."""
-MAX_STEPS: Final = 20_000
-"""Most steps of one path."""
 NEWTON_STEP_BOUND: Final = 0.5
 """Largest joint change of one Newton iteration [rad] or [m] (a longer step is scaled down)."""
 STILL: Final = 1e-12
@@ -149,25 +148,6 @@ class CartesianParams:
         if self.max_rotation_step is not None:
             return float(self.max_rotation_step)
         return min(self.max_step / ROTATION_RADIUS, MAX_ROTATION_STEP)
-
-
-class CartesianStatus(StrEnum):
-    """How a Cartesian path ended."""
-
-    COMPLETE = "complete"
-    """Every waypoint was reached."""
-    COLLISION = "collision"
-    """A configuration or the motion to it is not clear by the margin."""
-    JOINT_LIMIT = "joint_limit"
-    """A step needs a configuration outside the joint limits."""
-    JUMP = "jump"
-    """A joint-space jump: the path is cut before it."""
-    IK_FAILED = "ik_failed"
-    """A step's Newton iterations did not converge (out of reach, a singularity)."""
-    START_IN_COLLISION = "start_in_collision"
-    """The start configuration is not clear by the margin: nothing was followed."""
-    CANCELLED = "cancelled"
-    """The cancel flag was set."""
 
 
 class MotionOutcome(Protocol):

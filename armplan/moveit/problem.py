@@ -14,11 +14,9 @@ from typing import Any, Final
 
 import numpy as np
 import pinocchio as pin
-import yaml
 
 import robots
 from armplan.moveit.attached import Attachment, allowed_pairs, attachments
-from armplan.moveit.exceptions import MessageFormatError
 from armplan.moveit.fields import child, mapping, text
 from armplan.moveit.groups import PlanningGroup, resolve_group
 from armplan.moveit.request import RequestConversion, RobotFacts, request_to_plan
@@ -29,10 +27,9 @@ from armplan.moveit.scene import (
     scene_to_world,
     world_of,
 )
+from armplan.moveit.yaml_text import SAFE_LOADER as SAFE_LOADER
+from armplan.moveit.yaml_text import parse_yaml
 
-SAFE_LOADER: Final = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
-"""PyYAML's safe loader, libyaml's when PyYAML was built with it (the same documents, several
-times faster than the pure-Python one)."""
 DEFAULT_PLANNER: Final = "clfcbf"
 """armplan's planner when ``planner_id`` is empty or not one of its own (CLF-CBF, falling back
 to RRT-Connect on spatial arms)."""
@@ -288,21 +285,6 @@ def convert(
         allowed_collisions=pairs,
         warnings=plan.warnings + parts.warnings,
     )
-
-
-def parse_yaml(text: str, what: str) -> dict[str, Any]:
-    """YAML (or JSON) text as a message (read by :data:`SAFE_LOADER`).
-
-    Raises:
-        MessageFormatError: The text is not YAML of a mapping.
-    """
-    try:
-        data = yaml.load(text, Loader=SAFE_LOADER)
-    except yaml.YAMLError as exc:
-        raise MessageFormatError(f"the {what} is not valid YAML: {exc}", "") from exc
-    if not isinstance(data, dict):
-        raise MessageFormatError(f"the {what} must be a YAML mapping of fields", "")
-    return data
 
 
 def load_problem(

@@ -31,17 +31,22 @@ from __future__ import annotations
 
 import weakref
 from dataclasses import dataclass
+from importlib import import_module
 from typing import Any, Final
 
+import coal  # noqa: F401  (loads libcoal before the extension that links it)
 import numpy as np
+import pinocchio  # noqa: F401  (loads libpinocchio and Boost.Python, likewise)
 from numpy.typing import ArrayLike, NDArray
 
-from armplan.rrt import _sampling  # type: ignore[attr-defined]
 from armplan.rrt.exceptions import UnsupportedProtectionError
 from armplan.trajectories.checker import RESOLUTION, MotionBound
 from planners import Problem
 from planners.protection import BodyProtection
 from robots import BodyScene
+
+_sampling: Any = import_module("armplan.rrt._sampling")
+"""The compiled extension (loaded after coal and Pinocchio, whose libraries it links)."""
 
 FloatArray = NDArray[np.float64]
 

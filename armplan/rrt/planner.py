@@ -13,7 +13,7 @@ from the same checks.
 
 With tool protection (the planar robots) the search is OMPL's (:func:`rrt.search.connect`)
 over :class:`trajectories.SegmentChecker`'s certified checks, simplified by
-:func:`trajectories.simplify`, every point evaluated like a descent's.
+:func:`armplan.trajectories.simplify`, every point evaluated like a descent's.
 
 Either way the path is sampled every :attr:`RrtParams.step` along its straight certified
 segments.
@@ -38,6 +38,7 @@ from armplan.trajectories import SegmentChecker, simplify
 from planners import CancelFlag, PlanResult, Problem, Status
 from planners.descent import evaluate
 from planners.protection import BodyProtection
+from robots.distance_text import apart_text
 
 FloatArray = NDArray[np.float64]
 
@@ -274,6 +275,6 @@ def _not_clear(problem: Problem, checker: ConfigurationCheck, q: FloatArray) -> 
     h, d = checker.h(q)
     row = int(np.argmin(h))
     return (
-        f"the start is {d[row]:.4g} m from {problem.protection.label(row)} "
+        f"the start is {apart_text(d[row], problem.protection.label(row))} "
         f"(margin {problem.margin:g} m)"
     )

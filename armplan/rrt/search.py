@@ -22,15 +22,21 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from enum import StrEnum
+from importlib import import_module
+from typing import Any
 
+import coal  # noqa: F401  (loads libcoal before the extension that links it)
 import numpy as np
+import pinocchio  # noqa: F401  (loads libpinocchio and Boost.Python, likewise)
 from numpy.typing import ArrayLike, NDArray
 from ompl import base as ob
 from ompl import geometric as og
 from ompl import util as ou
 
-from armplan.rrt import _sampling  # type: ignore[attr-defined]
 from armplan.rrt.collision import CollisionChecker
+
+_sampling: Any = import_module("armplan.rrt._sampling")
+"""The compiled extension (loaded after coal and Pinocchio, whose libraries it links)."""
 
 FloatArray = NDArray[np.float64]
 StateCheck = Callable[[FloatArray], bool]

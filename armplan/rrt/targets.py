@@ -13,6 +13,7 @@ from numpy.typing import ArrayLike, NDArray
 from armplan.goals import GoalTolerance
 from armplan.ik import IkParams, IkResult, IkStatus, solve_ik
 from planners import CancelFlag, Problem
+from robots.distance_text import apart_text
 
 FloatArray = NDArray[np.float64]
 
@@ -93,7 +94,7 @@ def find_targets(
         h, d = checker.h(q)
         row = int(np.argmin(h))
         why = (
-            f"the goal configuration is {d[row]:.4g} m from {problem.protection.label(row)} "
+            f"the goal configuration is {apart_text(d[row], problem.protection.label(row))} "
             f"(margin {problem.margin:g} m)"
             if h.size
             else "the goal configuration is outside the joint limits"

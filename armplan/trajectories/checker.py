@@ -31,17 +31,22 @@ import math
 import weakref
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
+from importlib import import_module
 from typing import Any
 
+import coal  # noqa: F401  (loads libcoal before the extension that links it)
 import numpy as np
+import pinocchio  # noqa: F401  (loads libpinocchio and Boost.Python, likewise)
 from numpy.typing import ArrayLike, NDArray
 from scipy.interpolate import CubicSpline
 
-from armplan.trajectories import _advance  # type: ignore[attr-defined]
 from armplan.trajectories.exceptions import UnsupportedRobotError
 from planners import Problem
 from planners.protection import BodyProtection, ToolProtection
 from robots import BodyScene, Robot
+
+_advance: Any = import_module("armplan.trajectories._advance")
+"""The compiled extension (loaded after coal and Pinocchio, whose libraries it links)."""
 
 FloatArray = NDArray[np.float64]
 

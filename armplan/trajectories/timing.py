@@ -1,6 +1,6 @@
 """Time-optimal, certified-clear trajectories through a planned path.
 
-:func:`time_path` simplifies the path (:mod:`trajectories.simplify`: certified chords and
+:func:`time_path` simplifies the path (:mod:`armplan.trajectories.shortcuts`: certified chords and
 shortcuts) and certifies the path's own segments that the simplification keeps (a path that is
 not clear there is timed up to its last certified configuration, with status
 ``path_not_clear``), fits a cubic spline with zero end velocities through the kept
@@ -40,7 +40,7 @@ from scipy.interpolate import CubicSpline
 from armplan.trajectories.checker import CurveCheck, SegmentChecker, spline_extrema
 from armplan.trajectories.exceptions import InvalidLimitError, InvalidPathError
 from armplan.trajectories.limits import JointLimits
-from armplan.trajectories.simplify import TOLERANCE, Shortcuts, simplify
+from armplan.trajectories.shortcuts import TOLERANCE, Shortcuts, simplify
 from planners import Problem
 
 FloatArray = NDArray[np.float64]
