@@ -25,20 +25,23 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Final
+from typing import TYPE_CHECKING, Final
 
-import numpy as np
 import zenoh
-from numpy.typing import ArrayLike, NDArray
 from pydantic import ValidationError
 
 from service.filter_protocol import StreamCommand, StreamOpened
 from service.keys import Keys
 from service.protocol import JSON_ENCODING
 
+if TYPE_CHECKING:  # numpy loads with the first command, not with the client
+    import numpy as np
+    from numpy.typing import ArrayLike, NDArray
+
+    FloatArray = NDArray[np.float64]
+
 LOG = logging.getLogger(__name__)
 
-FloatArray = NDArray[np.float64]
 _JSON: Final = zenoh.Encoding(JSON_ENCODING)
 ENDED: Final = frozenset({"stopped", "closed"})
 """Command statuses after which the worker sends no more commands."""
@@ -220,6 +223,8 @@ class FilterStream:
 
     def _safe(self, command: StreamCommand | None, now: float) -> SafeCommand:
         """``command`` if the loop may use it at ``now``, else zero (the caller holds the lock)."""
+        import numpy as np
+
         zero = np.zeros(self.nv)
         if self._lost_at is not None:
             why = f"the worker {self.opened.worker} is gone: zero velocity"
@@ -279,5 +284,7 @@ class FilterStream:
 
 def _values(values: ArrayLike) -> list[float]:
     """Numbers as a JSON list."""
+    import numpy as np
+
     out: list[float] = np.asarray(values, dtype=float).ravel().tolist()
     return out

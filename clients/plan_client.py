@@ -19,7 +19,7 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Final, TypeVar
+from typing import TYPE_CHECKING, Any, Final, TypeVar
 
 import zenoh
 from pydantic import BaseModel, ValidationError
@@ -44,7 +44,6 @@ from service.cancel import (
     new_request_id,
     request_attachment,
 )
-from service.cartesian_protocol import CartesianRequest, CartesianResponse
 from service.errors import RequestError
 from service.filter_protocol import (
     FilterReply,
@@ -54,7 +53,6 @@ from service.filter_protocol import (
     StreamOpened,
 )
 from service.keys import DEFAULT_PREFIX, Endpoint, Keys
-from service.moveit_protocol import MoveItPlanReply
 from service.protocol import (
     JSON_ENCODING,
     MAX_PENDING_PLANS,
@@ -79,6 +77,10 @@ from service.protocol import (
 )
 from service.session import SessionOpenError, SessionSettings, open_session
 from service.worlds import check_name, world_hash
+
+if TYPE_CHECKING:  # the MoveIt and Cartesian messages load with their first request
+    from service.cartesian_protocol import CartesianRequest, CartesianResponse
+    from service.moveit_protocol import MoveItPlanReply
 
 LOG = logging.getLogger(__name__)
 
@@ -380,6 +382,8 @@ class PlanClient:
             ReplyFormatError: The reply does not follow protocol v1.
             RequestFormatError: The request cannot be written as JSON.
         """
+        from service.cartesian_protocol import CartesianRequest, CartesianResponse
+
         payload = (
             request.model_dump_json(exclude_none=True).encode()
             if isinstance(request, CartesianRequest)
@@ -424,6 +428,8 @@ class PlanClient:
             request["armplan"] = dict(options)
         if request_id is not None:
             request["id"] = request_id
+        from service.moveit_protocol import MoveItPlanReply
+
         return self._reply(Endpoint.MOVEIT_PLAN, MoveItPlanReply, encode_request(request), timeout)
 
     def filter(self, request: Request, *, timeout: float | None = None) -> FilterReply:

@@ -44,6 +44,7 @@ if TYPE_CHECKING:
         ClfCbfParams,
         DescentParams,
         PotentialParams,
+        Shape,
     )
     from planners.potentials import (
         Attractive,
@@ -51,7 +52,6 @@ if TYPE_CHECKING:
         Potential,
         PotentialValue,
         Repulsive,
-        Shape,
         Total,
         pull_back,
     )
@@ -123,7 +123,7 @@ _EXPORTS: dict[str, str] = {
     "Potential": "planners.potentials",
     "PotentialValue": "planners.potentials",
     "Repulsive": "planners.potentials",
-    "Shape": "planners.potentials",
+    "Shape": "planners.params",
     "Total": "planners.potentials",
     "pull_back": "planners.potentials",
     "Problem": "planners.problem",

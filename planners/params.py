@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from enum import StrEnum
 
-from planners.exceptions import InvalidParameterError
-from planners.potentials import Shape
+from planners.exceptions import InvalidParameterError, UnknownChoiceError
 
 
 def _positive(field: str, value: float) -> None:
@@ -20,6 +20,30 @@ rule."""
 SPATIAL_PROGRESS_WINDOW = 50
 """Default window of the no-progress rule on spatial arms [steps]: a Panda step in a cluttered
 scene costs 0.1–1 ms, so a stuck plan stops 5–50 ms after its last progress."""
+
+
+class Shape(StrEnum):
+    """Shape of the attractive potential: ``||x - x_goal||^p``."""
+
+    CONIC = "conic"
+    QUADRATIC = "quadratic"
+
+    @property
+    def power(self) -> int:
+        """Exponent ``p`` (1 for conic, 2 for quadratic)."""
+        return 1 if self is Shape.CONIC else 2
+
+    @classmethod
+    def parse(cls, value: str | Shape) -> Shape:
+        """The shape named ``value``.
+
+        Raises:
+            UnknownChoiceError: Not ``conic`` or ``quadratic``.
+        """
+        try:
+            return cls(value)
+        except ValueError:
+            raise UnknownChoiceError("potential.shape", value, [s.value for s in cls]) from None
 
 
 @dataclass(frozen=True)

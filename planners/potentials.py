@@ -4,43 +4,19 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from enum import StrEnum
 from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
-from planners.exceptions import InvalidParameterError, UnknownChoiceError
+from planners.exceptions import InvalidParameterError
+from planners.params import Shape as Shape
 
 if TYPE_CHECKING:  # the wire protocol reads Shape without loading coal or Pinocchio
     from planners.world import Clearance, World
     from robots import Robot
 
 FloatArray = NDArray[np.float64]
-
-
-class Shape(StrEnum):
-    """Shape of the attractive potential: ``||x - x_goal||^p``."""
-
-    CONIC = "conic"
-    QUADRATIC = "quadratic"
-
-    @property
-    def power(self) -> int:
-        """Exponent ``p`` (1 for conic, 2 for quadratic)."""
-        return 1 if self is Shape.CONIC else 2
-
-    @classmethod
-    def parse(cls, value: str | Shape) -> Shape:
-        """The shape named ``value``.
-
-        Raises:
-            UnknownChoiceError: Not ``conic`` or ``quadratic``.
-        """
-        try:
-            return cls(value)
-        except ValueError:
-            raise UnknownChoiceError("potential.shape", value, [s.value for s in cls]) from None
 
 
 @dataclass(frozen=True)

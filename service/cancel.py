@@ -32,12 +32,14 @@ import re
 import threading
 import uuid
 from collections import OrderedDict
-from typing import Final, NamedTuple
+from typing import TYPE_CHECKING, Final, NamedTuple
 
 from pydantic import ConfigDict, Field
 
-from planners import CancelFlag
 from service.wire import WireModel
+
+if TYPE_CHECKING:
+    from planners import CancelFlag
 
 REQUEST_ID_BYTES: Final = 32
 """Length of a request id (and of a client id): 32 lowercase hex digits."""
@@ -157,6 +159,8 @@ class CancelFlags:
             request_id: The request's id, if its attachment had one.
             client_id: The client it belongs to, if its attachment named one.
         """
+        from planners import CancelFlag
+
         flag = CancelFlag()
         if request_id is None:
             return flag

@@ -12,6 +12,7 @@ from pydantic_core import ErrorDetails
 import planners
 import robots
 from armplan import goals, ik, rrt, trajectories
+from robots.distance_text import measured
 from service.protocol import (
     MAX_JSON_DEPTH,
     MAX_SWEEP_CELLS,
@@ -88,9 +89,10 @@ class SweepTooLargeError(RequestError):
 
 
 class StartInCollisionError(RequestError):
-    """A protected point or body is closer than the margin to an obstacle at the start.
+    """A protected point or body touches or is inside an obstacle at the start: ``d <= 0``.
 
-    That is ``d − margin <= 0``: touching or inside an obstacle without a margin.
+    A start clear of contact but closer than the margin is planned: its path leaves the margin
+    first.
 
     Attributes:
         obstacle: The nearest row's name (``sphere 1``, ``tool_0 / sphere 1``, or two bodies
@@ -105,18 +107,41 @@ class StartInCollisionError(RequestError):
         self.obstacle = obstacle
         self.distance = distance + 0.0  # -0.0 reads as 0
         self.margin = margin
-        if margin == 0.0:
-            message = (
-                f"start is in collision: {obstacle} (signed distance {self.distance:.6g} m "
-                "<= 0); choose a start in free space (signed distance > 0)"
-            )
-        else:
-            message = (
-                f"start is in collision: {obstacle} (signed distance {self.distance:.6g} m "
-                f"<= the margin {margin:g} m); choose a start clear by more than the margin, "
-                "or a smaller margin"
-            )
-        super().__init__(message, "start")
+        super().__init__(
+            f"start is in collision: {obstacle} ({_signed_distance_text(self.distance)}); "
+            "choose a start in free space (signed distance > 0)",
+            "start",
+        )
+
+
+class StartInMarginError(RequestError):
+    """A start clear of contact but inside the margin, with no way out of the margin.
+
+    Attributes:
+        obstacle: The nearest row's name.
+        distance: Its signed distance [m], > 0.
+        margin: The clearance margin in force [m].
+    """
+
+    code = ErrorCode.START_IN_COLLISION
+
+    def __init__(self, obstacle: str, distance: float, margin: float, why: str) -> None:
+        self.obstacle = obstacle
+        self.distance = distance
+        self.margin = margin
+        super().__init__(
+            f"start is inside the margin: {obstacle} (signed distance {distance:.6g} m <= the "
+            f"margin {margin:g} m) and {why}; choose a start clear by more than the margin, "
+            "or a smaller margin",
+            "start",
+        )
+
+
+def _signed_distance_text(distance: float) -> str:
+    """``signed distance -0.002 m <= 0``, or ``in contact, depth unknown`` when coal gave none."""
+    if not measured(distance):
+        return "in contact, depth unknown"
+    return f"signed distance {distance:.6g} m <= 0"
 
 
 class InvalidAttachedShapeError(RequestError):

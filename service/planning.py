@@ -25,6 +25,7 @@ from armplan.rrt.params import TIME_LIMIT as RRT_TIME_LIMIT
 from armplan.selftest import run_selftest
 from armplan.trajectories import JointLimits, Trajectory, TrajectoryError, time_path
 from armplan.viewer.motion import TimedMotion
+from planners.escape import Escape, EscapeStatus, leave_margin, prepend
 from planners.protection import BodyProtection
 from planners.sweep import sweep, sweep_pairs
 from robots.distance_text import distance_text
@@ -34,6 +35,7 @@ from service.errors import (
     NestingTooDeepError,
     PayloadTooLargeError,
     StartInCollisionError,
+    StartInMarginError,
     SweepTooLargeError,
 )
 from service.progress import ProgressReporter, ProgressSink
@@ -238,47 +240,67 @@ def build_world(
     return planners.World.from_dict(spec.model_dump(exclude_none=True))
 
 
-def start_collision(problem: planners.Problem) -> StartInCollisionError | None:
-    """The error of a start that touches or is inside an obstacle, or ``None`` if it is free.
+def start_distance(problem: planners.Problem) -> tuple[float, str]:
+    """The start's smallest protected signed distance [m] and its row's name.
 
-    The start is read through the problem's own barrier rows (the tool point, or every
-    collision body and pair of its own bodies): a start whose smallest barrier value
-    ``d − margin`` is <= 0 is refused, touching included, where the planners' collision rule
-    (``d − margin < 0``) would let it through and the repulsive potential is infinite.
-
-    Args:
-        problem: The validated problem.
-
-    Returns:
-        The error naming the nearest row and its distance [m], or ``None``.
+    Read through the problem's own barrier rows (the tool point, or every collision body and
+    pair of its own bodies); ``inf`` and ``""`` without rows.
     """
     if isinstance(problem.protection, BodyProtection):  # the compiled branch and bound
         near = CollisionChecker.of(problem).nearest(problem.start)
-        if near.row is None or near.distance - problem.margin > 0.0:
-            return None
-        return StartInCollisionError(
-            problem.protection.label(near.row), near.distance, problem.margin
-        )
+        if near.row is None:
+            return float("inf"), ""
+        return float(near.distance), problem.protection.label(near.row)
     barrier = problem.protection.barrier(problem.robot.kinematics(problem.start))
     if barrier.distance.size == 0:
-        return None
-    row = int(np.argmin(barrier.h))
-    if float(barrier.h[row]) > 0.0:
-        return None
-    return StartInCollisionError(
-        problem.protection.label(row), float(barrier.distance[row]), problem.margin
-    )
+        return float("inf"), ""
+    row = int(np.argmin(barrier.distance))
+    return float(barrier.distance[row]), problem.protection.label(row)
 
 
-def check_start(problem: planners.Problem) -> None:
-    """Refuse a start that touches or is inside an obstacle (see :func:`start_collision`).
+def check_start(problem: planners.Problem) -> float:
+    """Refuse a start that touches or is inside an obstacle.
+
+    A start clear of contact but closer than the margin is not refused: the plan leaves the
+    margin first (:func:`planners.escape.leave_margin`).
+
+    Returns:
+        The start's smallest protected signed distance [m] (> 0).
 
     Raises:
         StartInCollisionError: The smallest protected signed distance at the start is <= 0.
     """
-    error = start_collision(problem)
-    if error is not None:
-        raise error
+    distance, label = start_distance(problem)
+    if distance <= 0.0:
+        raise StartInCollisionError(label, distance, problem.margin)
+    return distance
+
+
+def way_out(problem: planners.Problem, distance: float) -> Escape | None:
+    """The way out of the margin of a start ``distance`` [m] > 0 from everything, or ``None``.
+
+    ``None`` when the start is outside the margin (``distance > margin``).
+
+    Raises:
+        StartInMarginError: No way out keeps every point as far from everything as the start.
+    """
+    if distance > problem.margin:
+        return None
+    escape = leave_margin(problem)
+    if escape.status is EscapeStatus.STUCK:
+        raise StartInMarginError(escape.closest, escape.start_distance, escape.margin,
+                                 escape.reason)  # fmt: skip
+    return escape
+
+
+def escape_warning(escape: Escape) -> str:
+    """The reply's warning about a start inside the margin and its way out."""
+    return (
+        f"the start is inside the margin {escape.margin:g} m ({escape.closest} at "
+        f"d = {escape.start_distance:.4g} m): the path first leaves the margin, in "
+        f"{escape.steps} steps that keep every point at least as far from everything as the "
+        f"start, to d = {escape.end_distance:.4g} m"
+    )
 
 
 def _point_text(values: NDArray[np.float64]) -> str:
@@ -524,16 +546,16 @@ class _Prepared:
     Attributes:
         request: The validated request.
         problem: Its problem, on the robot and world the request named when it was built.
-        start_clear: Whether :func:`check_start` found the start clear.
+        start_distance: The start's distance :func:`check_start` found [m], once checked.
         warnings: :func:`goal_warnings` of ``problem``, once computed.
     """
 
-    __slots__ = ("problem", "request", "start_clear", "warnings")
+    __slots__ = ("problem", "request", "start_distance", "warnings")
 
     def __init__(self, request: PlanRequest, problem: planners.Problem) -> None:
         self.request = request
         self.problem = problem
-        self.start_clear = False
+        self.start_distance: float | None = None
         self.warnings: tuple[str, ...] | None = None
 
 
@@ -844,10 +866,10 @@ class PlanExecutor:
         limits = (
             self.limits(request, problem.robot) if request.trajectory_for(problem.robot) else None
         )
-        if not prepared.start_clear:
-            check_start(problem)
-            prepared.start_clear = True
+        if prepared.start_distance is None:
+            prepared.start_distance = check_start(problem)
         began = time.perf_counter()
+        escape = way_out(problem, prepared.start_distance)
         solved: NDArray[np.float64] | None = None
         if request.ik and problem.goal_spec.configuration is None:
             answer = _plan_ik(request, problem, cancel)
@@ -867,6 +889,10 @@ class PlanExecutor:
             if prepared.warnings is None:
                 prepared.warnings = tuple(goal_warnings(problem))
             warnings = list(prepared.warnings)
+        origin = problem
+        if escape is not None:  # plan from the way out's end; the reply's path starts here
+            warnings.append(escape_warning(escape))
+            problem = problem.with_start(escape.end)
         local: LocalAttempt | None = None
         traced: TraceReply | None = None
         name = request.planner
@@ -891,11 +917,20 @@ class PlanExecutor:
                 local = LocalAttempt.of(name, result, time.perf_counter() - began)
                 result = _plan_rrt(request, problem, cancel, began)
                 traced = None  # the trace is of the local plan, not of the one answered
+        timing = problem
+        if escape is not None:
+            result = prepend(escape, result, origin)
+            # The way out is inside the margin: its motions are certified by half the start's
+            # distance, the rest of the path by the same bound.
+            timing = dataclasses.replace(
+                origin, margin=min(origin.margin, escape.start_distance / 2)
+            )
+            problem = origin
         elapsed = time.perf_counter() - began
         timed, untimed = None, None
         if limits is not None:
             try:
-                timed = time_path(problem, result.path, limits, rate=request.trajectory_rate)
+                timed = time_path(timing, result.path, limits, rate=request.trajectory_rate)
             except TrajectoryError as exc:  # the plan is answered all the same
                 untimed = f"the path could not be timed: {exc}"
         response = self._respond(request, problem, result, elapsed, warnings, timed)

@@ -30,8 +30,6 @@ from enum import StrEnum
 from pathlib import PurePath
 from typing import TYPE_CHECKING, Annotated, Any, Final, Literal, Protocol
 
-import numpy as np
-from numpy.typing import NDArray
 from pydantic import (
     AfterValidator,
     BeforeValidator,
@@ -57,6 +55,9 @@ from service.wire import WireModel
 # import them. What turns a message into a planner's input, or a result into a reply, imports
 # it when called.
 if TYPE_CHECKING:
+    import numpy as np
+    from numpy.typing import NDArray
+
     import robots
     from armplan import goals
     from armplan.selftest import SelfTestReport
@@ -1340,6 +1341,8 @@ class SweepRequest(Message):
 
 def _nullable(values: NDArray[np.float64]) -> Any:
     """``values`` as nested lists of Python floats, ``None`` where not finite."""
+    import numpy as np
+
     values = np.asarray(values, dtype=np.float64)
     if np.isfinite(values).all():
         return values.tolist()
@@ -1730,6 +1733,8 @@ class PlanResponse(WireModel):
         Returns:
             A ``numpy`` float64 array.
         """
+        import numpy as np
+
         return np.array(getattr(self, name), dtype=float)
 
 

@@ -127,25 +127,45 @@ def near_start() -> tuple[list[float], float, str]:
     return best[1], best[2], best[3]
 
 
-def test_a_start_closer_than_the_margin_is_refused(executor: PlanExecutor) -> None:
+def test_a_start_closer_than_the_margin_is_planned_out_of_it_first(
+    executor: PlanExecutor,
+) -> None:
+    """Clear of contact but inside the margin: the path leaves the margin, then plans."""
     start, distance, body = near_start()
     payload = ARM_PROBLEMS.request(problem("P1"), start=start, margin=0.03)
+    plan = executor.plan(json.dumps(payload).encode())
+    assert plan.margin == 0.03 and plan.status == "converged", plan.reason
+    assert plan.path[0] == start
+    (warning,) = [w for w in plan.warnings if w.startswith("the start is inside the margin")]
+    assert warning.startswith(f"the start is inside the margin 0.03 m ({body} / "), warning
+    assert f" at d = {distance:.4g} m): the path first leaves the margin" in warning
+    check = ARM_PROBLEMS.checker(problem("P1"))
+    d = np.array([check.distances(np.asarray(q))[check.n_self :].min() for q in plan.path])
+    leave = int(np.flatnonzero(d > 0.03)[0])
+    assert leave > 0 and d[:leave].min() >= distance - 1e-6
+    assert d[leave:].min() >= 0.03 - 1e-6
+    free = ARM_PROBLEMS.request(problem("P1"), start=start, margin=0.0)
+    alone = executor.plan(json.dumps(free).encode())
+    assert alone.margin == 0.0 and alone.status != "collision", alone.reason
+    assert not [w for w in alone.warnings if "inside the margin" in w]
+
+
+def test_a_start_in_contact_is_refused_with_its_distance(executor: PlanExecutor) -> None:
+    start, distance, body = near_start()
+    # A margin cannot make a start in contact; a ball grown into the nearest body does.
+    payload = ARM_PROBLEMS.request(problem("P1"), start=start, margin=0.0)
+    for sphere in payload["world"]["obstacles"]:
+        sphere["radius"] += distance + 0.002
     with pytest.raises(StartInCollisionError) as caught:
         executor.plan(json.dumps(payload).encode())
     error = caught.value
-    assert error.distance == pytest.approx(distance, abs=1e-6)
-    assert error.margin == 0.03
+    assert error.distance <= -0.002 + 1e-6
     assert error.obstacle.startswith(f"{body} / ")
     message = str(error)
-    assert error.obstacle in message
-    assert f"signed distance {error.distance:.6g} m" in message
-    assert "margin 0.03 m" in message
+    assert f"signed distance {error.distance:.6g} m <= 0" in message
     detail = error_detail(error)
     assert (detail.code, detail.field) == (ErrorCode.START_IN_COLLISION, "start")
     assert detail.message == message
-    free = ARM_PROBLEMS.request(problem("P1"), start=start, margin=0.0)
-    plan = executor.plan(json.dumps(free).encode())
-    assert plan.margin == 0.0 and plan.status != "collision", plan.reason
 
 
 POINT = robots.load("point")

@@ -62,9 +62,12 @@ def test_live_page_shows_the_robot_where_it_is(
 
 
 def test_exported_page_plays_the_plan_from_file(arm_plan: PlanResult, tmp_path: Path) -> None:
+    # The start is read from the same plan's page opened paused at its first frame, so that
+    # it does not depend on how far the animation got before the screenshot on a busy machine.
+    paused = export_html(tmp_path / "paused.html", ARM, WORLD, GOAL, arm_plan, play=False)
     page = export_html(tmp_path / "plan.html", ARM, WORLD, GOAL, arm_plan, duration=4.0)
     url = page.resolve().as_uri()
-    start = RobotPixels.of(screenshot(url, tmp_path / "start.png", budget_ms=200))
+    start = RobotPixels.of(screenshot(paused.resolve().as_uri(), tmp_path / "start.png"))
     end = RobotPixels.of(screenshot(url, tmp_path / "end.png", budget_ms=7000))
 
     assert url.startswith("file://")

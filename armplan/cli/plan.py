@@ -12,11 +12,6 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Final, TextIO, TypeVar
 
-from rich import box
-from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-from rich.table import Table
-
 from armplan.cli.main import EXIT_INTERRUPTED
 from clients.errors import ClientError, ConfigFileError, PlanError, ServiceUnavailableError
 from clients.plan_client import (
@@ -304,6 +299,10 @@ def format_sweep(reply: SweepResponse, out: TextIO) -> None:
         reply: The sweep.
         out: Where to write.
     """
+    from rich import box  # the tables' library loads when a table is printed
+    from rich.console import Console
+    from rich.table import Table
+
     table = Table(
         title=f"sweep: {reply.robot} in {reply.world}, {len(reply.cells)} plans, worker "
         f"{reply.worker}, planned in {reply.planning_time_s:.3f} s",
@@ -454,6 +453,9 @@ def _asking(payload: bytes, asked: Mapping[str, object]) -> bytes:
 
 def _plan_showing_progress(client: PlanClient, payload: bytes) -> PlanResponse:
     """``client.plan``, with a progress bar on standard error fed by the progress replies."""
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
     columns = (
         TextColumn("planning"),
         BarColumn(),

@@ -497,6 +497,7 @@ def draw_plan(
     duration: float = 6.0,
     repetitions: int = 1,
     timed: TimedMotion | None = None,
+    play: bool = True,
 ) -> PlanScene:
     """Draw a plan into a meshcat visualizer: world, goal, tool path, robot and its motion.
 
@@ -512,6 +513,8 @@ def draw_plan(
         duration: Length of the animation [s] (of an untimed plan).
         repetitions: How many times the animation plays.
         timed: The plan's trajectory: the motion plays at its own time, not ``duration``.
+        play: Start the animation as soon as a page loads the scene; otherwise the page opens
+            at its first frame (the start), paused, to play from the *Animations* controls.
 
     Returns:
         The scene, to redraw or animate again.
@@ -530,9 +533,9 @@ def draw_plan(
     scene.draw_goal(goal, GOAL_RADIUS * scale)
     scene.draw_tool_path(arrays.tool_path)
     if animate and timed is not None:
-        scene.animate_timed(timed, repetitions=repetitions)
+        scene.animate_timed(timed, play=play, repetitions=repetitions)
     elif animate:
-        scene.animate(arrays.path, duration=duration, repetitions=repetitions)
+        scene.animate(arrays.path, duration=duration, play=play, repetitions=repetitions)
     else:
         scene.display(arrays.path[-1])
     return scene
@@ -560,6 +563,7 @@ def plan_html(
     repetitions: int = 1,
     server: MeshcatServer | None = None,
     timed: TimedMotion | None = None,
+    play: bool = True,
 ) -> str:
     """A standalone HTML page of the animated plan (about 1 MB for the two-link arm).
 
@@ -574,6 +578,7 @@ def plan_html(
         server: A running server to draw into (its whole scene goes into the page); a private
             one is started and stopped if omitted.
         timed: The plan's trajectory: the motion plays at its own time, not ``duration``.
+        play: Play as soon as the page loads; otherwise open at the start, paused.
     """
     if server is None:
         with MeshcatServer() as own:
@@ -587,6 +592,7 @@ def plan_html(
                 repetitions=repetitions,
                 server=own,
                 timed=timed,
+                play=play,
             )
     vis = server.visualizer
     draw_plan(
@@ -599,6 +605,7 @@ def plan_html(
         duration=duration,
         repetitions=repetitions,
         timed=timed,
+        play=play,
     )
     return str(vis.static_html())
 
@@ -615,6 +622,7 @@ def export_html(
     repetitions: int = 1,
     server: MeshcatServer | None = None,
     timed: TimedMotion | None = None,
+    play: bool = True,
 ) -> Path:
     """Write :func:`plan_html`'s page to ``file``; it plays from ``file://``.
 
@@ -629,6 +637,7 @@ def export_html(
         repetitions: How many times the animation plays.
         server: A running server to draw into; a private one is started and stopped if omitted.
         timed: The plan's trajectory: the motion plays at its own time, not ``duration``.
+        play: Play as soon as the page loads; otherwise open at the start, paused.
 
     Returns:
         The path written.
@@ -643,6 +652,7 @@ def export_html(
         repetitions=repetitions,
         server=server,
         timed=timed,
+        play=play,
     )
     out = Path(file)
     out.write_text(html, encoding="utf-8")
