@@ -436,14 +436,16 @@ RRT_TIME_LIMIT = 10.0
 ``peers/run_peers.py`` [s]."""
 
 
-def rrt_summaries(runs: int, peers: Sequence[Path]) -> list[RrtRow]:
+def rrt_summaries(
+    runs: int, peers: Sequence[Path], time_limit: float = RRT_TIME_LIMIT
+) -> list[RrtRow]:
     """RRT-Connect on P1–P4: armplan's ``rrtconnect`` beside pyroboplan's RRT-Connect.
 
     armplan: ``runs`` warm requests per problem (seeds 0 … runs − 1), the wall time of the
     executor's plan call (IK of the goal included, the trajectory left out), judged by
     :mod:`clearance`; on P4 also CLF-CBF alone and CLF-CBF with its fallback; every request
-    with pyroboplan's time cap (:data:`RRT_TIME_LIMIT`) as its ``time_limit``. pyroboplan: its
-    runs in ``peers`` (``run_peers.py``), its IK included.
+    with ``time_limit`` [s] (pyroboplan's time cap :data:`RRT_TIME_LIMIT` unless told).
+    pyroboplan: its runs in ``peers`` (``run_peers.py``), its IK included.
     """
     found: dict[tuple[str, str], Summary] = {}
     for path in peers:
@@ -452,7 +454,7 @@ def rrt_summaries(runs: int, peers: Sequence[Path]) -> list[RrtRow]:
                 found[(summary.problem, summary.planner)] = summary
     rows = []
     for problem in (*problems(), wall_problem()):
-        capped = {"time_limit": RRT_TIME_LIMIT}
+        capped = {"time_limit": time_limit}
         kinds: list[tuple[str, dict[str, Any]]] = [
             ("armplan rrtconnect", {"planner": "rrtconnect", **capped})
         ]

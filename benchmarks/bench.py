@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import socket
 import statistics
 import subprocess
@@ -551,7 +552,10 @@ STREAM_WATCHDOG_S = 0.1
 
 
 def filter_part(n: int, stream_s: float) -> list[str]:
-    """Filter queries against raw echoes of the same payload, and streams at their rates.
+    """Filter queries and echoes, streams at their rates, a quiet stream's stop, a worker's loss.
+
+    The filter queries alternate with raw echoes of the same payload; the last rows time a
+    quiet stream's stop by its watchdog and how soon a stream sees its killed worker lost.
 
     Args:
         n: ``10 n`` alternating filter queries and echoes per robot.
@@ -570,6 +574,8 @@ def filter_part(n: int, stream_s: float) -> list[str]:
                 raw.close()  # type: ignore[no-untyped-call]
             lines += [_stream_rate(client, name, stream_s) for name in STREAM_RATES]
             lines.append(_world_update(client, max(n // 2, 5)))
+            lines.append(_watchdog_stop(client, max(n // 5, 5)))
+            lines.append(_worker_loss(client, max(n // 20, 3)))
     finally:
         service.stop()
     return lines
@@ -658,6 +664,69 @@ def _world_update(client: PlanClient, rounds: int) -> str:
         times.append(time.perf_counter() - t)
     return (
         f"worlds   shared world update until every worker holds it ({rounds}): {quantiles(times)}"
+    )
+
+
+def _watchdog_stop(client: PlanClient, rounds: int) -> str:
+    """Time a quiet stream's stop: from its last state to its ``stopped`` command's arrival.
+
+    Each round opens a Panda stream with the watchdog :data:`STREAM_WATCHDOG_S`, sends ten
+    states and then none; the figure is how long after the watchdog the last command came.
+    """
+    late = []
+    for _ in range(rounds):
+        stopped: list[float] = []
+
+        def arrived(command: StreamCommand, at: float, into: list[float] = stopped) -> None:
+            if command.status == "stopped":
+                into.append(at)
+
+        opening = {"robot": "panda", "world": FILTER_CELL, "watchdog_s": STREAM_WATCHDOG_S}
+        with client.open_stream(opening, on_command=arrived) as stream:
+            sent = time.monotonic()
+            for _ in range(10):
+                sent = time.monotonic()
+                stream.step(FILTER_START, qdot_ref=[0.0] * 7, timeout=1.0)
+            deadline = sent + 10 * STREAM_WATCHDOG_S + 5.0
+            while not stopped and time.monotonic() < deadline:
+                time.sleep(0.001)
+        if not stopped:
+            raise SystemExit("a quiet stream was not stopped by its watchdog")
+        late.append(stopped[0] - sent - STREAM_WATCHDOG_S)
+    return (
+        f"stream   watchdog {STREAM_WATCHDOG_S * 1e3:.0f} ms: a quiet stream's stop arrives "
+        f"after its watchdog plus {quantiles(late)} ({rounds} streams; target ≤ 20 ms)"
+    )
+
+
+def _worker_loss(client: PlanClient, rounds: int) -> str:
+    """Time how soon a stream reports its killed worker lost (SIGKILL to ``lost_at``).
+
+    Each round opens a stream on the service's one worker, kills that worker by its PID and
+    waits for the supervisor's replacement before the next round.
+    """
+    lost = []
+    for _ in range(rounds):
+        opening = {"robot": "panda", "world": FILTER_CELL, "watchdog_s": 10.0}
+        with client.open_stream(opening) as stream:
+            stream.step(FILTER_START, qdot_ref=[0.0] * 7, timeout=5.0)
+            pid = next(h.pid for h in client.health() if h.worker == stream.worker)
+            killed = time.monotonic()
+            os.kill(pid, signal.SIGKILL)
+            while stream.lost_at is None and time.monotonic() < killed + 10.0:
+                time.sleep(0.0005)
+            if stream.lost_at is None:
+                raise SystemExit(f"the killed worker {stream.worker} was never reported lost")
+            lost.append(stream.lost_at - killed)
+        deadline = time.monotonic() + 120.0
+        while stream.worker in client.workers() or not client.workers():
+            if time.monotonic() > deadline:
+                raise SystemExit("the supervisor did not replace the killed worker")
+            time.sleep(0.1)
+        client.workers(1, timeout=120.0)
+    return (
+        f"stream   killed worker: reported lost {quantiles(lost)} after its SIGKILL "
+        f"({rounds} kills; target ≤ 100 ms)"
     )
 
 

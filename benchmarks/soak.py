@@ -10,7 +10,10 @@ trajectories; RRT-Connect; progress replies; a shared world by name), IK, sweeps
 queries, filter streams opened, driven and closed, shared world updates, and bad requests that
 must be answered with their error code. Every second, each worker's resident memory, open file
 descriptors and threads are read from /proc by its PID (the supervisor's too, which carries
-the service's zenoh session).
+the service's zenoh session). The threads of zenoh's runtime pools (named ``app-N``, ``net-N``,
+``rx-N``, ``tx-N``, ``acc-N``) are counted apart: a pool starts threads while the load keeps
+it busy and ends them once they idle, up to the pool's configured most, so their count
+follows the load, not a leak; ``threads`` are the process's other threads.
 
 Definitions (``--warm-up`` and ``--window`` change them):
 
@@ -27,8 +30,8 @@ Checks (the script exits 1 when one fails):
 
 - memory: each process's largest RSS in the last window is less than 10 % above its median
   RSS in the first window;
-- flat: each process's largest count of open file descriptors (threads) in the last window is
-  at most its largest in the first window + 8 (+ 2);
+- flat: each process's largest count of open file descriptors (threads outside zenoh's
+  runtime pools) in the last window is at most its largest in the first window + 8 (+ 2);
 - latency: the p99 of the last window's requests (every kind, by when they started) is at most
   1.5 × the first window's;
 - replies: every request got a reply of its kind whose ``id`` is its own, from a worker of the
@@ -37,16 +40,23 @@ Checks (the script exits 1 when one fails):
   code: anything else (another code, no reply, a reply that does not follow protocol v1) is a
   failure, and there must be none;
 - workers: the same worker PIDs at the end as at the start (none died and was replaced), and
-  their own counts of plan, sweep and IK requests answered and rejected equal the clients';
+  their own counts of plan, sweep and IK requests answered and rejected, read once no worker
+  holds a request any more, equal the clients'. An attempt a client gave up and sent to
+  another worker (``PlanClient.retries``: a reply that did not come, a worker that seemed
+  gone) is still counted by the worker that had it, once it ends there: with retries, each
+  of the workers' counts is at least the clients', and their sum at most the clients' sum
+  plus the retries;
 - coverage: every kind of the mix ran.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import random
+import re
 import signal
 import sys
 import threading
@@ -101,6 +111,10 @@ SHARED_WORLD: Final = "bench"
 STREAM_STATES: Final = 20
 """States a stream of the mix sends before it is closed."""
 PAGE: Final = os.sysconf("SC_PAGE_SIZE")
+POOL_THREAD: Final = re.compile(r"(app|net|rx|tx|acc)-\d+")
+"""The names of the threads of zenoh's runtime pools (their count follows the load)."""
+DRAIN_TIMEOUT_S: Final = 120.0
+"""How long the workers may take to end the requests they still hold after the run [s]."""
 
 WORLD = bench.WORLD
 FILTERS: Final = bench.FILTERS
@@ -271,27 +285,30 @@ class Sample:
         at: When, since the load started [s].
         rss: Resident memory [bytes].
         fds: Open file descriptors.
-        threads: Threads.
+        threads: Threads outside zenoh's runtime pools.
+        pool_threads: Threads of zenoh's runtime pools (see :data:`POOL_THREAD`).
     """
 
     at: float
     rss: int
     fds: int
     threads: int
+    pool_threads: int = 0
 
 
 def read_process(pid: int, at: float) -> Sample | None:
     """Process ``pid``'s RSS, open descriptors and threads, or ``None`` once it is gone."""
     try:
         statm = Path(f"/proc/{pid}/statm").read_text().split()
-        status = Path(f"/proc/{pid}/status").read_text()
         fds = len(os.listdir(f"/proc/{pid}/fd"))
+        names = []
+        for task in os.listdir(f"/proc/{pid}/task"):
+            with contextlib.suppress(OSError):  # a thread that ended meanwhile
+                names.append(Path(f"/proc/{pid}/task/{task}/comm").read_text().strip())
     except OSError:
         return None
-    threads = next(
-        int(line.split()[1]) for line in status.splitlines() if line.startswith("Threads:")
-    )
-    return Sample(at, int(statm[1]) * PAGE, fds, threads)
+    pool = sum(1 for name in names if POOL_THREAD.fullmatch(name))
+    return Sample(at, int(statm[1]) * PAGE, fds, len(names) - pool, pool)
 
 
 def _stat(pid: int) -> list[str] | None:
@@ -327,6 +344,7 @@ class Call:
         outcome: The plan's status, or the error code it got.
         answered: Plan, sweep and IK replies it got (the workers count them).
         rejected: Plan, sweep and IK error replies it got.
+        retried: Attempts its client gave up and sent to another worker.
     """
 
     kind: str
@@ -336,6 +354,7 @@ class Call:
     outcome: str
     answered: int = 0
     rejected: int = 0
+    retried: int = 0
 
 
 @dataclass(frozen=True)
@@ -564,6 +583,7 @@ def drive(driver: Driver, kinds: Sequence[str], start: float, stop: threading.Ev
             if stop.is_set():
                 return
             began = time.monotonic()
+            retries = driver.client.retries
             try:
                 outcome = ACTIONS[kind](driver)
             except PlanError as exc:
@@ -575,7 +595,7 @@ def drive(driver: Driver, kinds: Sequence[str], start: float, stop: threading.Ev
             ended = time.monotonic()
             shared.record(
                 Call(kind, began - start, ended - began, outcome.failure, outcome.outcome,
-                     outcome.answered, outcome.rejected)
+                     outcome.answered, outcome.rejected, driver.client.retries - retries)
             )  # fmt: skip
 
 
@@ -700,19 +720,52 @@ def reply_checks(calls: Sequence[Call]) -> list[Check]:
 def worker_checks(
     before: Sequence[HealthReply], after: Sequence[HealthReply], calls: Sequence[Call]
 ) -> list[Check]:
-    """Same workers and PIDs at the end, and their counts of planned requests equal ours."""
+    """Same workers and PIDs at the end, and their counts of planned requests equal ours.
+
+    ``after`` is read once no worker holds a request. Every attempt a client gave up and sent
+    elsewhere (``retried``) may be counted by the worker that had it as well: with retries,
+    the workers' counts may exceed the clients' by at most the retries (see the module).
+    """
     pids = sorted(h.pid for h in before)
     now = sorted(h.pid for h in after)
     same = sorted((h.worker, h.pid) for h in before) == sorted((h.worker, h.pid) for h in after)
     answered = sum(h.answered for h in after) - sum(h.answered for h in before)
     rejected = sum(h.rejected for h in after) - sum(h.rejected for h in before)
     ours = (sum(c.answered for c in calls), sum(c.rejected for c in calls))
+    retried = sum(c.retried for c in calls if c.answered or c.rejected)
+    held = sum(h.pending for h in after)
+    figure = f"answered {answered}, rejected {rejected}; clients {ours[0]}, {ours[1]}"
+    if retried:
+        figure += f" after {retried} retried attempt(s)"
+        limit = "each ≥ the clients', the sum ≤ theirs + the retries"
+        counted = (
+            answered >= ours[0]
+            and rejected >= ours[1]
+            and answered + rejected <= ours[0] + ours[1] + retried
+        )
+    else:
+        limit, counted = "equal", (answered, rejected) == ours
+    if held:
+        figure += f"; {held} still held"
     return [
         Check("same workers", "workers", f"pids {pids} → {now}", "unchanged", same),
-        Check("requests counted", "workers",
-              f"answered {answered}, rejected {rejected}; clients {ours[0]}, {ours[1]}",
-              "equal", (answered, rejected) == ours),
+        Check("requests counted", "workers", figure, limit, counted and not held),
     ]  # fmt: skip
+
+
+def drained_health(probe: PlanClient, workers: int, timeout: float) -> list[HealthReply]:
+    """The workers' health once none holds a request (or the last reading at ``timeout``).
+
+    After the run, a worker may still plan an attempt its client gave up (a cancelled request
+    ends at its next step): its counts are read once it ended.
+    """
+    deadline = time.monotonic() + timeout
+    while True:
+        health = probe.health()
+        drained = len(health) == workers and not any(h.pending for h in health)
+        if drained or time.monotonic() > deadline:
+            return health
+        time.sleep(0.1)
 
 
 @dataclass(frozen=True)
@@ -857,7 +910,7 @@ def run_soak(
             probe.put_world(SHARED_WORLD, bench.FILTER_CELL, timeout=30.0)
             shared = Shared(workers)
             calls, samples, gone = _load(options, service, before, shared, on_tick)
-            after = probe.health()
+            after = drained_health(probe, options.workers, DRAIN_TIMEOUT_S)
     finally:
         service.stop()
         stop_workers(worker_pids)
@@ -990,7 +1043,7 @@ def figures(result: SoakResult) -> dict[str, Any]:
         "checks": [vars(c) for c in result.checks],
         "pids": dict(result.pids),
         "samples": {
-            name: [[s.at, s.rss, s.fds, s.threads] for s in samples]
+            name: [[s.at, s.rss, s.fds, s.threads, s.pool_threads] for s in samples]
             for name, samples in result.samples.items()
         },
         "kinds": kinds,

@@ -3,7 +3,8 @@
 Each row runs its command in a fresh interpreter ``--runs`` times (after one unmeasured run that
 warms the file cache and writes the bytecode) and prints the median and the fastest wall time
 beside its target, and whether the run loaded any of the planning stack (Pinocchio, coal, OMPL,
-TOPP-RA, matplotlib, meshcat): a client loads none of them. A baseline row, the bare
+TOPP-RA, matplotlib, meshcat): a client loads none of them. Bytecode is written and read as on
+any installation, whatever ``PYTHONDONTWRITEBYTECODE`` says here. A baseline row, the bare
 interpreter (``python -c pass``), says what of each time is Python's own start-up::
 
     python benchmarks/startup.py [--runs 15]
@@ -13,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import subprocess
 import sys
@@ -85,6 +87,7 @@ def run_once(case: Case) -> tuple[float, tuple[str, ...]]:
     Raises:
         RuntimeError: The program failed.
     """
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
     began = time.perf_counter()
     done = subprocess.run(
         [sys.executable, "-c", REPORT + case.code, *case.args],
@@ -92,6 +95,7 @@ def run_once(case: Case) -> tuple[float, tuple[str, ...]]:
         text=True,
         timeout=120,
         check=False,
+        env=env,
     )
     took = time.perf_counter() - began
     if done.returncode != 0:

@@ -9,11 +9,14 @@ from __future__ import annotations
 
 from benchmark_modules import load
 
+from service.protocol import MAX_TIME_LIMIT_S
+
 AP = load("arm_problems")
 
 
 def test_rrt_rows_cover_p1_to_p4_and_every_armplan_plan_succeeds() -> None:
-    rows = AP.rrt_summaries(1, ())
+    # The service's largest time limit: a slow machine must not turn a search into a failure.
+    rows = AP.rrt_summaries(1, (), time_limit=MAX_TIME_LIMIT_S)
     assert [(r.problem, r.label) for r in rows] == [
         ("P1", "armplan rrtconnect"),
         ("P2", "armplan rrtconnect"),

@@ -11,6 +11,7 @@ import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -40,10 +41,10 @@ from service.cancel import (
 from service.planning import PlanExecutor, parse_request
 from service.ports import free_port, tcp_endpoint
 
-LONG: dict[str, Any] = long_plan(20000)
+LONG: dict[str, Any] = long_plan(20000, fallback="none", trajectory=False)
 """A Panda whole-body CLF-CBF plan among 64 boxes toward a goal beyond its reach, which never
-meets its tolerance: about 1.3 ms a step on the test machine, so 20,000 steps take ~26 s (the
-30 s deadline bounds it)."""
+meets its tolerance and takes all its 20,000 steps (a few seconds; each test that needs its
+time measures it in the same run)."""
 SHORT: dict[str, Any] = {
     "robot": "point",
     "planner": "potential",
@@ -51,12 +52,13 @@ SHORT: dict[str, Any] = {
     "goal": [8.25, 0.0],
 }
 TWO_LINK: dict[str, Any] = {**SHORT, "robot": "two_link", "start": [2.35, 1.27]}
-ANSWER_BOUND_S = 5.0
-"""Generous bound on the short plan's answer once the long one is cancelled [s]; the long
-plan alone keeps the worker busy for far longer."""
-KILLED_BOUND_S = 8.0
-"""Bound from a client's SIGKILL to the answer of the next client's short plan [s]: the
-worker sees the killed client's token disappear, well before the long plan's ~26 s."""
+GIVE_UP_SHARE = 0.2
+"""When a client gives up on :data:`LONG` (stops waiting, closes, is interrupted or killed),
+as a share of the time the same plan takes uncancelled, measured in the same run."""
+ANSWERED_SHARE = 0.7
+"""The short plan a next client asks for once :data:`LONG` is given up is answered before
+this share of :data:`LONG`'s uncancelled time has passed since :data:`LONG` was asked for:
+uncancelled, it would hold the one worker for all of that time."""
 KILLED_CLIENT = """
 import json, sys
 from clients import PlanClient
@@ -69,16 +71,43 @@ with PlanClient(**json.loads(sys.argv[1]), attempts=1, discovery_timeout=30.0) a
 ``json.loads(argv[2])`` and prints its client id first (the test kills it while it waits)."""
 
 
+@dataclass(frozen=True)
+class KilledClient:
+    """A client process killed while its :data:`LONG` plan was planning.
+
+    Attributes:
+        client_id: Its client id.
+        asked: When it asked for the plan (``time.monotonic``) [s].
+    """
+
+    client_id: str
+    asked: float
+
+
+def uncancelled_time(client: PlanClient) -> float:
+    """The wall time [s] of :data:`LONG` through ``client``, planned to its last step.
+
+    The baseline of the cancel tests: a worker that kept planning a given-up :data:`LONG`
+    would be busy for this long.
+    """
+    began = time.monotonic()
+    reply = client.plan(LONG, timeout=120.0)
+    took = time.monotonic() - began
+    assert reply.status is Status.MAX_STEPS and reply.steps == LONG["nb_steps"] - 1, reply.reason
+    return took
+
+
 @contextmanager
-def killed_client(client: dict[str, Any], log: Path) -> Iterator[str]:
-    """Run :data:`KILLED_CLIENT` asking for :data:`LONG`; SIGKILL it 1 s after it asked.
+def killed_client(client: dict[str, Any], log: Path, after: float) -> Iterator[KilledClient]:
+    """Run :data:`KILLED_CLIENT` asking for :data:`LONG`; SIGKILL it ``after`` [s] later.
 
     Args:
         client: The keyword arguments of its ``PlanClient`` (JSON values).
         log: Where its standard error goes.
+        after: How long after it asked it is killed [s].
 
     Yields:
-        Its client id, once it is killed (the block then times what follows).
+        It, once it is killed.
     """
     command = [sys.executable, "-c", KILLED_CLIENT, json.dumps(client), json.dumps(LONG)]
     with log.open("wb") as err:
@@ -88,12 +117,13 @@ def killed_client(client: dict[str, Any], log: Path) -> Iterator[str]:
     try:
         assert process.stdout is not None
         client_id = process.stdout.readline().decode().strip()
+        asked = time.monotonic()  # it asks for the plan once it printed its id
         assert client_id, log.read_text()
-        time.sleep(1.0)  # the long plan is planning
+        time.sleep(after)  # the long plan is planning
         assert process.poll() is None, log.read_text()
         os.kill(process.pid, signal.SIGKILL)  # no cancel message, no close
         process.wait(10.0)
-        yield client_id
+        yield KilledClient(client_id, asked)
     finally:
         if process.poll() is None:
             process.kill()
@@ -132,17 +162,24 @@ def test_a_set_flag_stops_the_compiled_loop_at_its_first_step(executor: PlanExec
 def test_a_flag_set_during_a_compiled_plan_stops_it(executor: PlanExecutor) -> None:
     problem, descent = _long_problem(executor)
     flag = CancelFlag()
-    timer = threading.Timer(0.5, flag.set, ("set by another thread",))
+    set_at: list[float] = []
+
+    def cancel() -> None:
+        set_at.append(time.perf_counter())
+        flag.set("set by another thread")
+
+    timer = threading.Timer(0.5, cancel)
     began = time.perf_counter()
     timer.start()
     result = planners.ClfCbfPlanner(descent, ClfCbfParams()).plan(problem, flag)
-    took = time.perf_counter() - began
+    returned = time.perf_counter()
     timer.join()
     assert result.status is Status.CANCELLED
     assert 0 < result.steps < descent.nb_steps - 1
     assert result.failed_step == result.steps
     assert len(result.path) == result.steps + 1
-    assert took < 0.5 + 2.0
+    # It ends soon after the flag: in less time than it had planned before the flag was set.
+    assert set_at and returned - set_at[0] < set_at[0] - began, (began, set_at, returned)
     assert "set by another thread" in result.reason
 
 
@@ -246,13 +283,20 @@ def service(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RunningProcess
         yield proc
 
 
-def _short_plan_time(endpoint: str) -> float:
+@pytest.fixture(scope="module")
+def long_s(service: RunningProcess) -> float:
+    """:data:`LONG`'s uncancelled wall time on the service's worker [s]."""
+    with PlanClient(service.listening, discovery_timeout=30.0) as client:
+        return uncancelled_time(client)
+
+
+def _short_plan_answered(endpoint: str) -> float:
+    """Ask a new client's short plan of ``endpoint``; when it was answered (monotonic) [s]."""
     with PlanClient(endpoint, discovery_timeout=30.0) as client:
-        began = time.monotonic()
         reply = client.plan(SHORT, timeout=60.0)
-        took = time.monotonic() - began
+        answered = time.monotonic()
     assert reply.status is Status.CONVERGED
-    return took
+    return answered
 
 
 def _wait_until_planning(endpoint: str, bound: float = 30.0) -> None:
@@ -266,19 +310,25 @@ def _wait_until_planning(endpoint: str, bound: float = 30.0) -> None:
     raise AssertionError(f"no worker of {endpoint} took the request within {bound} s")
 
 
-def test_a_client_that_stops_waiting_cancels_its_plan(service: RunningProcess) -> None:
+def test_a_client_that_stops_waiting_cancels_its_plan(
+    service: RunningProcess, long_s: float
+) -> None:
     with (
         PlanClient(service.listening, attempts=1, discovery_timeout=30.0) as client,
         pytest.raises(ServiceUnavailableError, match=r"no reply|Timeout"),
     ):
-        client.plan(LONG, timeout=1.0)
-    assert _short_plan_time(service.listening) < ANSWER_BOUND_S
+        client.workers(1, timeout=30.0)
+        asked = time.monotonic()
+        client.plan(LONG, timeout=GIVE_UP_SHARE * long_s)
+    answered = _short_plan_answered(service.listening)
+    assert answered - asked < ANSWERED_SHARE * long_s, (answered - asked, long_s)
     assert "Traceback" not in service.log_after("the client stopped waiting")
 
 
-def test_a_client_that_closes_cancels_its_plan(service: RunningProcess) -> None:
+def test_a_client_that_closes_cancels_its_plan(service: RunningProcess, long_s: float) -> None:
     client = PlanClient(service.listening, attempts=1, discovery_timeout=30.0)
     client.open()
+    client.workers(1, timeout=30.0)
     failures: list[BaseException] = []
 
     def ask() -> None:
@@ -288,17 +338,19 @@ def test_a_client_that_closes_cancels_its_plan(service: RunningProcess) -> None:
             failures.append(exc)
 
     asking = threading.Thread(target=ask)
+    asked = time.monotonic()
     asking.start()
-    time.sleep(1.0)
+    time.sleep(GIVE_UP_SHARE * long_s)
     client.close()
     asking.join(30.0)
     assert not asking.is_alive()
-    assert _short_plan_time(service.listening) < ANSWER_BOUND_S
+    answered = _short_plan_answered(service.listening)
+    assert answered - asked < ANSWERED_SHARE * long_s, (answered - asked, long_s)
     service.log_after("the client closed")
 
 
 def test_ctrl_c_of_armplan_plan_exits_130_and_frees_the_worker(
-    service: RunningProcess, tmp_path: Path
+    service: RunningProcess, long_s: float, tmp_path: Path
 ) -> None:
     command = plan_command("--request", "-", "--connect", service.listening)
     request = tmp_path / "long.json"
@@ -309,6 +361,7 @@ def test_ctrl_c_of_armplan_plan_exits_130_and_frees_the_worker(
         )
     try:
         _wait_until_planning(service.listening)  # the command sent it and waits for the reply
+        planning = time.monotonic()  # at most one health poll after the plan began
         assert process.poll() is None
         process.send_signal(signal.SIGINT)
         out, err = process.communicate(timeout=10.0)
@@ -321,18 +374,19 @@ def test_ctrl_c_of_armplan_plan_exits_130_and_frees_the_worker(
     assert len(lines) == 1, err
     assert "interrupted" in lines[0]
     assert b"Traceback" not in err + out
-    assert _short_plan_time(service.listening) < ANSWER_BOUND_S
+    answered = _short_plan_answered(service.listening)
+    assert answered - planning < ANSWERED_SHARE * long_s, (answered - planning, long_s)
     service.log_after("the client was interrupted")
 
 
 def test_a_killed_client_s_plan_is_cancelled_when_its_token_disappears(
-    service: RunningProcess, tmp_path: Path
+    service: RunningProcess, long_s: float, tmp_path: Path
 ) -> None:
-    with killed_client({"connect": service.listening}, tmp_path / "client.log") as client_id:
-        killed = time.monotonic()
-        _short_plan_time(service.listening)
-        assert time.monotonic() - killed < KILLED_BOUND_S
-    service.log_after(f"the client {client_id} went away: cancelled request(s)")
+    connect = {"connect": service.listening}
+    with killed_client(connect, tmp_path / "client.log", GIVE_UP_SHARE * long_s) as killed:
+        answered = _short_plan_answered(service.listening)
+    assert answered - killed.asked < ANSWERED_SHARE * long_s, (answered - killed.asked, long_s)
+    service.log_after(f"the client {killed.client_id} went away: cancelled request(s)")
     assert "Traceback" not in service.log_after("answered cancelled request")
 
 

@@ -208,9 +208,10 @@ def test_a_router_without_workers_says_so_at_once(
     assert "no reply" not in done.stderr
     assert elapsed >= DEFAULT_DISCOVERY_S  # it waited for a worker to register
     # The discovery wait and nothing more (no further attempts): beyond the short run, whose
-    # start-up is the same, it took the difference of the waits, not attempts × timeouts.
+    # start-up is the same, it took the difference of the waits, and less than one more wait
+    # on top (a second attempt would wait for discovery again).
     extra = elapsed - discovery_waits["short"][1] - (DEFAULT_DISCOVERY_S - SHORT_DISCOVERY_S)
-    assert extra < 2.5, extra
+    assert extra < DEFAULT_DISCOVERY_S, extra
 
 
 def test_a_shorter_discovery_wait_fails_sooner(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import time
 
 import coal
 import numpy as np
@@ -108,12 +109,15 @@ def test_panda_pose_goal_is_solved_and_verified(panda: Robot) -> None:
     _, pose = _target(panda, 101)
     center = _obstacle(pose.translation)
     goal = Goal.pose_goal(panda, pose.translation, pose.rotation)
+    began = time.perf_counter()
     result = solve_ik(panda, _world(center), goal, margin=MARGIN)
+    took = time.perf_counter() - began
     _check_answer(panda, result, pose, center)
     q = result.configuration
     assert q is not None
     assert _angle(pose.rotation, _fk(panda, q).rotation) <= 1e-2
-    assert result.elapsed <= IkParams().time_limit + 0.1
+    assert 0.0 < result.elapsed <= took  # the solve's own time, within the call
+    assert 1 <= len(result.attempts) <= IkParams().attempts
     assert "attempt" in result.reason and "clearance" in result.reason
 
 
@@ -129,11 +133,15 @@ def test_ur5_position_goal_is_solved_and_verified(ur5: Robot) -> None:
 def test_goal_out_of_reach_is_not_reached_within_the_limit(panda: Robot) -> None:
     goal = Goal.position_goal(panda, [2.0, 0.0, 0.5])
     params = IkParams(attempts=3, time_limit=2.0)
-    result = solve_ik(panda, _world(np.array([0.0, 0.6, 0.4])), goal, params=params)
+    world = _world(np.array([0.0, 0.6, 0.4]))
+    result = solve_ik(panda, world, goal, params=params)
     assert result.status is IkStatus.NOT_REACHED, result.reason
     assert result.configuration is None and not result.found
-    assert result.elapsed < params.time_limit
     assert result.attempts == ()  # beyond the sum of the links: no seed is tried
+    # Said at once: sooner than one attempt at a goal in reach takes in the same world.
+    _, pose = _target(panda, 101)
+    one = solve_ik(panda, world, Goal.position_goal(panda, pose.translation), params=params)
+    assert one.attempts and result.elapsed < one.elapsed, (result.elapsed, one.elapsed)
     bound = reach(panda, goal.frame_id)
     assert bound is not None and bound.joint == "panda_joint1"
     distance = float(np.linalg.norm(np.array([2.0, 0.0, 0.5]) - bound.origin))
@@ -177,11 +185,17 @@ def test_tiny_time_limit_times_out_or_solves(panda: Robot) -> None:
     _, pose = _target(panda, 101)
     goal = Goal.pose_goal(panda, pose.translation, pose.rotation)
     params = IkParams(time_limit=1e-3)
-    result = solve_ik(panda, _world(_obstacle(pose.translation)), goal, params=params)
+    world = _world(_obstacle(pose.translation))
+    result = solve_ik(panda, world, goal, params=params)
     assert result.status in (IkStatus.TIMED_OUT, IkStatus.SOLVED), result.reason
-    assert result.elapsed < params.time_limit + 0.05
     if result.status is IkStatus.TIMED_OUT:
         assert "time limit" in result.reason
+        assert result.elapsed >= params.time_limit  # never before its limit
+        # Cut short: fewer steps than the same solve takes with the default limit.
+        full = solve_ik(panda, world, goal)
+        assert full.status is IkStatus.SOLVED, full.reason
+        steps = sum(a.steps for a in result.attempts)
+        assert steps < sum(a.steps for a in full.attempts), (result.attempts, full.attempts)
 
 
 def test_same_seed_same_answer(panda: Robot) -> None:

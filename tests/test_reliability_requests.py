@@ -375,8 +375,8 @@ def test_a_request_queued_behind_a_cancelled_plan_is_not_waited_for(
         release.set()
         held.stop()
     # No queue notice for a cancelled plan ahead (it ends at its next step): one attempt's
-    # timeout, not the MAX_TIME_LIMIT_S a notice would add.
-    assert timeout <= waited < MAX_TIME_LIMIT_S / 2
+    # timeout, given up before the MAX_TIME_LIMIT_S a notice would add had passed.
+    assert timeout <= waited < MAX_TIME_LIMIT_S
 
 
 def test_the_client_library_reports_a_too_large_time_limit(service: RunningProcess) -> None:

@@ -19,7 +19,7 @@ import pytest
 import zenoh
 from reliability_support import ask, comparable, encode
 from secure_deployment import CLIENT_USER, WORKER_USER, Deployment
-from test_cancel import KILLED_BOUND_S, killed_client
+from test_cancel import ANSWERED_SHARE, GIVE_UP_SHARE, killed_client, uncancelled_time
 from zenoh_fixtures import (
     RunningProcess,
     configured_router_command,
@@ -234,16 +234,20 @@ def test_a_killed_client_s_plan_is_cancelled_through_the_router(
     secured: Secured, tmp_path: Path
 ) -> None:
     config = secured.deployment.node_config(CLIENT_USER)
-    with killed_client({"config_file": str(config)}, tmp_path / "client.log") as client_id:
-        killed = time.monotonic()
+    with PlanClient(config_file=config) as client:
+        client.workers(1, timeout=WAIT_S)
+        long_s = uncancelled_time(client)  # how long the worker would be busy uncancelled
+    after = GIVE_UP_SHARE * long_s
+    with killed_client({"config_file": str(config)}, tmp_path / "client.log", after) as killed:
         with PlanClient(config_file=config) as client:
             client.workers(1, timeout=WAIT_S)
             reply = client.plan(REQUEST, timeout=60.0)
-        took = time.monotonic() - killed
+        answered = time.monotonic()
     assert reply.worker == secured.worker_id
-    assert took < KILLED_BOUND_S
+    # Answered while the killed client's plan, had it not been cancelled, would still run.
+    assert answered - killed.asked < ANSWERED_SHARE * long_s, (answered - killed.asked, long_s)
     log = secured.worker.log_text()
-    assert f"the client {client_id} went away: cancelled request(s)" in log
+    assert f"the client {killed.client_id} went away: cancelled request(s)" in log
 
 
 def test_shared_worlds_and_filter_streams_pass_the_access_control(secured: Secured) -> None:

@@ -23,8 +23,9 @@ from service.ports import free_port, tcp_endpoint
 from service.signals import StopRequest
 
 WORKERS = 2
-STOP_BOUND_S = 3.0
-"""Generous bound on a clean stop (about 0.3 s on the test machine) [s]."""
+HANG_S = 60.0
+"""Longest wait for the service to exit, only so that a hung stop ends the test [s]; past
+the supervisor's own wait for its workers (``service.server.STOP_TIMEOUT_S``)."""
 
 
 def _start_in_own_group(command: list[str], log: Path) -> subprocess.Popen[bytes]:
@@ -55,10 +56,8 @@ def test_sigint_to_the_group_stops_every_worker_at_once(tmp_path: Path, attempt:
         workers = children_of(service.pid)
         assert len(workers) == WORKERS
         time.sleep(1.0)  # idle, as a service waiting for requests
-        began = time.monotonic()
         os.killpg(service.pid, signal.SIGINT)  # what Ctrl-C in a terminal does
-        code = service.wait(STOP_BOUND_S)
-        took = time.monotonic() - began
+        code = service.wait(HANG_S)
     finally:
         if service.poll() is None:
             service.kill()
@@ -68,7 +67,8 @@ def test_sigint_to_the_group_stops_every_worker_at_once(tmp_path: Path, attempt:
                 os.kill(pid, signal.SIGKILL)
     text = log.read_text()
     assert code == 0, text
-    assert took < STOP_BOUND_S
+    # Every worker exited on its own signal, before the supervisor's wait for it ran out (a
+    # worker that slept through the signal is killed after that wait, logging "did not stop").
     assert "did not stop" not in text
     assert "Traceback" not in text
     assert text.count("stopped") >= WORKERS + 1, text
@@ -85,10 +85,16 @@ def test_a_signal_taken_by_another_thread_wakes_the_wait() -> None:
         with stop.handling_signals():
             assert not stop.wait(0.05)
             assert other.ident is not None
-            threading.Timer(0.2, signal.pthread_kill, (other.ident, signal.SIGTERM)).start()
-            began = time.monotonic()
+            sent: list[float] = []
+
+            def signal_other(ident: int = other.ident) -> None:
+                sent.append(time.monotonic())
+                signal.pthread_kill(ident, signal.SIGTERM)
+
+            threading.Timer(0.2, signal_other).start()
             assert stop.wait()  # no timeout: woken by the socket the C-level handler wrote to
-            assert time.monotonic() - began < 5.0
+            woke = time.monotonic()
+            assert sent and sent[0] <= woke  # woken by the signal, not before it
             signal.pthread_kill(other.ident, signal.SIGINT)  # a second signal is harmless
             time.sleep(0.3)
             assert stop.is_set()

@@ -8,11 +8,14 @@ that grows, leaks descriptors or slows down is seen to fail.
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Any
 
 import pytest
 from benchmark_modules import load
+
+from service.protocol import HealthReply
 
 SOAK = load("soak")
 
@@ -64,6 +67,31 @@ def test_growth_leaks_and_slowdowns_fail_their_checks() -> None:
         "replies as documented": False,
         "coverage": False,
     }
+
+
+def test_pool_threads_and_retried_attempts_are_judged_at_their_cause() -> None:
+    windows = SOAK.Windows.of(60.0, None, None)
+    busy = [SOAK.Sample(float(t), 500 * 2**20, 30, 11, 9 if t < 50 else 16) for t in range(60)]
+    assert verdicts(SOAK.process_checks("supervisor", busy, windows))["threads flat"]
+    assert SOAK.read_process(os.getpid(), 0.0).threads >= 1
+
+    def health(answered: int, rejected: int, pending: int = 0) -> Any:
+        return HealthReply(status="ok", worker="w", pid=1, host="h", uptime_s=1.0,
+                           pending=pending, answered=answered, rejected=rejected)  # fmt: skip
+
+    def counted(after: Any, *calls: Any) -> bool:
+        checks = verdicts(SOAK.worker_checks([health(0, 0)], [after], list(calls)))
+        return checks["requests counted"]
+
+    plain = SOAK.Call("potential", 1.0, 0.1, None, "converged", 1, 0)
+    retried = SOAK.Call("potential", 2.0, 0.1, None, "converged", 1, 0, 1)
+    assert counted(health(1, 0), plain)
+    assert not counted(health(2, 0), plain)  # a count without a retry to explain it
+    assert not counted(health(1, 0, pending=1), plain)  # read while a request is held
+    assert counted(health(3, 0), plain, retried)  # the given-up attempt ended on its worker
+    assert counted(health(2, 0), plain, retried)  # or never reached one
+    assert not counted(health(4, 0), plain, retried)
+    assert not counted(health(1, 0), plain, retried)
 
 
 def test_every_option_says_its_default() -> None:
