@@ -56,10 +56,12 @@ lint: $(VENV)/.test
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
 
-# pytest exits 5 when it collects no test: that is a failure here, not a pass.
+# pytest exits 5 when it collects no test: that is a failure here, not a pass. The suite runs on
+# every core (pytest-xdist, pyproject's addopts) and starts many Python processes (services,
+# workers, commands): bytecode is written once, even where PYTHONDONTWRITEBYTECODE is set.
 test: lint system
-	@echo "==> running the test suite (pytest)"
-	$(BIN)/python -m pytest; rc=$$?; \
+	@echo "==> running the test suite (pytest, on every core)"
+	PYTHONDONTWRITEBYTECODE= $(BIN)/python -m pytest; rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "pytest collected no tests" >&2; exit 1; fi; exit $$rc
 
 # pink and pyroboplan on the Panda problems P1–P3 (their own environment benchmarks/peers/.venv,
