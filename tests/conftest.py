@@ -16,6 +16,33 @@ from zenoh_fixtures import RunningProcess, router_command, running, serve_comman
 from clients import PlanClient
 from service.ports import free_port
 
+SLOWEST_FIRST = (
+    "test_soak_short.py",
+    "test_service_viewing.py",
+    "test_reliability_requests.py",
+    "test_service_signals.py",
+    "test_first_hour_cli.py",
+    "test_moveit_service.py",
+    "test_cancel.py",
+    "test_viewer_browser.py",
+    "test_docs_examples.py",
+    "test_light_client.py",
+    "test_figures.py",
+    "test_benchmarks_short.py",
+    "test_service_urdf_fuzz.py",
+    "test_hosts.py",
+    "test_service_zenoh.py",
+    "test_reliability_load.py",
+)
+"""Test files that take longest, run first: the suite runs a file per worker at a time
+(``--dist loadfile``), and long files started last would leave the other core idle."""
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Order the files :data:`SLOWEST_FIRST`, the rest after them in their own order."""
+    rank = {name: k for k, name in enumerate(SLOWEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
+
 
 @pytest.fixture(scope="module")
 def logs(tmp_path_factory: pytest.TempPathFactory) -> Path:
