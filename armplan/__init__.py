@@ -20,6 +20,7 @@ The subpackages (``armplan.goals``, ``armplan.ik``, ``armplan.trajectories``, ``
 from __future__ import annotations
 
 from importlib import import_module
+from importlib.util import find_spec
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
@@ -96,11 +97,13 @@ __all__ = [
 
 
 def __getattr__(name: str) -> Any:
-    """Import a public name on first use (PEP 562)."""
+    """Import a public name, or a subpackage, on first use (PEP 562)."""
     try:
         module, attribute = _EXPORTS[name]
     except KeyError:
-        raise AttributeError(f"module 'armplan' has no attribute {name!r}") from None
+        if find_spec(f"armplan.{name}") is None:
+            raise AttributeError(f"module 'armplan' has no attribute {name!r}") from None
+        return import_module(f"armplan.{name}")  # a subpackage: armplan.ik, armplan.rrt, ...
     value = getattr(import_module(module), attribute)
     globals()[name] = value
     return value

@@ -85,6 +85,11 @@ class Escape:
         return len(self.path) - 1
 
     @property
+    def length(self) -> float:
+        """Joint-space length of the way out [rad] or [m]."""
+        return float(np.linalg.norm(np.diff(self.path, axis=0), axis=1).sum())
+
+    @property
     def end(self) -> FloatArray:
         """The configuration the plan proper starts from."""
         out: FloatArray = self.path[-1]
@@ -129,16 +134,17 @@ def leave_margin(problem: Problem, *, max_steps: int = MAX_STEPS) -> Escape:
         margin=margin + aim,
         self_collision=problem.self_collision,
     )
-    path, d = [q], d0
+    path, d, why = [q], d0, f"the steps ran out ({max_steps})"
     zero = np.zeros(problem.robot.nv)
     lower, upper = problem.robot.lower_limits, problem.robot.upper_limits
     for _ in range(max_steps):
         answer = safety.compute(q, zero)
         if answer.status is FilterStatus.INFEASIBLE:
-            return ended(EscapeStatus.STUCK, path, d, f"the safety filter found no way out: "
-                         f"{answer.reason}")  # fmt: skip
+            why = f"the safety filter found no way out: {answer.reason}"
+            break
         speed = float(np.max(np.abs(answer.qdot)))
         if speed == 0.0:
+            why = "the safety filter asks for no motion"
             break
         dt = min(TIME_STEP, MAX_JOINT_STEP / speed)
         for _ in range(HALVINGS + 1):
@@ -148,6 +154,7 @@ def leave_margin(problem: Problem, *, max_steps: int = MAX_STEPS) -> Escape:
                 break
             dt *= 0.5
         else:
+            why = f"every step, halved {HALVINGS} times, comes closer than the start"
             break
         q, d = moved, d_moved
         path.append(q)
@@ -163,8 +170,8 @@ def leave_margin(problem: Problem, *, max_steps: int = MAX_STEPS) -> Escape:
         EscapeStatus.STUCK,
         path[:1],
         d0,
-        f"no way out of the margin {margin:g} m within {max_steps} steps that keeps every "
-        f"point as far from everything as the start (d = {d0:.4g} m from {label})",
+        f"no way out of the margin {margin:g} m keeps every point as far from everything as "
+        f"the start (d = {d0:.4g} m from {label}): {why}",
     )
 
 
@@ -173,7 +180,8 @@ def prepend(escape: Escape, result: PlanResult, problem: Problem) -> PlanResult:
 
     The way out's points are evaluated like a descent's (tool position, potential, clearance);
     step indices (``failed_step``) and ``steps`` count them too; the CLF slack of its steps is
-    NaN (there is no CLF row on the way out).
+    NaN (there is no CLF row on the way out); a sampling planner's ``raw_path_length`` adds
+    the way out's length.
 
     Args:
         escape: The way out (``left``).
@@ -209,5 +217,5 @@ def prepend(escape: Escape, result: PlanResult, problem: Problem) -> PlanResult:
         slack=slack,
         final_orientation_error=result.final_orientation_error,
         final_joint_error=result.final_joint_error,
-        raw_path_length=result.raw_path_length,
+        raw_path_length=result.raw_path_length + escape.length,
     )

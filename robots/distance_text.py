@@ -10,12 +10,16 @@ import math
 from typing import Final
 
 UNMEASURED_DEPTH: Final = -1e300
-"""A signed distance at or below this (or not finite) is a contact whose depth is unknown [m]."""
+"""A signed distance at or below this (or NaN) is a contact whose depth is unknown [m]."""
 
 
 def measured(distance: float) -> bool:
-    """Whether ``distance`` [m] is a real signed distance (not coal's failed-depth value)."""
-    return math.isfinite(distance) and distance > UNMEASURED_DEPTH
+    """Whether ``distance`` [m] is a real signed distance (not coal's failed-depth value).
+
+    ``inf`` (nothing to be near) is one; NaN and anything at or below :data:`UNMEASURED_DEPTH`
+    are not.
+    """
+    return not math.isnan(distance) and distance > UNMEASURED_DEPTH
 
 
 def distance_text(distance: float) -> str:

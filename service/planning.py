@@ -276,6 +276,11 @@ def check_start(problem: planners.Problem) -> float:
     return distance
 
 
+ESCAPE_TIMING_SHARE: Final = 0.999
+"""The trajectory of a start inside the margin is certified by this share of the start's
+distance (instead of the margin): no point of the timed curve comes closer than the start."""
+
+
 def way_out(problem: planners.Problem, distance: float) -> Escape | None:
     """The way out of the margin of a start ``distance`` [m] > 0 from everything, or ``None``.
 
@@ -287,6 +292,8 @@ def way_out(problem: planners.Problem, distance: float) -> Escape | None:
     if distance > problem.margin:
         return None
     escape = leave_margin(problem)
+    if escape.status is EscapeStatus.CLEAR:  # the rows' own distances put it outside
+        return None
     if escape.status is EscapeStatus.STUCK:
         raise StartInMarginError(escape.closest, escape.start_distance, escape.margin,
                                  escape.reason)  # fmt: skip
@@ -895,6 +902,7 @@ class PlanExecutor:
             problem = problem.with_start(escape.end)
         local: LocalAttempt | None = None
         traced: TraceReply | None = None
+        tracer: planners.GradientPlanner | planners.ClfCbfPlanner | None = None
         name = request.planner
         if name == "rrtconnect":
             result = _plan_rrt(request, problem, cancel, began)
@@ -909,23 +917,25 @@ class PlanExecutor:
             else:
                 result = planner.plan(problem, cancel)
             if request.trace:
-                traced = TraceReply.from_trace(planner.trace(problem, result))
+                tracer = planner
             fallback = request.fallback_for(problem.robot)
             if fallback and not _falls_back(result):
                 result = _certified(problem, result)
             if fallback and _falls_back(result):
                 local = LocalAttempt.of(name, result, time.perf_counter() - began)
                 result = _plan_rrt(request, problem, cancel, began)
-                traced = None  # the trace is of the local plan, not of the one answered
+                tracer = None  # a trace would be of the local plan, not of the one answered
         timing = problem
         if escape is not None:
             result = prepend(escape, result, origin)
-            # The way out is inside the margin: its motions are certified by half the start's
-            # distance, the rest of the path by the same bound.
+            # The way out is inside the margin: the timed curve (shortcuts and spline) is
+            # certified by the start's own distance, so that nothing of it comes closer.
             timing = dataclasses.replace(
-                origin, margin=min(origin.margin, escape.start_distance / 2)
+                origin, margin=min(origin.margin, ESCAPE_TIMING_SHARE * escape.start_distance)
             )
             problem = origin
+        if tracer is not None:  # one row per point of the answered path, the way out included
+            traced = TraceReply.from_trace(tracer.trace(problem, result))
         elapsed = time.perf_counter() - began
         timed, untimed = None, None
         if limits is not None:

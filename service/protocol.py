@@ -926,7 +926,9 @@ class TargetFields(Message):
         default=None,
         description=(
             "Clearance margin [m]: the barriers keep d - margin >= 0 (the reply's clearances "
-            "stay true distances, and a start closer than the margin is start_in_collision); "
+            "stay true distances; a start touching an obstacle is start_in_collision, one clear "
+            "of contact but closer than the margin is led out of the margin first, with a "
+            "warning); "
             f"0 on planar robots and {planners.SPATIAL_MARGIN:g} on spatial arms if omitted."
         ),
     )

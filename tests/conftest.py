@@ -17,25 +17,30 @@ from clients import PlanClient
 from service.ports import free_port
 
 SLOWEST_FIRST = (
-    "test_soak_short.py",
     "test_service_viewing.py",
-    "test_reliability_requests.py",
-    "test_service_signals.py",
-    "test_first_hour_cli.py",
-    "test_moveit_service.py",
-    "test_cancel.py",
-    "test_viewer_browser.py",
-    "test_docs_examples.py",
-    "test_light_client.py",
-    "test_figures.py",
-    "test_benchmarks_short.py",
-    "test_service_urdf_fuzz.py",
-    "test_hosts.py",
     "test_service_zenoh.py",
+    "test_reliability_requests.py",
+    "test_first_hour_cli.py",
+    "test_soak_short.py",
+    "test_replay.py",
+    "test_progress.py",
+    "test_service_signals.py",
+    "test_cancel.py",
+    "test_service_urdf.py",
+    "test_filter_service.py",
+    "test_docs_examples.py",
+    "test_security_access.py",
+    "test_rrt.py",
+    "test_first_hour_answers.py",
+    "test_figures.py",
     "test_reliability_load.py",
+    "test_service_urdf_fuzz.py",
+    "test_sampling_checks.py",
+    "test_viewer_browser.py",
 )
-"""Test files that take longest, run first: the suite runs a file per worker at a time
-(``--dist loadfile``), and long files started last would leave the other core idle."""
+"""Test files that take longest (summed durations of a run), run first: the suite runs a file
+per worker at a time (``--dist loadfile``), and long files started last would leave the other
+core idle."""
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:

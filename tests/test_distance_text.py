@@ -22,7 +22,8 @@ def test_a_depth_coal_could_not_measure_reads_in_contact(value: float) -> None:
 
 
 def test_real_distances_keep_their_numbers() -> None:
-    assert measured(-0.0021) and measured(0.0)
+    assert measured(-0.0021) and measured(0.0) and measured(np.inf)
+    assert distance_text(np.inf) == "d = inf m"
     assert distance_text(0.012345) == "d = 0.01235 m"
     assert distance_text(-0.0021) == "d = -0.0021 m"
     assert distance_text(-0.0) == "d = 0 m"

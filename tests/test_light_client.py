@@ -105,6 +105,22 @@ def test_the_public_api_loads_the_planners_when_used() -> None:
     assert "pinocchio" in loaded(done.stderr)
 
 
+def test_every_public_name_and_subpackage_of_armplan_resolves() -> None:
+    code = (
+        "import armplan\n"
+        "names = [getattr(armplan, n) for n in armplan.__all__]\n"
+        "subs = ['goals', 'ik', 'trajectories', 'rrt', 'moveit', 'viewer', 'figures', "
+        "'selftest', 'replay', 'cli']\n"
+        "print(len(names), [getattr(armplan, s).__name__ for s in subs])\n"
+        "print(armplan.ik.solve_ik.__name__, armplan.trajectories.time_path.__name__)\n"
+    )
+    done = probe(code)
+    assert done.returncode == 0, done.stderr
+    first, second = done.stdout.splitlines()
+    assert first.startswith("22 ['armplan.goals', 'armplan.ik'"), first
+    assert second == "solve_ik time_path"
+
+
 def test_help_loads_no_planning_library() -> None:
     for args in (["--help"], ["plan", "--help"], ["serve", "--help"], ["view", "--help"]):
         done = probe(CLI_PROBE.removeprefix(PROBE), *args)

@@ -17,7 +17,7 @@ import pytest
 from benchmark_modules import load
 
 from service.errors import StartInCollisionError
-from service.planning import PlanExecutor, start_distance
+from service.planning import ESCAPE_TIMING_SHARE, PlanExecutor, start_distance
 from service.protocol import PlanResponse
 
 clearance = load("clearance")
@@ -103,6 +103,11 @@ def test_a_panda_start_9_mm_from_a_ball_leaves_the_margin_then_plans(
     assert d[:leave].min() >= d_start - 1e-6  # none closer than the start on the way out
     assert d[leave:].min() >= MARGIN - 1e-6  # then the margin holds
     assert check.check(np.array(reply.path), SAMPLE_STEP).self_clearance > 0.0
+    # The timed curve is certified by the start's own distance: nothing of it comes closer.
+    timed = np.array([p.positions for p in reply.trajectory.points])
+    curve = clearance.sample_path(timed, SAMPLE_STEP)
+    d_timed = np.array([check.distances(q)[obstacle_rows].min() for q in curve])
+    assert d_timed.min() >= ESCAPE_TIMING_SHARE * d_start - 1e-6
 
 
 def test_a_panda_start_in_contact_is_refused_with_its_distance(executor: PlanExecutor) -> None:
@@ -148,3 +153,14 @@ def test_the_point_robot_leaves_a_margin_by_the_closed_form_distance(
     assert np.array(reply.clearance) == pytest.approx(
         np.linalg.norm(path - center, axis=1) - radius
     )
+
+
+def test_the_trace_and_the_raw_length_count_the_way_out(executor: PlanExecutor) -> None:
+    request = {**panda_request(radius_at(executor, 0.009), "clfcbf"), "trace": True}
+    reply = plan(executor, request)
+    assert reply.trace is not None
+    assert len(reply.trace.slack) == len(reply.path) == len(reply.clearance)
+    rrt = plan(executor, panda_request(radius_at(executor, 0.009), "rrtconnect"))
+    path = np.array(rrt.path)
+    length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+    assert rrt.raw_path_length is not None and rrt.raw_path_length >= length - 1e-9

@@ -135,19 +135,43 @@ def main(argv: Sequence[str] | None = None) -> int:
     Returns:
         The process exit code.
     """
+    seen: list[int] = []
+
+    def on_sigint(signum: int, _frame: object) -> None:
+        seen.append(signum)
+        raise KeyboardInterrupt
+
+    # An interrupt that lands inside an extension's import (pydantic-core's, for one) comes out
+    # as that library's own exception: the flag says it was Ctrl-C all the same.
+    try:
+        previous = signal.signal(signal.SIGINT, on_sigint)
+    except ValueError:  # not the main thread (an embedding program's): its handling stays
+        previous = None
     try:
         code = _run(build_parser(), argv)
         sys.stdout.flush()
     except KeyboardInterrupt:
-        print("armplan: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return _interrupted()
     except BrokenPipeError:
         # Later writes, and the interpreter's own flush at exit, must not fail again.
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         os.close(devnull)
         return EXIT_BROKEN_PIPE
+    except BaseException:
+        if not seen:
+            raise
+        return _interrupted()
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
     return code
+
+
+def _interrupted() -> int:
+    """Say, in one line, that Ctrl-C ended the command; :data:`EXIT_INTERRUPTED`."""
+    print("armplan: interrupted", file=sys.stderr)
+    return EXIT_INTERRUPTED
 
 
 def _run(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> int:

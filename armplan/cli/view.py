@@ -13,6 +13,7 @@ from armplan.viewer.meshcat_server import MeshcatServer, MeshcatServerError, wai
 from armplan.viewer.scene import draw_plan, export_html
 from planners.classic import ARM_GRADIENT, POINT_CLFCBF, POINT_GRADIENT
 from planners.clfcbf import ClfCbfPlanner
+from planners.escape import prepend
 from planners.exceptions import PlannerError, UnknownChoiceError
 from planners.gradient import GradientPlanner
 from planners.params import (
@@ -25,8 +26,8 @@ from planners.potentials import Shape
 from planners.problem import Problem
 from planners.result import PlanResult
 from planners.world import World, load_world
-from service.errors import StartInCollisionError
-from service.planning import check_start, goal_warnings
+from service.errors import StartInCollisionError, StartInMarginError
+from service.planning import check_start, goal_warnings, way_out
 
 DEFAULTS: dict[tuple[str, str], tuple[PotentialParams, DescentParams]] = {
     ("point", GradientPlanner.name): POINT_GRADIENT,
@@ -107,16 +108,20 @@ def plan_request(request: ViewRequest) -> PlannedView:
         planners.PlannerError: Unknown world or planner, or invalid parameters.
         service.errors.StartInCollisionError: The start touches or is inside an obstacle
             (:func:`service.planning.check_start`); nothing is planned.
+        service.errors.StartInMarginError: The start is inside the margin with no way out.
     """
     robot = robots.load(request.robot)
     world = load_world(request.world)
     pot, desc = request.parameters()
     problem = Problem.create(robot, world, request.start, request.goal, pot)
-    check_start(problem)
+    escape = way_out(problem, check_start(problem))
     planner = (
         ClfCbfPlanner(desc) if request.planner == ClfCbfPlanner.name else GradientPlanner(desc)
     )
-    return PlannedView(robot, world, problem, planner.plan(problem))
+    if escape is None:
+        return PlannedView(robot, world, problem, planner.plan(problem))
+    planned = planner.plan(problem.with_start(escape.end))
+    return PlannedView(robot, world, problem, prepend(escape, planned, problem))
 
 
 def request_from_args(
@@ -218,7 +223,7 @@ def run_view_command(args: argparse.Namespace, out: TextIO) -> int:
             args.steps,
         )
         run_view(request, args.html, serve=args.view, out=out)
-    except StartInCollisionError as exc:
+    except (StartInCollisionError, StartInMarginError) as exc:
         sys.stderr.write(f"armplan view: error {exc.code.value} (field {exc.field}): {exc}\n")
         return 1
     except (robots.RobotError, PlannerError, MeshcatServerError, OSError) as exc:
