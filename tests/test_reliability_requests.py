@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 import pytest
 import zenoh
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from reliability_support import (
     RawReply,
     ask,
@@ -90,6 +90,29 @@ TARGETED = frozenset(ErrorCode) - {
 }
 """Error codes the fuzzed requests must reach (a full worker and the codes that end filter
 streams are tested on their own)."""
+_ASK = '"planner": "clfcbf", "goal": [8.25, 0]'
+CORPUS: dict[ErrorCode, bytes] = {
+    ErrorCode.MALFORMED_JSON: b'{"robot": "point",',
+    ErrorCode.INVALID_REQUEST: b'{"robot": "point", "planner": "cubic", "start": [-7.5, 1.5], '
+    b'"goal": [8.25, 0]}',
+    ErrorCode.UNKNOWN_ROBOT: f'{{"robot": "r2d2", {_ASK}, "start": [0, 0]}}'.encode(),
+    ErrorCode.FORBIDDEN: (
+        f'{{"robot": {{"urdf": "{OUTSIDE}/two_link.urdf", "tool_frame": "tool", "task_dim": 2}}, '
+        f'{_ASK}, "start": [0.3, 0.2]}}'
+    ).encode(),
+    ErrorCode.UNKNOWN_WORLD: (
+        f'{{"robot": "point", {_ASK}, "start": [-7.5, 1.5], "world": "mars"}}'.encode()
+    ),
+    ErrorCode.WRONG_DIMENSION: f'{{"robot": "point", {_ASK}, "start": [-7.5]}}'.encode(),
+    ErrorCode.NON_FINITE: f'{{"robot": "point", {_ASK}, "start": [NaN, 1.5]}}'.encode(),
+    ErrorCode.OUT_OF_LIMITS: f'{{"robot": "point", {_ASK}, "start": [100, 1.5]}}'.encode(),
+    ErrorCode.START_IN_COLLISION: f'{{"robot": "point", {_ASK}, "start": [3.75, 0]}}'.encode(),
+    ErrorCode.TOO_LARGE: (
+        f'{{"robot": "point", {_ASK}, "start": [-7.5, 1.5], "nb_steps": 1000000000}}'.encode()
+    ),
+}
+"""One request per targeted code, run first (Hypothesis's explicit examples) by the fuzz test:
+every code is reached whatever cases are generated; each must get its code."""
 
 
 @pytest.fixture(scope="module")
@@ -168,26 +191,37 @@ def test_fuzzed_requests_all_get_a_documented_answer(
     kinds: Counter[str] = Counter()
     answers: Counter[str] = Counter()
 
-    @settings(
-        max_examples=FUZZ_CASES,
-        deadline=None,
-        derandomize=True,
-        database=None,
-        suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
-    )
-    @given(payloads())
+    generated: Counter[str] = Counter()
+    assert set(CORPUS) == TARGETED
+
     def check(case: tuple[str, bytes]) -> None:
         kind, payload = case[0], fill(case[1], folders)
         got = one_reply(session, payload)
         assert_same_answer(got, plan_locally(executor, payload))
         kinds[kind] += 1
-        answers[got.status.value if isinstance(got, PlanResponse) else got.error.code.value] += 1
+        answer = got.status.value if isinstance(got, PlanResponse) else got.error.code.value
+        answers[answer] += 1
+        if kind in CORPUS:
+            assert answer == kind, (kind, answer, payload)
+        else:
+            generated[answer] += 1
 
-    check()
-    assert sum(kinds.values()) >= FUZZ_CASES, kinds
-    # The strategy reaches plans and every targeted code, not one corner of the request space.
-    assert sum(answers[s.value] for s in planners.Status) >= 100, answers
+    test = given(payloads())(check)
+    for code, payload in CORPUS.items():
+        test = example((code.value, payload))(test)
+    settings(
+        max_examples=FUZZ_CASES,
+        deadline=None,
+        derandomize=True,
+        database=None,
+        suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
+    )(test)()
+    assert sum(kinds.values()) >= FUZZ_CASES + len(CORPUS), kinds
     assert {c.value for c in TARGETED} <= set(answers), answers
+    # The generated cases reach plans and nearly every code, not one corner of the request
+    # space (which cases come out differs between runs; the corpus reaches each code).
+    assert sum(generated[s.value] for s in planners.Status) >= 100, generated
+    assert len({c.value for c in TARGETED} & set(generated)) >= len(TARGETED) - 2, generated
     after = one_reply(session, encode(VALID))
     assert_same_answer(after, plan_locally(executor, encode(VALID)))
 
