@@ -8,9 +8,9 @@ solves the same rows, without the CLF, for a wanted velocity. Imports only
 
 from __future__ import annotations
 
-from importlib import import_module
-from importlib.util import find_spec
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+import lazy_loader
 
 if TYPE_CHECKING:
     from planners.cancel import CancelFlag
@@ -91,80 +91,6 @@ if TYPE_CHECKING:
     )
     from planners.world_caps import DEFAULT_INFLUENCE, shipped_worlds
 
-_EXPORTS: dict[str, str] = {
-    "CancelFlag": "planners.cancel",
-    "ClfCbfPlanner": "planners.clfcbf",
-    "InvalidParameterError": "planners.exceptions",
-    "NoCollisionBodiesError": "planners.exceptions",
-    "PlannerError": "planners.exceptions",
-    "UnknownChoiceError": "planners.exceptions",
-    "UnknownWorldError": "planners.exceptions",
-    "WorldFormatError": "planners.exceptions",
-    "GradientPlanner": "planners.gradient",
-    "DEFAULT_SCHEME": "planners.osqp_backend",
-    "QpData": "planners.osqp_backend",
-    "QpPattern": "planners.osqp_backend",
-    "QpSolution": "planners.osqp_backend",
-    "QpSolver": "planners.osqp_backend",
-    "SolveScheme": "planners.osqp_backend",
-    "invalid_data": "planners.osqp_backend",
-    "CLFCBF_DEFAULTS": "planners.params",
-    "GRADIENT_DEFAULTS": "planners.params",
-    "SPATIAL_CLFCBF_DEFAULTS": "planners.params",
-    "SPATIAL_GOAL_TOLERANCE": "planners.params",
-    "SPATIAL_GRADIENT_DEFAULTS": "planners.params",
-    "SPATIAL_MARGIN": "planners.params",
-    "SPATIAL_SLACK_WEIGHT": "planners.params",
-    "ClfCbfParams": "planners.params",
-    "DescentParams": "planners.params",
-    "PotentialParams": "planners.params",
-    "Attractive": "planners.potentials",
-    "JointPotential": "planners.potentials",
-    "Potential": "planners.potentials",
-    "PotentialValue": "planners.potentials",
-    "Repulsive": "planners.potentials",
-    "Shape": "planners.params",
-    "Total": "planners.potentials",
-    "pull_back": "planners.potentials",
-    "Problem": "planners.problem",
-    "ProgressProbe": "planners.progress",
-    "ProgressSnapshot": "planners.progress",
-    "SELF_INFLUENCE": "planners.protection",
-    "Barrier": "planners.protection",
-    "Protect": "planners.protection",
-    "BarrierRows": "planners.qp",
-    "ClfRow": "planners.qp",
-    "JointLimitRows": "planners.qp",
-    "QpBlock": "planners.qp",
-    "QpBuilder": "planners.qp",
-    "QpInputs": "planners.qp",
-    "QpLayout": "planners.qp",
-    "VelocityRows": "planners.qp",
-    "build_qp": "planners.qp",
-    "clfcbf_layout": "planners.qp",
-    "PLANNER_NAMES": "planners.registry",
-    "PLANNERS": "planners.registry",
-    "PlanResult": "planners.result",
-    "Status": "planners.result",
-    "DEFAULT_CBF_RATE": "planners.params",
-    "FilterQp": "planners.safety_filter",
-    "FilterResult": "planners.safety_filter",
-    "FilterRow": "planners.safety_filter",
-    "FilterStatus": "planners.safety_filter",
-    "RowKind": "planners.safety_filter",
-    "SafetyFilter": "planners.safety_filter",
-    "SafetyTrace": "planners.trace",
-    "DEFAULT_INFLUENCE": "planners.world_caps",
-    "Clearance": "planners.world",
-    "Solid": "planners.world",
-    "Sphere": "planners.world",
-    "World": "planners.world",
-    "load_world": "planners.world",
-    "shipped_worlds": "planners.world_caps",
-}
-"""Public name → the module that defines it, imported when first read: importing the package
-imports none of its modules."""
-
 __all__ = [
     "CLFCBF_DEFAULTS",
     "DEFAULT_CBF_RATE",
@@ -237,18 +163,107 @@ __all__ = [
     "shipped_worlds",
 ]
 
-
-def __getattr__(name: str) -> Any:
-    """Import a public name, or a submodule, on first use (PEP 562)."""
-    module = _EXPORTS.get(name)
-    if module is None:
-        if find_spec(f"{__name__}.{name}") is None:
-            raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-        return import_module(f"{__name__}.{name}")
-    value = getattr(import_module(module), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted({*globals(), *_EXPORTS})
+__getattr__, __dir__, _ = lazy_loader.attach(
+    __name__,
+    submodules=[
+        "cancel",
+        "classic",
+        "clfcbf",
+        "compiled",
+        "descent",
+        "escape",
+        "exceptions",
+        "gradient",
+        "no_progress",
+        "osqp_backend",
+        "params",
+        "potentials",
+        "problem",
+        "progress",
+        "protection",
+        "qp",
+        "registry",
+        "result",
+        "safety_filter",
+        "sampling",
+        "sweep",
+        "trace",
+        "world",
+        "world_caps",
+    ],
+    submod_attrs={
+        "cancel": ["CancelFlag"],
+        "clfcbf": ["ClfCbfPlanner"],
+        "exceptions": [
+            "InvalidParameterError",
+            "NoCollisionBodiesError",
+            "PlannerError",
+            "UnknownChoiceError",
+            "UnknownWorldError",
+            "WorldFormatError",
+        ],
+        "gradient": ["GradientPlanner"],
+        "osqp_backend": [
+            "DEFAULT_SCHEME",
+            "QpData",
+            "QpPattern",
+            "QpSolution",
+            "QpSolver",
+            "SolveScheme",
+            "invalid_data",
+        ],
+        "params": [
+            "CLFCBF_DEFAULTS",
+            "GRADIENT_DEFAULTS",
+            "SPATIAL_CLFCBF_DEFAULTS",
+            "SPATIAL_GOAL_TOLERANCE",
+            "SPATIAL_GRADIENT_DEFAULTS",
+            "SPATIAL_MARGIN",
+            "SPATIAL_SLACK_WEIGHT",
+            "ClfCbfParams",
+            "DescentParams",
+            "PotentialParams",
+            "Shape",
+            "DEFAULT_CBF_RATE",
+        ],
+        "potentials": [
+            "Attractive",
+            "JointPotential",
+            "Potential",
+            "PotentialValue",
+            "Repulsive",
+            "Total",
+            "pull_back",
+        ],
+        "problem": ["Problem"],
+        "progress": ["ProgressProbe", "ProgressSnapshot"],
+        "protection": ["SELF_INFLUENCE", "Barrier", "Protect"],
+        "qp": [
+            "BarrierRows",
+            "ClfRow",
+            "JointLimitRows",
+            "QpBlock",
+            "QpBuilder",
+            "QpInputs",
+            "QpLayout",
+            "VelocityRows",
+            "build_qp",
+            "clfcbf_layout",
+        ],
+        "registry": ["PLANNER_NAMES", "PLANNERS"],
+        "result": ["PlanResult", "Status"],
+        "safety_filter": [
+            "FilterQp",
+            "FilterResult",
+            "FilterRow",
+            "FilterStatus",
+            "RowKind",
+            "SafetyFilter",
+        ],
+        "trace": ["SafetyTrace"],
+        "world_caps": ["DEFAULT_INFLUENCE", "shipped_worlds"],
+        "world": ["Clearance", "Solid", "Sphere", "World", "load_world"],
+    },
+)
+"""Public names and submodules, imported when first read: importing the package imports none
+of its modules."""

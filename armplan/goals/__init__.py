@@ -7,9 +7,9 @@ configuration, with the tolerances within which it counts as reached. Imports on
 
 from __future__ import annotations
 
-from importlib import import_module
-from importlib.util import find_spec
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+import lazy_loader
 
 if TYPE_CHECKING:
     from armplan.goals.defaults import DEFAULT_ORIENTATION_WEIGHT
@@ -21,22 +21,6 @@ if TYPE_CHECKING:
         rotation_from_rpy,
     )
     from armplan.goals.residuals import GoalTolerance, Residual, residual
-
-_EXPORTS: dict[str, str] = {
-    "GoalError": "armplan.goals.exceptions",
-    "InvalidGoalError": "armplan.goals.exceptions",
-    "UnknownGoalFrameError": "armplan.goals.exceptions",
-    "DEFAULT_ORIENTATION_WEIGHT": "armplan.goals.defaults",
-    "Goal": "armplan.goals.goal",
-    "GoalKind": "armplan.goals.goal",
-    "rotation_from_quaternion": "armplan.goals.goal",
-    "rotation_from_rpy": "armplan.goals.goal",
-    "GoalTolerance": "armplan.goals.residuals",
-    "Residual": "armplan.goals.residuals",
-    "residual": "armplan.goals.residuals",
-}
-"""Public name → the module that defines it, imported when first read: importing the package
-imports none of its modules."""
 
 __all__ = [
     "DEFAULT_ORIENTATION_WEIGHT",
@@ -52,18 +36,15 @@ __all__ = [
     "rotation_from_rpy",
 ]
 
-
-def __getattr__(name: str) -> Any:
-    """Import a public name, or a submodule, on first use (PEP 562)."""
-    module = _EXPORTS.get(name)
-    if module is None:
-        if find_spec(f"{__name__}.{name}") is None:
-            raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-        return import_module(f"{__name__}.{name}")
-    value = getattr(import_module(module), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted({*globals(), *_EXPORTS})
+__getattr__, __dir__, _ = lazy_loader.attach(
+    __name__,
+    submodules=["defaults", "exceptions", "goal", "residuals"],
+    submod_attrs={
+        "exceptions": ["GoalError", "InvalidGoalError", "UnknownGoalFrameError"],
+        "defaults": ["DEFAULT_ORIENTATION_WEIGHT"],
+        "goal": ["Goal", "GoalKind", "rotation_from_quaternion", "rotation_from_rpy"],
+        "residuals": ["GoalTolerance", "Residual", "residual"],
+    },
+)
+"""Public names and submodules, imported when first read: importing the package imports none
+of its modules."""

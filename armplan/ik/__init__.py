@@ -10,9 +10,9 @@ solve per step (:mod:`ik.cartesian`). Imports only :mod:`robots`, :mod:`goals` a
 
 from __future__ import annotations
 
-from importlib import import_module
-from importlib.util import find_spec
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+import lazy_loader
 
 if TYPE_CHECKING:
     from armplan.ik.cartesian import (
@@ -33,31 +33,6 @@ if TYPE_CHECKING:
         UnknownLinkError,
     )
     from armplan.ik.solver import IkAttempt, IkParams, IkResult, IkStatus, Reach, reach, solve_ik
-
-_EXPORTS: dict[str, str] = {
-    "CartesianParams": "armplan.ik.cartesian",
-    "CartesianPath": "armplan.ik.cartesian",
-    "CartesianStatus": "armplan.ik.cartesian",
-    "PathChecker": "armplan.ik.cartesian",
-    "absolute_jump": "armplan.ik.cartesian",
-    "cartesian_path": "armplan.ik.cartesian",
-    "link_frame": "armplan.ik.cartesian",
-    "links": "armplan.ik.cartesian",
-    "relative_jump": "armplan.ik.cartesian",
-    "CartesianParameterError": "armplan.ik.exceptions",
-    "IkError": "armplan.ik.exceptions",
-    "PathTooLongError": "armplan.ik.exceptions",
-    "UnknownLinkError": "armplan.ik.exceptions",
-    "IkAttempt": "armplan.ik.solver",
-    "IkParams": "armplan.ik.solver",
-    "IkResult": "armplan.ik.solver",
-    "IkStatus": "armplan.ik.solver",
-    "Reach": "armplan.ik.solver",
-    "reach": "armplan.ik.solver",
-    "solve_ik": "armplan.ik.solver",
-}
-"""Public name → the module that defines it, imported when first read: importing the package
-imports none of its modules."""
 
 __all__ = [
     "CartesianParameterError",
@@ -82,18 +57,29 @@ __all__ = [
     "solve_ik",
 ]
 
-
-def __getattr__(name: str) -> Any:
-    """Import a public name, or a submodule, on first use (PEP 562)."""
-    module = _EXPORTS.get(name)
-    if module is None:
-        if find_spec(f"{__name__}.{name}") is None:
-            raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-        return import_module(f"{__name__}.{name}")
-    value = getattr(import_module(module), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted({*globals(), *_EXPORTS})
+__getattr__, __dir__, _ = lazy_loader.attach(
+    __name__,
+    submodules=["cartesian", "cartesian_status", "exceptions", "solver"],
+    submod_attrs={
+        "cartesian": [
+            "CartesianParams",
+            "CartesianPath",
+            "CartesianStatus",
+            "PathChecker",
+            "absolute_jump",
+            "cartesian_path",
+            "link_frame",
+            "links",
+            "relative_jump",
+        ],
+        "exceptions": [
+            "CartesianParameterError",
+            "IkError",
+            "PathTooLongError",
+            "UnknownLinkError",
+        ],
+        "solver": ["IkAttempt", "IkParams", "IkResult", "IkStatus", "Reach", "reach", "solve_ik"],
+    },
+)
+"""Public names and submodules, imported when first read: importing the package imports none
+of its modules."""

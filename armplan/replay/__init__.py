@@ -9,37 +9,21 @@ versions and file hashes changed.
 
 from __future__ import annotations
 
-from importlib import import_module
-from importlib.util import find_spec
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+import lazy_loader
 
 if TYPE_CHECKING:
     from armplan.replay.bundle import BUNDLE_FORMAT, Bundle, BundleError, load_bundle, save_bundle
 
-_EXPORTS: dict[str, str] = {
-    "BUNDLE_FORMAT": "armplan.replay.bundle",
-    "Bundle": "armplan.replay.bundle",
-    "BundleError": "armplan.replay.bundle",
-    "load_bundle": "armplan.replay.bundle",
-    "save_bundle": "armplan.replay.bundle",
-}
-"""Public name → the module that defines it, imported when first read: importing the package
-imports none of its modules."""
-
 __all__ = ["BUNDLE_FORMAT", "Bundle", "BundleError", "load_bundle", "save_bundle"]
 
-
-def __getattr__(name: str) -> Any:
-    """Import a public name, or a submodule, on first use (PEP 562)."""
-    module = _EXPORTS.get(name)
-    if module is None:
-        if find_spec(f"{__name__}.{name}") is None:
-            raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-        return import_module(f"{__name__}.{name}")
-    value = getattr(import_module(module), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted({*globals(), *_EXPORTS})
+__getattr__, __dir__, _ = lazy_loader.attach(
+    __name__,
+    submodules=["bundle", "compare"],
+    submod_attrs={
+        "bundle": ["BUNDLE_FORMAT", "Bundle", "BundleError", "load_bundle", "save_bundle"],
+    },
+)
+"""Public names and submodules, imported when first read: importing the package imports none
+of its modules."""

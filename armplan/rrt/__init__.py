@@ -8,9 +8,9 @@ position or pose goal, and returns a :class:`planners.PlanResult` like the other
 
 from __future__ import annotations
 
-from importlib import import_module
-from importlib.util import find_spec
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+import lazy_loader
 
 if TYPE_CHECKING:
     from armplan.rrt.exceptions import InvalidRrtParameterError, RrtError
@@ -18,21 +18,6 @@ if TYPE_CHECKING:
     from armplan.rrt.planner import RrtConnectPlanner
     from armplan.rrt.search import Search, SearchStatus, connect
     from armplan.rrt.targets import Targets, TargetStatus, find_targets
-
-_EXPORTS: dict[str, str] = {
-    "InvalidRrtParameterError": "armplan.rrt.exceptions",
-    "RrtError": "armplan.rrt.exceptions",
-    "RrtParams": "armplan.rrt.params",
-    "RrtConnectPlanner": "armplan.rrt.planner",
-    "Search": "armplan.rrt.search",
-    "SearchStatus": "armplan.rrt.search",
-    "connect": "armplan.rrt.search",
-    "Targets": "armplan.rrt.targets",
-    "TargetStatus": "armplan.rrt.targets",
-    "find_targets": "armplan.rrt.targets",
-}
-"""Public name → the module that defines it, imported when first read: importing the package
-imports none of its modules."""
 
 __all__ = [
     "InvalidRrtParameterError",
@@ -47,18 +32,16 @@ __all__ = [
     "find_targets",
 ]
 
-
-def __getattr__(name: str) -> Any:
-    """Import a public name, or a submodule, on first use (PEP 562)."""
-    module = _EXPORTS.get(name)
-    if module is None:
-        if find_spec(f"{__name__}.{name}") is None:
-            raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-        return import_module(f"{__name__}.{name}")
-    value = getattr(import_module(module), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted({*globals(), *_EXPORTS})
+__getattr__, __dir__, _ = lazy_loader.attach(
+    __name__,
+    submodules=["collision", "exceptions", "params", "planner", "search", "targets"],
+    submod_attrs={
+        "exceptions": ["InvalidRrtParameterError", "RrtError"],
+        "params": ["RrtParams"],
+        "planner": ["RrtConnectPlanner"],
+        "search": ["Search", "SearchStatus", "connect"],
+        "targets": ["Targets", "TargetStatus", "find_targets"],
+    },
+)
+"""Public names and submodules, imported when first read: importing the package imports none
+of its modules."""

@@ -8,9 +8,9 @@ result. The service answers it on ``<prefix>/selftest``; ``armplan selftest`` ru
 
 from __future__ import annotations
 
-from importlib import import_module
-from importlib.util import find_spec
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+import lazy_loader
 
 if TYPE_CHECKING:
     from armplan.selftest.checks import (
@@ -26,22 +26,6 @@ if TYPE_CHECKING:
     )
     from armplan.selftest.versions import DISTRIBUTIONS, installed_versions
 
-_EXPORTS: dict[str, str] = {
-    "CLASSIC_FINAL_DISTANCE": "armplan.selftest.checks",
-    "CLASSIC_STEPS": "armplan.selftest.checks",
-    "CheckResult": "armplan.selftest.checks",
-    "SelfTestReport": "armplan.selftest.checks",
-    "body_gradient": "armplan.selftest.checks",
-    "classic_scenario": "armplan.selftest.checks",
-    "clfcbf_kkt": "armplan.selftest.checks",
-    "run_selftest": "armplan.selftest.checks",
-    "two_link_jacobian": "armplan.selftest.checks",
-    "DISTRIBUTIONS": "armplan.selftest.versions",
-    "installed_versions": "armplan.selftest.versions",
-}
-"""Public name → the module that defines it, imported when first read: importing the package
-imports none of its modules."""
-
 __all__ = [
     "CLASSIC_FINAL_DISTANCE",
     "CLASSIC_STEPS",
@@ -56,18 +40,23 @@ __all__ = [
     "two_link_jacobian",
 ]
 
-
-def __getattr__(name: str) -> Any:
-    """Import a public name, or a submodule, on first use (PEP 562)."""
-    module = _EXPORTS.get(name)
-    if module is None:
-        if find_spec(f"{__name__}.{name}") is None:
-            raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-        return import_module(f"{__name__}.{name}")
-    value = getattr(import_module(module), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted({*globals(), *_EXPORTS})
+__getattr__, __dir__, _ = lazy_loader.attach(
+    __name__,
+    submodules=["checks", "versions"],
+    submod_attrs={
+        "checks": [
+            "CLASSIC_FINAL_DISTANCE",
+            "CLASSIC_STEPS",
+            "CheckResult",
+            "SelfTestReport",
+            "body_gradient",
+            "classic_scenario",
+            "clfcbf_kkt",
+            "run_selftest",
+            "two_link_jacobian",
+        ],
+        "versions": ["DISTRIBUTIONS", "installed_versions"],
+    },
+)
+"""Public names and submodules, imported when first read: importing the package imports none
+of its modules."""

@@ -9,9 +9,9 @@ takes only certified shortcuts.
 
 from __future__ import annotations
 
-from importlib import import_module
-from importlib.util import find_spec
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+import lazy_loader
 
 if TYPE_CHECKING:
     from armplan.trajectories.checker import CurveCheck, MotionBound, RowGroup, SegmentChecker
@@ -24,27 +24,6 @@ if TYPE_CHECKING:
     from armplan.trajectories.limits import JointLimits
     from armplan.trajectories.shortcuts import Shortcuts, Simplified, simplify
     from armplan.trajectories.timing import Timings, TimingStatus, Trajectory, time_path
-
-_EXPORTS: dict[str, str] = {
-    "CurveCheck": "armplan.trajectories.checker",
-    "MotionBound": "armplan.trajectories.checker",
-    "RowGroup": "armplan.trajectories.checker",
-    "SegmentChecker": "armplan.trajectories.checker",
-    "InvalidLimitError": "armplan.trajectories.exceptions",
-    "InvalidPathError": "armplan.trajectories.exceptions",
-    "TrajectoryError": "armplan.trajectories.exceptions",
-    "UnsupportedRobotError": "armplan.trajectories.exceptions",
-    "JointLimits": "armplan.trajectories.limits",
-    "Shortcuts": "armplan.trajectories.shortcuts",
-    "Simplified": "armplan.trajectories.shortcuts",
-    "simplify": "armplan.trajectories.shortcuts",
-    "Timings": "armplan.trajectories.timing",
-    "TimingStatus": "armplan.trajectories.timing",
-    "Trajectory": "armplan.trajectories.timing",
-    "time_path": "armplan.trajectories.timing",
-}
-"""Public name → the module that defines it, imported when first read: importing the package
-imports none of its modules."""
 
 __all__ = [
     "CurveCheck",
@@ -65,18 +44,21 @@ __all__ = [
     "time_path",
 ]
 
-
-def __getattr__(name: str) -> Any:
-    """Import a public name, or a submodule, on first use (PEP 562)."""
-    module = _EXPORTS.get(name)
-    if module is None:
-        if find_spec(f"{__name__}.{name}") is None:
-            raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-        return import_module(f"{__name__}.{name}")
-    value = getattr(import_module(module), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted({*globals(), *_EXPORTS})
+__getattr__, __dir__, _ = lazy_loader.attach(
+    __name__,
+    submodules=["checker", "exceptions", "limits", "shortcuts", "through", "timing"],
+    submod_attrs={
+        "checker": ["CurveCheck", "MotionBound", "RowGroup", "SegmentChecker"],
+        "exceptions": [
+            "InvalidLimitError",
+            "InvalidPathError",
+            "TrajectoryError",
+            "UnsupportedRobotError",
+        ],
+        "limits": ["JointLimits"],
+        "shortcuts": ["Shortcuts", "Simplified", "simplify"],
+        "timing": ["Timings", "TimingStatus", "Trajectory", "time_path"],
+    },
+)
+"""Public names and submodules, imported when first read: importing the package imports none
+of its modules."""
