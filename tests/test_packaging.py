@@ -1,8 +1,8 @@
 """The distribution: five import names, an editable install without setuptools' warning.
 
-The editable wheel is built by setuptools' own PEP 660 hook from the project's pyproject.toml,
-in a copy of the project's layout (its packages' folders, no compiled extensions), as
-``pip install -e .`` builds it.
+The editable wheel is built by setuptools' own PEP 660 hook (the build system's version range,
+installed with the test tools) from the project's pyproject.toml, in a copy of the project's
+layout (its packages' folders, no compiled extensions), as ``pip install -e .`` builds it.
 """
 
 from __future__ import annotations
