@@ -425,7 +425,11 @@ def test_a_worker_dying_mid_run_loses_no_request(pair: RunningProcess, signum: i
     assert sum(o.sent_after_kill for o in outcomes) == 4 * 2, seen  # every client, twice
     for outcome in outcomes:
         assert_same_plan(outcome.reply, reference)
-    assert sum(retries) >= 1, (retries, seen)
+    if signum == signal.SIGKILL:
+        # The plan in flight died with the worker: its client asked the other one. A SIGTERM'd
+        # worker answers the plan it is making and its queue "unavailable" (asked again), but
+        # whether anything is still queued when it stops depends on timing: not asserted.
+        assert sum(retries) >= 1, (retries, seen)
     assert all(o.worker != victim for o in outcomes if o.sent_after_kill), (victim, seen)
     assert victim not in replacement, (victim, replacement)
 
