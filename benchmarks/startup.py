@@ -28,12 +28,15 @@ from rich.table import Table
 
 HEAVY: Final = ("pinocchio", "coal", "ompl", "toppra", "matplotlib", "meshcat")
 """The planning stack's libraries."""
+LOADED: Final = "LOADED "
+"""What starts the report line of :data:`REPORT`."""
 REPORT: Final = (
     "import atexit, json, sys\n"
-    f"atexit.register(lambda: print(json.dumps(sorted(m for m in {HEAVY!r} "
+    f"atexit.register(lambda: print('{LOADED}' + json.dumps(sorted(m for m in {HEAVY!r} "
     "if m in sys.modules)), file=sys.stderr))\n"
 )
-"""Prefix of every measured program: at exit, it writes the heavy modules it loaded."""
+"""Prefix of every measured program: at exit, it writes :data:`LOADED` and the heavy modules it
+loaded (a JSON list) on standard error."""
 
 
 @dataclass(frozen=True)
@@ -100,8 +103,20 @@ def run_once(case: Case) -> tuple[float, tuple[str, ...]]:
     took = time.perf_counter() - began
     if done.returncode != 0:
         raise RuntimeError(f"{case.name} failed ({done.returncode}): {done.stderr}")
-    heavy: list[str] = json.loads(done.stderr.strip().splitlines()[-1])
-    return took, tuple(heavy)
+    return took, tuple(loaded(done.stderr))
+
+
+def loaded(stderr: str) -> list[str]:
+    """The heavy modules a program run under :data:`REPORT` wrote, from its standard error.
+
+    Raises:
+        RuntimeError: The error output holds no report line, or several.
+    """
+    lines = [line for line in stderr.splitlines() if line.startswith(LOADED)]
+    if len(lines) != 1:
+        raise RuntimeError(f"expected one report line, got {len(lines)}: {stderr}")
+    heavy: list[str] = json.loads(lines[0][len(LOADED) :])
+    return heavy
 
 
 def measure(case: Case, runs: int) -> Row:

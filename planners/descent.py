@@ -116,6 +116,21 @@ def evaluate(problem: Problem, potential: Total, q: FloatArray) -> StepState:
     return StepState(q, tool, attractive, barrier, joint_total, att.gradient)
 
 
+def evaluate_path(problem: Problem, path: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Tool positions, potential and clearance of every point, evaluated like a descent's."""
+    potential = problem.total_potential()
+    n, dim = len(path), problem.robot.task_dim
+    tool_path = np.empty((n, dim))
+    values = np.empty(n)
+    clearance = np.empty(n)
+    for k, q in enumerate(path):
+        state = evaluate(problem, potential, q)
+        tool_path[k] = state.tool.position[:dim]
+        values[k] = state.joint_total.value
+        clearance[k] = state.barrier.minimum
+    return tool_path, values, clearance
+
+
 def _goal_state(
     problem: Problem, potential: Total, q: FloatArray, tool: KinematicState, barrier: Barrier
 ) -> StepState:

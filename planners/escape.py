@@ -17,7 +17,7 @@ from typing import Final
 import numpy as np
 from numpy.typing import NDArray
 
-from planners.descent import evaluate
+from planners.descent import evaluate_path
 from planners.problem import Problem
 from planners.result import PlanResult
 from planners.safety_filter import FilterStatus, SafetyFilter
@@ -191,12 +191,7 @@ def prepend(escape: Escape, result: PlanResult, problem: Problem) -> PlanResult:
     if escape.steps == 0:
         return result
     head = escape.path[:-1]
-    potential = problem.total_potential()
-    dim = problem.robot.task_dim
-    states = [evaluate(problem, potential, q) for q in head]
-    tool = np.array([s.tool.position[:dim] for s in states])
-    values = np.array([s.joint_total.value for s in states])
-    clearance = np.array([s.barrier.minimum for s in states])
+    tool, values, clearance = evaluate_path(problem, head)
     k = len(head)
     slack = None
     if result.slack is not None:

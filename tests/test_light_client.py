@@ -9,7 +9,6 @@ it waits for a worker — ends it with exit 130 and one line, no traceback.
 
 from __future__ import annotations
 
-import json
 import os
 import re
 import signal
@@ -21,20 +20,16 @@ from pathlib import Path
 from typing import Final
 
 import pytest
+from benchmark_modules import load
 from zenoh_fixtures import RunningProcess, router_command, running, serve_command
 
 from service.ports import free_port, tcp_endpoint
 
-HEAVY: Final = ("pinocchio", "coal", "ompl", "toppra", "matplotlib", "meshcat")
-"""The planning stack's libraries, which a client must not load."""
-PROBE: Final = (
-    "import atexit, json, sys\n"
-    f"HEAVY = {HEAVY!r}\n"
-    "atexit.register(lambda: print('LOADED ' + json.dumps(sorted(m for m in HEAVY "
-    "if m in sys.modules)), file=sys.stderr))\n"
-)
-"""Prefix of a probe program: at exit, it prints the heavy modules it loaded."""
-CLI_PROBE: Final = PROBE + "from armplan.cli.main import main\nsys.exit(main(sys.argv[1:]))\n"
+STARTUP = load("startup")
+PROBE: Final[str] = STARTUP.REPORT
+"""Prefix of a probe program (the start-up benchmark's): at exit, it writes which of the
+planning stack's libraries it loaded."""
+CLI_PROBE: Final = PROBE + STARTUP.CLI
 """The ``armplan`` command, run under the probe."""
 TWO_LINK: Final = (
     '{"robot": "two_link", "planner": "clfcbf", "start": [0.3, 0.2], "goal": [6.0, 3.0]}'
@@ -49,9 +44,7 @@ RUN_TIMEOUT_S: Final = 120.0
 
 def loaded(stderr: str) -> list[str]:
     """The heavy modules a probe reported."""
-    lines = [line for line in stderr.splitlines() if line.startswith("LOADED ")]
-    assert len(lines) == 1, stderr
-    reported: list[str] = json.loads(lines[0][len("LOADED ") :])
+    reported: list[str] = STARTUP.loaded(stderr)
     return reported
 
 

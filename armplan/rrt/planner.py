@@ -36,7 +36,7 @@ from armplan.rrt.search import SearchStatus, connect, connect_compiled
 from armplan.rrt.targets import ConfigurationCheck, TargetStatus, find_targets
 from armplan.trajectories import SegmentChecker, simplify
 from planners import CancelFlag, PlanResult, Problem, Status
-from planners.descent import evaluate
+from planners.descent import evaluate_path
 from planners.protection import BodyProtection
 from robots.distance_text import apart_text
 
@@ -127,7 +127,7 @@ class RrtConnectPlanner:
         else:
             kept = simplify(checker, search.path)
             path = _sampled(np.asarray(kept.points), params.step)
-            evaluated = _evaluated(problem, path)
+            evaluated = evaluate_path(problem, path)
             waypoints = len(kept.points)
         result = self._result(problem, path, waypoints, search.goal, n_goals, tried, evaluated)
         return replace(result, raw_path_length=_length(raw))
@@ -177,7 +177,7 @@ class RrtConnectPlanner:
     def _stopped(self, problem: Problem, status: Status, reason: str) -> PlanResult:
         """A plan that stays at the start, with why."""
         start = np.array([problem.start], dtype=float)
-        result = self._result(problem, start, 1, None, 1, "", _evaluated(problem, start))
+        result = self._result(problem, start, 1, None, 1, "", evaluate_path(problem, start))
         failed = 0 if status in (Status.COLLISION, Status.TIMED_OUT, Status.CANCELLED) else None
         return replace(result, status=status, reason=reason, goal_reached=False, failed_step=failed)
 
@@ -188,28 +188,13 @@ cluttered scenes of the benchmark (``benchmarks/mbm.py``) 0.5 rad solves faster 
 steps, whose certified motions cost more and fail more often."""
 
 
-def _evaluated(problem: Problem, path: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Tool positions, potential and clearance of every point, evaluated like a descent's."""
-    potential = problem.total_potential()
-    n, dim = len(path), problem.robot.task_dim
-    tool_path = np.empty((n, dim))
-    values = np.empty(n)
-    clearance = np.empty(n)
-    for k, q in enumerate(path):
-        state = evaluate(problem, potential, q)
-        tool_path[k] = state.tool.position[:dim]
-        values[k] = state.joint_total.value
-        clearance[k] = state.barrier.minimum
-    return tool_path, values, clearance
-
-
 def _evaluated_compiled(
     problem: Problem, checker: CollisionChecker, path: FloatArray
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Tool positions, potential and clearance of every point, from the compiled checks.
 
-    The same values as :func:`_evaluated`: the attractive potential of the goal's error plus
-    the repulsive weight times the rows' barrier potential.
+    The same values as :func:`planners.descent.evaluate_path`: the attractive potential of the
+    goal's error plus the repulsive weight times the rows' barrier potential.
     """
     values = checker.evaluate_path(path, problem.robot.tool_frame_id)
     potential = _attractive(problem, path, values.tool)
