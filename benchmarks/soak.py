@@ -686,19 +686,30 @@ def process_checks(subject: str, samples: Sequence[Sample], windows: Windows) ->
     return checks
 
 
+def percentile(calls: Sequence[Call], q: float) -> float:
+    """The ``q``-th percentile of the calls' latencies [s] (nan without calls)."""
+    return float(np.percentile([c.seconds for c in calls], q)) if calls else float("nan")
+
+
 def p99(calls: Sequence[Call]) -> float:
     """The 99th percentile of the calls' latencies [s] (nan without calls)."""
-    return float(np.percentile([c.seconds for c in calls], 99)) if calls else float("nan")
+    return percentile(calls, 99)
+
+
+P99_MIN_CALLS: Final = 1000
+"""Fewest calls per window whose p99 is compared (at least 10 above it); windows with fewer
+(the short run's 10 s ones) compare their p95, which a few slow calls do not move."""
 
 
 def latency_check(calls: Sequence[Call], windows: Windows) -> Check:
-    """The last window's p99 latency against the first window's."""
+    """The last window's p99 latency against the first window's (p95 of small windows)."""
     first = [c for c in calls if within(c.at, windows.first)]
     last = [c for c in calls if within(c.at, windows.last)]
-    a, b = p99(first), p99(last)
+    q = 99 if min(len(first), len(last)) >= P99_MIN_CALLS else 95
+    a, b = percentile(first, q), percentile(last, q)
     ratio = b / a if first and last else float("inf")
     return Check(
-        "p99 latency", "every request",
+        f"p{q} latency", "every request",
         f"{a * 1e3:.1f} → {b * 1e3:.1f} ms ({ratio:.2f}×; {len(first)} / {len(last)} requests)",
         f"≤ {P99_RATIO_LIMIT:g}×", ratio <= P99_RATIO_LIMIT,
     )  # fmt: skip

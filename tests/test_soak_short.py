@@ -112,7 +112,8 @@ def test_sixty_seconds_of_mixed_load_pass_every_check(tmp_path: Path) -> None:
     for process in ("worker 0", "worker 1", "supervisor"):
         assert {("RSS growth", process), ("fds flat", process), ("threads flat", process)} <= judged
         assert len(result.samples[process]) >= 50  # read every second for 60 s
-    assert {("p99 latency", "every request"), ("requests counted", "workers")} <= judged
+    # The short run's 10 s windows hold too few calls for a p99: their p95 is compared.
+    assert {("p95 latency", "every request"), ("requests counted", "workers")} <= judged
     codes = {c.outcome for c in result.calls if c.kind == "bad request"}
     assert len(codes) >= 8, codes  # the bad requests got their distinct codes
     assert all(not SOAK.is_alive(pid) for pid in result.pids.values())
